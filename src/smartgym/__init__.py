@@ -1,0 +1,24 @@
+"""smartgym: control of smart exercise and rehabilitation machines.
+
+>>> import smartgym
+>>> scenario = smartgym.load_scenario(smartgym.builtin_path("crank-part1"))
+>>> result = smartgym.simulate(scenario)
+>>> result.save("out")
+"""
+
+from smartgym.results import Result
+from smartgym.scenarios import Scenario, ScenarioError, builtin_names, builtin_path, load_scenario, parse_scenario
+from smartgym.simulate import simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Result",
+    "Scenario",
+    "ScenarioError",
+    "builtin_names",
+    "builtin_path",
+    "load_scenario",
+    "parse_scenario",
+    "simulate",
+]

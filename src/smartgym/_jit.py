@@ -23,4 +23,4 @@ else:
 
     def kernel(func):
         # fastmath stays off: the energy ledger and the passivity margin depend on exact IEEE order.
-        return njit(cache=True, nogil=True)(func)
+        return njit(cache=True, nogil=True, error_model="numpy")(func)

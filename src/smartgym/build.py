@@ -1,0 +1,135 @@
+"""From a validated scenario to the systems it describes: the edge where design assumptions are checked.
+
+The scenario loader checks types, ranges and shapes; this module builds the models and checks what
+needs them (Part I Assumption 1, the energy condition of eqs. 13-14). Every failure is a
+:class:`~smartgym.scenarios.ScenarioError` naming the scenario key.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from smartgym.circle import PeriodicFunction
+from smartgym.controllers import DesignError, VelocityFieldController
+from smartgym.engine import ClosedLoop
+from smartgym.machines import ConstantInertiaMachine, RotaryMachine
+from smartgym.objectives import ModifiedPower
+from smartgym.references import ConstantField, PeriodicField, VelocityField
+from smartgym.scenarios import Scenario, ScenarioError
+from smartgym.users import (
+    AffineHillUser,
+    DamperUser,
+    Effort,
+    ExponentialHillUser,
+    HillUser,
+    RandomUser,
+    RecordedUser,
+    User,
+)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything a run needs: the closed loop, the objective and the time settings."""
+
+    loop: ClosedLoop
+    objective: ModifiedPower
+    duration: float
+    mode: str
+    control_rate: float
+    substeps: int
+    x0: float
+    xdot0: float
+
+
+def build_machine(d: dict) -> RotaryMachine:
+    limit = float(d.get("torque_limit", math.inf))
+    if d["kind"] == "constant_inertia":
+        return ConstantInertiaMachine.from_inertia(float(d["inertia"]), limit)
+    return RotaryMachine(PeriodicFunction.from_spec(d["inertia"]), limit)
+
+
+def build_hill(d: dict, effort: Effort | None = None) -> HillUser:
+    if d.get("kind", "hill") == "exponential":
+        return ExponentialHillUser(float(d["a"]), float(d["b"]), effort)
+    return AffineHillUser(PeriodicFunction.from_spec(d["a"]), PeriodicFunction.from_spec(d["b"]), effort)
+
+
+def build_user(d: dict, seed: int, base_dir: Path) -> User:
+    kind = d["kind"]
+    if kind in ("hill", "exponential"):
+        effort = Effort(**d["effort"]) if "effort" in d else None
+        return build_hill(d, effort)
+    if kind == "damper":
+        return DamperUser(float(d["c"]))
+    if kind == "random":
+        return RandomUser(float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"]))
+    if kind == "recorded":
+        path = Path(d["file"])
+        return RecordedUser.from_csv(path if path.is_absolute() else base_dir / path)
+    raise ScenarioError("user.kind", f"unknown user kind {kind!r}")
+
+
+def assumed_hill(scenario: Scenario, user: User) -> HillUser:
+    """The Hill surface the controller is designed for: [controller.hill], else the user's own."""
+    spec = scenario.get("controller.hill")
+    if spec is not None:
+        return build_hill(spec)
+    if isinstance(user, HillUser):
+        return user.without_effort()
+    raise ScenarioError(
+        "controller.hill",
+        f"the user (kind = {scenario.get('user.kind')!r}) follows no Hill surface, so the controller cannot "
+        "assume its own; add a [controller.hill] table with the surface to design for",
+    )
+
+
+def build_reference(d: dict, objective: ModifiedPower, hill: HillUser) -> VelocityField:
+    kind = d.get("kind", "optimal")
+    if kind == "constant":
+        return ConstantField(float(d["value"]))
+    if kind == "field":
+        return PeriodicField(PeriodicFunction.from_spec(d["v"]))
+    return objective.optimal_field(hill)
+
+
+def build(scenario: Scenario) -> Plan:
+    """Build the closed loop of a scenario, checking the assumptions of the controller's paper."""
+    sim = scenario.data["simulation"]
+    machine = build_machine(scenario.data["machine"])
+    user = build_user(scenario.data["user"], int(sim.get("seed", 0)), scenario.base_dir)
+    objective = ModifiedPower(float(scenario.get("objective.rho", 1.0)))
+    c = scenario.data["controller"]
+    hill = assumed_hill(scenario, user) if c["kind"] == "dynamic_damping" or _needs_hill(scenario) else None
+    field = build_reference(scenario.data.get("reference", {}), objective, hill)
+    try:
+        controller = VelocityFieldController.design(
+            c["kind"],
+            machine,  # Part I Sec. II-A: M(x) is known to the controller
+            field,
+            hill,
+            flywheel_inertia=float(c["flywheel_inertia"]),
+            energy=c.get("energy"),
+            gamma=float(c["gamma"]),
+            energy_margin=float(c["energy_margin"]),
+            flywheel_v0=c.get("flywheel_v0"),
+        )
+    except DesignError as err:
+        raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
+    m = scenario.data["machine"]
+    return Plan(
+        ClosedLoop(machine, user, controller),
+        objective,
+        float(sim["duration"]),
+        sim["mode"],
+        float(sim["control_rate"]),
+        int(sim["substeps"]),
+        float(m.get("x0", 0.0)),
+        float(m.get("xdot0", 0.0)),
+    )
+
+
+def _needs_hill(scenario: Scenario) -> bool:
+    return scenario.get("reference.kind", "optimal") == "optimal"

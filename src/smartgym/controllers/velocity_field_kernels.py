@@ -1,0 +1,108 @@
+"""Compiled PVFC and dynamic damping control laws (Li & Horowitz Part I, eqs. 8-35).
+
+Parameter layout ``cp``: ``[kind, M2, Ebar, gamma, ref_offset, hill_offset, machine_offset]`` followed by
+the packed reference field, the packed Hill surface the controller *assumes* (dynamic damping only) and
+the packed machine model the controller *assumes*. The controller never reads the simulated truth.
+
+Controller state ``z = [v2]``, the fictitious flywheel velocity (eq. 8). Outputs ``out``:
+``[T, V_d, dissipated power, stored energy, v2, ||e||_Ma, e1, V_d2, D11, D12, D22]``.
+
+Every quantity is a scalar, written out from the 2x2 matrices of the paper, so that the kernel allocates
+nothing. With ``v_a = (xd, v2)``, the desired augmented field ``V_a = (V, V2)`` (eq. 12), momenta
+``p_a = M_a v_a`` (eq. 15) and ``P_a = M_a V_a`` (eq. 16):
+
+- eq. 14:  ``V2 = sqrt((2 Ebar - M V^2) / M2)``; its partials follow by the chain rule.
+- eq. 17-18: ``w = Delta_a + S_a = ((M V_x + C V) xd + M V_t,  M2 (V2_x xd + V2_t))``.
+- eq. 20: ``G = (w P^T - P w^T) / (2 Ebar)`` is skew: only ``G12 = (w1 P2 - P1 w2) / (2 Ebar)``.
+- eq. 21: ``R = P p^T - p P^T`` is skew: ``R12 = P1 p2 - p1 P2``.
+- eq. 19: ``T_a1 = (G + gamma R) v_a = ((G12 + gamma R12) v2, -(G12 + gamma R12) xd)``.
+- eq. 32: ``B = F_d/(2 Ebar) [[M V, M2 V2], [-M2 V2, M2 V]]``, ``F_d = F_h(x, V)`` of the assumed surface.
+- eq. 35: ``(T, M2 v2dot) = -D v_a`` with ``D = -G - gamma R + B`` (eq. 34), so
+  ``D11 = B11``, ``D22 = B22``, ``D12 = -D21 = -G12 - gamma R12 + B12``.
+- dissipated power ``v_a^T B v_a = F_d V (M xd^2 + M2 v2^2) / (2 Ebar)``: the off-diagonal terms cancel.
+"""
+
+from __future__ import annotations
+
+import math
+
+from smartgym._jit import kernel
+from smartgym.circle.packed import periodic_eval
+from smartgym.machines.kernels import INERTIA_OFFSET
+from smartgym.references.kernels import reference_eval
+from smartgym.users.kernels import hill_force
+
+PVFC = 0
+DYNAMIC_DAMPING = 1
+N_OUT = 11
+
+
+@kernel
+def flywheel_field(M, dM, V, Vx, Vt, M2, Ebar):
+    """V_d2 of eq. 14 and its partials in x and t. Clamped at a tiny positive radicand: a field that
+    breaks the energy condition of eq. 13 is refused at scenario loading, this only guards round-off."""
+    rad = (2.0 * Ebar - M * V * V) / M2
+    floor = 1e-12 * 2.0 * Ebar / M2
+    if rad < floor:
+        rad = floor
+    V2 = math.sqrt(rad)
+    V2x = -(dM * V * V + 2.0 * M * V * Vx) / (2.0 * M2 * V2)
+    V2t = -(M * V * Vt) / (M2 * V2)
+    return V2, V2x, V2t
+
+
+@kernel
+def velocity_field_control(cp, t, x, xd, y, dy, o, out, full):
+    """PVFC (eq. 19) or the dynamic damping controller (eq. 35).
+
+    The controller's state is ``y[o:]``; it writes ``dy[o] = d(v2)/dt`` and the outputs (only the first
+    four unless ``full``: RK4's inner stages need the torque, not the diagnostics)."""
+    kind = int(cp[0])
+    M2 = cp[1]
+    Ebar = cp[2]
+    gamma = cp[3]
+    ro = int(cp[4])
+    ho = int(cp[5])
+    mo = int(cp[6])
+    v2 = y[o]
+
+    M, dM = periodic_eval(cp, mo + INERTIA_OFFSET, x)
+    V, Vx, Vt = reference_eval(cp, ro, t, x)
+    V2, V2x, V2t = flywheel_field(M, dM, V, Vx, Vt, M2, Ebar)
+
+    P1 = M * V
+    P2 = M2 * V2
+    w1 = (M * Vx + 0.5 * dM * V) * xd + M * Vt
+    w2 = M2 * (V2x * xd + V2t)
+    G12 = (w1 * P2 - P1 * w2) / (2.0 * Ebar)
+    R12 = P1 * (M2 * v2) - (M * xd) * P2
+    K12 = G12 + gamma * R12
+
+    D11 = 0.0
+    D22 = 0.0
+    B12 = 0.0
+    if kind == DYNAMIC_DAMPING:
+        c = hill_force(cp, ho, x, V) / (2.0 * Ebar)
+        D11 = c * M * V
+        D22 = c * M2 * V
+        B12 = c * M2 * V2
+    D12 = -K12 + B12
+
+    torque = -(D11 * xd + D12 * v2)
+    dy[o] = -(-D12 * xd + D22 * v2) / M2
+
+    out[0] = torque
+    out[1] = V
+    out[2] = D11 * xd * xd + D22 * v2 * v2
+    out[3] = 0.5 * M2 * v2 * v2
+    if not full:
+        return
+    e1 = xd - V
+    e2 = v2 - V2
+    out[4] = v2
+    out[5] = math.sqrt(M * e1 * e1 + M2 * e2 * e2)
+    out[6] = e1
+    out[7] = V2
+    out[8] = D11
+    out[9] = D12
+    out[10] = D22

@@ -1,0 +1,204 @@
+"""The compiled closed loop: machine + user + controller + energy ledger, advanced by fixed-step RK4.
+
+State vector ``y = [x, xd, W_user, W_motor, E_diss, z...]``: the machine's position and velocity, the
+ledger (energy supplied by the user ``int F xd``, work of the motor ``int T xd``, energy dissipated by
+the controller) and the controller's continuous state z. The ledger is integrated with the state, by
+the same integrator, so its balance is a check of the integration, not a reconstruction.
+
+Two modes (see :mod:`smartgym.engine.simulator`):
+
+- continuous: y is one ODE; the theorems of the papers hold for it.
+- sampled: the controller runs every ``dt`` on the measurements of that instant, its torque is held
+  (zero-order hold) while the plant is integrated with ``nsub`` RK4 steps; the controller's own state
+  is advanced by one RK4 step with its inputs held, exactly as the same law would run on hardware.
+
+All loops work in place on arrays passed in, so they can run in chunks (for a progress bar) and resume.
+"""
+
+from __future__ import annotations
+
+from smartgym._jit import kernel
+from smartgym.engine.dispatch import control_law
+from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy, saturate_torque
+from smartgym.users.kernels import user_force
+
+N_PLANT = 5  # x, xd, W_user, W_motor, E_diss
+BASE_COLUMNS = (
+    "t",
+    "x",
+    "xdot",
+    "user_force",
+    "motor_torque",
+    "v_desired",
+    "stored_energy",
+    "supplied_energy",
+    "dissipated_energy",
+    "motor_work",
+)
+N_BASE = len(BASE_COLUMNS)
+WORK_ROWS = 11
+
+
+def make_work(n_state: int, n_out: int):
+    """Scratch memory for the loops, allocated once per run so the hot loop allocates nothing."""
+    import numpy as np
+
+    return np.zeros((WORK_ROWS, max(n_state, n_out)))
+
+
+@kernel
+def closed_loop_rhs(t, y, dy, mp, up, cp, out, full):
+    """dy/dt of the continuous closed loop; returns (F, T) and leaves the controller outputs in out."""
+    x = y[0]
+    xd = y[1]
+    force = user_force(up, t, x, xd)
+    control_law(cp, t, x, xd, force, y, dy, N_PLANT, out, full)
+    torque = saturate_torque(mp, out[0])
+    dy[0] = xd
+    dy[1] = machine_acceleration(mp, x, xd, force, torque)
+    dy[2] = force * xd
+    dy[3] = torque * xd
+    dy[4] = out[2]
+    return force, torque
+
+
+@kernel
+def _record(rec, k, t, y, force, torque, out, mp):
+    rec[k, 0] = t
+    rec[k, 1] = y[0]
+    rec[k, 2] = y[1]
+    rec[k, 3] = force
+    rec[k, 4] = torque
+    rec[k, 5] = out[1]
+    rec[k, 6] = machine_kinetic_energy(mp, y[0], y[1]) + out[3]
+    rec[k, 7] = y[2]
+    rec[k, 8] = y[4]
+    rec[k, 9] = y[3]
+    for j in range(rec.shape[1] - N_BASE):
+        rec[k, N_BASE + j] = out[4 + j]
+
+
+@kernel
+def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
+    """Advance samples k0 -> k1 (rows k0 .. k1-1 recorded, state left at sample k1).
+
+    ``work`` is the scratch array of :func:`make_work`: rows 0-3 hold the RK4 stages, row 4 the stage
+    state."""
+    n = y.shape[0]
+    h = dt / nsub
+    s1 = work[0]
+    s2 = work[1]
+    s3 = work[2]
+    s4 = work[3]
+    ys = work[4]
+    for k in range(k0, k1):
+        t = t0 + k * dt
+        for sub in range(nsub):
+            ts = t + sub * h
+            if sub == 0:
+                # The first RK4 stage is the closed loop at the sample itself: record it for free.
+                force, torque = closed_loop_rhs(ts, y, s1, mp, up, cp, out, True)
+                _record(rec, k, t, y, force, torque, out, mp)
+            else:
+                closed_loop_rhs(ts, y, s1, mp, up, cp, out, False)
+            for i in range(n):
+                ys[i] = y[i] + 0.5 * h * s1[i]
+            closed_loop_rhs(ts + 0.5 * h, ys, s2, mp, up, cp, out, False)
+            for i in range(n):
+                ys[i] = y[i] + 0.5 * h * s2[i]
+            closed_loop_rhs(ts + 0.5 * h, ys, s3, mp, up, cp, out, False)
+            for i in range(n):
+                ys[i] = y[i] + h * s3[i]
+            closed_loop_rhs(ts + h, ys, s4, mp, up, cp, out, False)
+            for i in range(n):
+                y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
+
+
+@kernel
+def record_final(k, t, y, rec, mp, up, cp, out, work):
+    """Record the last sample (the state the loop ended on)."""
+    force, torque = closed_loop_rhs(t, y, work[0], mp, up, cp, out, True)
+    _record(rec, k, t, y, force, torque, out, mp)
+
+
+@kernel
+def _plant_rhs(t, y, dy, mp, up, torque):
+    x = y[0]
+    xd = y[1]
+    force = user_force(up, t, x, xd)
+    dy[0] = xd
+    dy[1] = machine_acceleration(mp, x, xd, force, torque)
+    dy[2] = force * xd
+    dy[3] = torque * xd
+
+
+@kernel
+def _controller_sample(cp, t, dt, x, xd, f_meas, y, out, work):
+    """One RK4 step of the controller's state ``y[N_PLANT:]`` with its measured inputs held; ``out``
+    keeps the outputs at the sample itself (the first stage)."""
+    n = y.shape[0]
+    s1 = work[0]
+    s2 = work[1]
+    s3 = work[2]
+    s4 = work[3]
+    ys = work[4]
+    tmp = work[5]
+    o = N_PLANT
+    control_law(cp, t, x, xd, f_meas, y, s1, o, out, True)
+    for i in range(o, n):
+        ys[i] = y[i] + 0.5 * dt * s1[i]
+    control_law(cp, t + 0.5 * dt, x, xd, f_meas, ys, s2, o, tmp, False)
+    for i in range(o, n):
+        ys[i] = y[i] + 0.5 * dt * s2[i]
+    control_law(cp, t + 0.5 * dt, x, xd, f_meas, ys, s3, o, tmp, False)
+    for i in range(o, n):
+        ys[i] = y[i] + dt * s3[i]
+    control_law(cp, t + dt, x, xd, f_meas, ys, s4, o, tmp, False)
+    for i in range(o, n):
+        y[i] += dt / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
+
+
+@kernel
+def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
+    """Sampled-data loop: measure, compute and hold the torque, step the controller, integrate the plant.
+
+    ``work`` is the scratch array of :func:`make_work`. The controller's dissipation is booked at the
+    rate it computes at each sample (its own account); the sampled mode's departure from the continuous
+    energy balance shows up as the ledger residual."""
+    h = dt / nsub
+    s1 = work[6]
+    s2 = work[7]
+    s3 = work[8]
+    s4 = work[9]
+    ys = work[10]
+    for k in range(k0, k1):
+        t = t0 + k * dt
+        x = y[0]
+        xd = y[1]
+        force = user_force(up, t, x, xd)
+        _controller_sample(cp, t, dt, x, xd, force, y, out, work)
+        torque = saturate_torque(mp, out[0])
+        _record(rec, k, t, y, force, torque, out, mp)
+        y[4] += out[2] * dt
+        for sub in range(nsub):
+            ts = t + sub * h
+            _plant_rhs(ts, y, s1, mp, up, torque)
+            for i in range(4):
+                ys[i] = y[i] + 0.5 * h * s1[i]
+            _plant_rhs(ts + 0.5 * h, ys, s2, mp, up, torque)
+            for i in range(4):
+                ys[i] = y[i] + 0.5 * h * s2[i]
+            _plant_rhs(ts + 0.5 * h, ys, s3, mp, up, torque)
+            for i in range(4):
+                ys[i] = y[i] + h * s3[i]
+            _plant_rhs(ts + h, ys, s4, mp, up, torque)
+            for i in range(4):
+                y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
+
+
+@kernel
+def record_final_sampled(k, t, y, rec, mp, up, cp, out, work):
+    force = user_force(up, t, y[0], y[1])
+    control_law(cp, t, y[0], y[1], force, y, work[0], N_PLANT, out, True)
+    torque = saturate_torque(mp, out[0])
+    _record(rec, k, t, y, force, torque, out, mp)

@@ -1,0 +1,27 @@
+"""The one place where the compiled engine picks a controller's control law by its kind code.
+
+A new controller adds its kernel and a branch here: ``control_law(cp, t, x, xd, f_meas, y, dy, o, out,
+full)`` reads the controller's continuous state from ``y[o:]``, writes its derivative into ``dy[o:]``
+and its outputs into ``out`` (``out[0]`` torque, ``out[1]`` desired velocity, ``out[2]`` the power it
+dissipates, ``out[3]`` the energy it stores, then, when ``full``, its own columns). ``f_meas`` is the
+measured user force, for controllers that use a force sensor. The state is addressed by offset, not by
+slice, because a slice costs an array header on every call of the hot loop. Kind codes are unique.
+"""
+
+from __future__ import annotations
+
+from smartgym._jit import kernel
+from smartgym.controllers.velocity_field_kernels import velocity_field_control
+
+#: kind codes, shared with the controller modules that pack them
+PVFC = 0
+DYNAMIC_DAMPING = 1
+
+
+@kernel
+def control_law(cp, t, x, xd, f_meas, y, dy, o, out, full):
+    kind = int(cp[0])
+    if kind == PVFC or kind == DYNAMIC_DAMPING:
+        velocity_field_control(cp, t, x, xd, y, dy, o, out, full)
+    else:
+        out[0] = 0.0

@@ -1,0 +1,88 @@
+"""The Simulator: advances a closed loop in time and returns its trajectory.
+
+Behaviour lives in the models (machine, user, controller); state lives in the arrays this module
+allocates and passes to the compiled loops (:mod:`smartgym.engine.closed_loop`); this module only
+decides the time grid, runs the loop in chunks (so a progress bar can follow) and names the columns.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from smartgym.engine import closed_loop as cl
+from smartgym.machines import RotaryMachine
+from smartgym.users import User
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """What is simulated: the true machine, the true user and the controller (with what it assumes)."""
+
+    machine: RotaryMachine
+    user: User
+    controller: object  # a controller design: pack(), state_size, output_columns, initial_state()
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The recorded samples: ``data[:, j]`` is column ``columns[j]``, one row per control sample."""
+
+    columns: tuple[str, ...]
+    data: np.ndarray
+    final_state: np.ndarray
+
+    def column(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
+
+
+def initial_state(loop: ClosedLoop, x0: float, xdot0: float) -> np.ndarray:
+    z0 = loop.controller.initial_state(x0, xdot0)
+    return np.concatenate([[x0, xdot0, 0.0, 0.0, 0.0], z0])
+
+
+def run(
+    loop: ClosedLoop,
+    duration: float,
+    *,
+    mode: str = "continuous",
+    control_rate: float = 1000.0,
+    substeps: int = 1,
+    x0: float = 0.0,
+    xdot0: float = 0.0,
+    progress: Callable[[float], None] | None = None,
+) -> Trajectory:
+    """Simulate ``duration`` seconds; one recorded row per control period ``1/control_rate``.
+
+    ``mode="continuous"`` integrates plant, controller and ledger as one ODE with RK4 steps of
+    ``1/(control_rate*substeps)``; ``mode="sampled"`` holds the controller's torque between samples.
+    """
+    if mode not in ("continuous", "sampled"):
+        raise ValueError(f"mode must be 'continuous' or 'sampled', not {mode!r}")
+    dt = 1.0 / control_rate
+    n_steps = int(round(duration * control_rate))
+    if n_steps < 1 or not math.isclose(n_steps * dt, duration, rel_tol=1e-9, abs_tol=1e-12):
+        raise ValueError("duration must be a positive whole number of control periods")
+    mp, up, cp = loop.machine.pack(), loop.user.pack(), loop.controller.pack()
+    y = initial_state(loop, x0, xdot0)
+    n_out = 4 + len(loop.controller.output_columns)
+    out = np.zeros(n_out)
+    work = cl.make_work(len(y), n_out)
+    columns = cl.BASE_COLUMNS + tuple(loop.controller.output_columns)
+    rec = np.full((n_steps + 1, len(columns)), np.nan)
+    step, final = (
+        (cl.run_continuous, cl.record_final) if mode == "continuous" else (cl.run_sampled, cl.record_final_sampled)
+    )
+    chunk = n_steps if progress is None else max(1, n_steps // 100)
+    k = 0
+    while k < n_steps:
+        k1 = min(n_steps, k + chunk)
+        step(k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, out, work)
+        k = k1
+        if progress is not None:
+            progress(k / n_steps)
+    final(n_steps, n_steps * dt, y, rec, mp, up, cp, out, work)
+    return Trajectory(columns, rec, y.copy())

@@ -1,0 +1,5 @@
+"""Machine (plant) models. Each returns accelerations and energies; the engine integrates."""
+
+from smartgym.machines.rotary import ConstantInertiaMachine, RotaryMachine
+
+__all__ = ["RotaryMachine", "ConstantInertiaMachine"]

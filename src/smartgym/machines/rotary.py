@@ -1,0 +1,60 @@
+"""Rotary exercise machines on the circle S^1.
+
+:class:`RotaryMachine` is Li & Horowitz Part I eq. 1, ``M(x) xdd + C(x) xd^2 = F + T`` with
+``dM/dx = 2 C``: C is derived from M, never given. :class:`ConstantInertiaMachine` is the machine of
+Kapadia, Tatlicioglu & Dawson eq. 1, ``J qdd = tau + u``: the same equation with constant M, so C = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from smartgym.circle import PeriodicFunction
+from smartgym.machines import kernels as k
+
+
+@dataclass(frozen=True)
+class RotaryMachine:
+    """Part I eq. 1 on S^1.
+
+    Parameters
+    ----------
+    inertia : PeriodicFunction
+        Generalized inertia M(x), kg m^2, positive on the whole circle (Part I Fig. 2 measures it).
+    torque_limit : float
+        Actuator torque limit, N m; ``inf`` when the motor is ideal.
+    """
+
+    inertia: PeriodicFunction
+    torque_limit: float = math.inf
+    kind_code = k.ROTARY
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate([[self.kind_code, self.torque_limit], self.inertia.packed])
+
+    def coriolis(self, x):
+        """C(x) = M'(x)/2 (Part I, below eq. 1)."""
+        return 0.5 * self.inertia.derivative(x)
+
+    def acceleration(self, x: float, xd: float, force: float, torque: float) -> float:
+        return float(k.machine_acceleration(self.pack(), x, xd, force, torque))
+
+    def kinetic_energy(self, x: float, xd: float) -> float:
+        return float(k.machine_kinetic_energy(self.pack(), x, xd))
+
+    def inertia_bounds(self) -> tuple[float, float]:
+        return self.inertia.extrema()
+
+
+@dataclass(frozen=True)
+class ConstantInertiaMachine(RotaryMachine):
+    """Kapadia et al. eq. 1, ``J qdd = tau + u``: a rotary machine whose inertia J is constant."""
+
+    kind_code = k.CONSTANT_INERTIA
+
+    @classmethod
+    def from_inertia(cls, J: float, torque_limit: float = math.inf) -> ConstantInertiaMachine:
+        return cls(PeriodicFunction.constant(J), torque_limit)

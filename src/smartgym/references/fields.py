@@ -1,0 +1,70 @@
+"""Desired velocity fields for the velocity field controllers of Li & Horowitz Part I (Sec. III).
+
+A velocity field V_d(x, t) encodes an exercise: the velocity the user should have at each position
+(Part I Sec. II-C). Fields here are time-invariant; the time-varying reference generator of Part II
+(training and optimal fields with spline transitions) builds on the same kernel interface, whose
+``dV_d/dt`` feeds the S_a term of Part I eq. 18.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from smartgym.circle import PeriodicFunction
+from smartgym.references import kernels as k
+
+
+class VelocityField:
+    """Protocol: ``pack()`` for the kernels, ``evaluate(x, t)`` for inspection."""
+
+    def pack(self) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def evaluate(self, x, t: float = 0.0):
+        """(V_d, dV_d/dx, dV_d/dt) at angle(s) x (rad) and time t (s)."""
+        p = self.pack()
+        xs = np.atleast_1d(np.asarray(x, float))
+        out = np.array([k.reference_eval(p, 0, t, xi) for xi in xs]).T
+        return tuple(o if np.ndim(x) else float(o[0]) for o in out)
+
+    def __call__(self, x, t: float = 0.0):
+        return self.evaluate(x, t)[0]
+
+    def bounds(self, samples: int = 2048) -> tuple[float, float]:
+        x = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
+        v = self(x)
+        return float(v.min()), float(v.max())
+
+
+@dataclass(frozen=True)
+class ConstantField(VelocityField):
+    """V_d(x) = value (rad/s)."""
+
+    value: float
+
+    def pack(self) -> np.ndarray:
+        return np.array([k.CONSTANT, self.value])
+
+
+@dataclass(frozen=True)
+class PeriodicField(VelocityField):
+    """V_d(x) = v(x), any positive periodic function (rad/s)."""
+
+    v: PeriodicFunction
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate([[k.FIELD], self.v.packed])
+
+
+@dataclass(frozen=True)
+class RatioField(VelocityField):
+    """V_d(x) = gain a(x) / b(x): Part I eq. 6, ``V* = rho/(rho+1) a/b``, exact with its derivative."""
+
+    gain: float
+    a: PeriodicFunction
+    b: PeriodicFunction
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate([[k.RATIO, self.gain], self.a.packed, self.b.packed])

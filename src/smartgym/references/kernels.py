@@ -1,0 +1,30 @@
+"""Compiled desired velocity fields V_d(x, t), read from a packed array ``rp``.
+
+Layout: ``rp[0]`` kind; constant: ``rp[1]`` value; field: ``rp[1:]`` a packed periodic function;
+ratio: ``rp[1]`` a gain k and two packed functions a, b with ``V = k a(x) / b(x)`` (the closed-form
+optimal field of Part I eq. 6 for an affine Hill surface, kept exact with its derivative).
+"""
+
+from __future__ import annotations
+
+from smartgym._jit import kernel
+from smartgym.circle.packed import packed_size, periodic_eval
+
+CONSTANT = 0
+FIELD = 1
+RATIO = 2
+
+
+@kernel
+def reference_eval(rp, o, t, x):
+    """V_d, dV_d/dx and dV_d/dt (rad/s, 1/s, rad/s^2) of the field stored at offset ``o``."""
+    kind = int(rp[o])
+    if kind == CONSTANT:
+        return rp[o + 1], 0.0, 0.0
+    if kind == FIELD:
+        v, dv = periodic_eval(rp, o + 1, x)
+        return v, dv, 0.0
+    gain = rp[o + 1]
+    a, da = periodic_eval(rp, o + 2, x)
+    b, db = periodic_eval(rp, o + 2 + packed_size(rp, o + 2), x)
+    return gain * a / b, gain * (da * b - a * db) / (b * b), 0.0

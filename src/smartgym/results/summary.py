@@ -1,0 +1,77 @@
+"""The numbers a run is judged by: passivity margin, energy ledger, tracking, the theorems' rates.
+
+Each is computed from the recorded trajectory only, so the same code judges a simulated run and, later,
+a log from a real machine.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: samples in the final window used for steady-state statistics (fraction of the run)
+FINAL_FRACTION = 0.2
+#: below this, error_norm is integration round-off and carries no information about a decay rate
+ERROR_FLOOR = 1e-9
+
+
+def passivity(t, supplied, stored) -> dict:
+    """Part I eq. 7: ``int_0^t F xd >= -c^2`` with ``c^2`` the stored energy at t = 0.
+
+    The margin ``min_t supplied(t) + stored(0)`` is >= 0 exactly when the run was passive."""
+    c2 = float(stored[0])
+    i = int(np.argmin(supplied))
+    margin = float(supplied[i]) + c2
+    return {
+        "margin": margin,
+        "min_supplied_energy": float(supplied[i]),
+        "time_of_min": float(t[i]),
+        "initial_stored_energy": c2,
+        "passive": bool(margin >= -1e-9 * max(1.0, c2, float(np.max(np.abs(supplied))))),
+    }
+
+
+def ledger(supplied, stored, dissipated, motor_work) -> dict:
+    """Energy balance ``stored(t) - stored(0) = supplied(t) - dissipated(t)`` of a passive controller;
+    the residual is integration error in continuous mode and sampling's doing in sampled mode."""
+    residual = stored - stored[0] - supplied + dissipated
+    return {
+        "supplied": float(supplied[-1]),
+        "stored_initial": float(stored[0]),
+        "stored_final": float(stored[-1]),
+        "dissipated": float(dissipated[-1]),
+        "motor_work": float(motor_work[-1]),
+        "residual_max": float(np.max(np.abs(residual))),
+        "residual_final": float(residual[-1]),
+    }
+
+
+def tracking(t, e1) -> dict:
+    tail = t >= t[0] + (1.0 - FINAL_FRACTION) * (t[-1] - t[0])
+    return {
+        "e1_rms": float(np.sqrt(np.mean(e1**2))),
+        "e1_rms_final": float(np.sqrt(np.mean(e1[tail] ** 2))),
+        "e1_max_abs_final": float(np.max(np.abs(e1[tail]))),
+        "final_window_s": float(t[-1] - t[tail][0]),
+    }
+
+
+def decay(t, error_norm, zeta) -> dict:
+    """Theorem 2.3: ``||e(t)||_Ma <= ||e(0)||_Ma exp(-zeta t / 2)``. Measured: the average rate from 0 to
+    the time the error reaches ``ERROR_FLOOR`` (or the end), and the worst ratio to the bound."""
+    e0 = float(error_norm[0])
+    out = {"zeta": zeta, "bound_rate": 0.5 * zeta, "error_initial": e0, "error_final": float(error_norm[-1])}
+    if not e0 > ERROR_FLOOR:
+        out.update(measured_rate=math.nan, bound_holds=True, worst_ratio_to_bound=0.0)
+        return out
+    above = np.nonzero(error_norm < ERROR_FLOOR)[0]
+    k = int(above[0]) if len(above) else len(t) - 1
+    k = max(k, 1)
+    out["measured_rate"] = float(-math.log(max(error_norm[k], 1e-300) / e0) / (t[k] - t[0]))
+    live = error_norm > ERROR_FLOOR
+    bound = e0 * np.exp(-0.5 * zeta * (t - t[0]))
+    ratio = error_norm[live] / bound[live]
+    out["worst_ratio_to_bound"] = float(ratio.max()) if ratio.size else 0.0
+    out["bound_holds"] = bool(out["worst_ratio_to_bound"] <= 1.0 + 1e-6)
+    return out

@@ -1,0 +1,102 @@
+"""``simulate(scenario) -> Result``: the one entry point from a scenario to a saved-able run."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pandas as pd
+
+from smartgym.build import Plan, build
+from smartgym.engine import run
+from smartgym.results import Result
+from smartgym.results import summary as S
+from smartgym.scenarios import Scenario, load_scenario
+from smartgym.users import HillUser
+
+GRID = 256
+
+
+def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:
+    """Run a scenario (a :class:`Scenario` or the path of a TOML file) and summarize it."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    plan = build(scenario)
+    traj = run(
+        plan.loop,
+        plan.duration,
+        mode=plan.mode,
+        control_rate=plan.control_rate,
+        substeps=plan.substeps,
+        x0=plan.x0,
+        xdot0=plan.xdot0,
+        progress=progress,
+    )
+    df = pd.DataFrame(traj.data, columns=list(traj.columns))
+    return Result(scenario, df, summarize(scenario, plan, df), fields(plan))
+
+
+def summarize(scenario: Scenario, plan: Plan, df: pd.DataFrame) -> dict:
+    c = plan.loop.controller
+    t = df["t"].to_numpy()
+    col = {k: df[k].to_numpy() for k in ("supplied_energy", "stored_energy", "dissipated_energy", "motor_work")}
+    out = {
+        "name": scenario.name,
+        "controller": c.kind,
+        "mode": plan.mode,
+        "duration": plan.duration,
+        "control_rate": plan.control_rate,
+        "passivity": S.passivity(t, col["supplied_energy"], col["stored_energy"]),
+        "ledger": S.ledger(col["supplied_energy"], col["stored_energy"], col["dissipated_energy"], col["motor_work"]),
+        "tracking": S.tracking(t, df["e1"].to_numpy()),
+        "design": {
+            "flywheel_inertia": c.flywheel_inertia,
+            "Ebar": c.energy,
+            "gamma": c.gamma,
+            "v_desired_min": c.assumption1.v_min,
+            "v_desired_max": c.assumption1.v_max,
+            "P_min": c.assumption1.p_min,
+        },
+    }
+    limit = plan.loop.machine.torque_limit
+    if math.isfinite(limit):
+        out["saturated_samples"] = int(np.sum(np.abs(df["motor_torque"].to_numpy()) >= limit * (1 - 1e-12)))
+    if c.kind == "dynamic_damping":
+        out["theorem2"] = {"P_min": c.assumption1.p_min, "Ebar": c.energy} | S.decay(
+            t, df["error_norm"].to_numpy(), c.zeta
+        )
+    else:
+        out["theorem1"] = theorem1(df, c)
+    return out
+
+
+def theorem1(df: pd.DataFrame, c) -> dict:
+    """Part I Theorem 1: with F = 0, kappa_a is conserved and v_a -> beta V_a, beta = sqrt(kappa_a/Ebar)."""
+    kappa = df["stored_energy"].to_numpy()
+    beta = math.sqrt(kappa[0] / c.energy)
+    e1 = df["xdot"].to_numpy() - beta * df["v_desired"].to_numpy()
+    e2 = df["flywheel_velocity"].to_numpy() - beta * df["flywheel_v_desired"].to_numpy()
+    e_beta = np.hypot(e1, e2)
+    return {
+        "beta": beta,
+        "energy_drift_relative": float(np.max(np.abs(kappa - kappa[0])) / kappa[0]) if kappa[0] > 0 else 0.0,
+        "e_beta_initial": float(e_beta[0]),
+        "e_beta_final": float(e_beta[-1]),
+    }
+
+
+def fields(plan: Plan) -> dict[str, np.ndarray]:
+    """Static curves for the figures: V_d, the user's true V* and Hill surface (when it has one)."""
+    x = np.linspace(0.0, 2 * math.pi, GRID, endpoint=False)
+    out = {"x_grid": x, "v_desired": plan.loop.controller.field(x)}
+    user = plan.loop.user
+    if isinstance(user, HillUser):
+        truth = user.without_effort()
+        v_star = plan.objective.optimal_field(truth)(x)
+        out["v_star"] = v_star
+        hx = np.linspace(0.0, 2 * math.pi, 96)
+        hv = np.linspace(0.0, 2.0 * float(np.max(v_star)), 80)
+        X, V = np.meshgrid(hx, hv)
+        out |= {"hill_x": hx, "hill_v": hv, "hill_F": truth.hill(X, V)}
+    return out

@@ -1,0 +1,105 @@
+"""Compiled user force models, read from a packed parameter array ``up``.
+
+Layout: ``up[0]`` kind, ``up[1]`` effort kind, ``up[2:5]`` effort parameters, ``up[5:]`` the model's own
+parameters (see each class in :mod:`smartgym.users.models`). The same layout serves the Hill surface a
+controller *assumes* (effort ignored there).
+"""
+
+from __future__ import annotations
+
+import math
+
+from smartgym._jit import kernel
+from smartgym.circle.packed import packed_size, periodic_eval
+
+AFFINE_HILL = 0
+EXPONENTIAL_HILL = 1
+DAMPER = 2
+RANDOM = 3
+RECORDED = 4
+
+NO_EFFORT = 0
+EFFORT_STEP = 1
+EFFORT_DECAY = 2
+
+BODY = 5
+
+
+@kernel
+def hill_force(up, o, x, v):
+    """F_h(x, v) of the Hill user packed at offset o, without its effort factor (Part I eqs. 2-4;
+    Kapadia et al. eq. 2)."""
+    kind = int(up[o])
+    body = o + BODY
+    if kind == AFFINE_HILL:
+        a, _ = periodic_eval(up, body, x)
+        b, _ = periodic_eval(up, body + packed_size(up, body), x)
+        return a - b * v
+    if kind == EXPONENTIAL_HILL:
+        return up[body + 1] * math.exp(-up[body] * v)
+    return math.nan
+
+
+@kernel
+def hill_slope(up, o, x, v):
+    """dF_h/dv, non-positive for a Hill surface (Part I Assumption 1.1)."""
+    kind = int(up[o])
+    body = o + BODY
+    if kind == AFFINE_HILL:
+        b, _ = periodic_eval(up, body + packed_size(up, body), x)
+        return -b
+    if kind == EXPONENTIAL_HILL:
+        return -up[body] * up[body + 1] * math.exp(-up[body] * v)
+    return math.nan
+
+
+@kernel
+def effort_factor(up, t):
+    """The user's effort multiplier at time t: a step, or an exponential decay to a floor (fatigue)."""
+    kind = int(up[1])
+    if kind == EFFORT_STEP:
+        return 1.0 if t < up[2] else up[3]
+    if kind == EFFORT_DECAY:
+        start = up[4]
+        if t < start:
+            return 1.0
+        floor = up[3]
+        return floor + (1.0 - floor) * math.exp(-up[2] * (t - start))
+    return 1.0
+
+
+@kernel
+def user_force(up, t, x, xd):
+    """The force (N m) the simulated user applies at time t, position x, velocity xd."""
+    kind = int(up[0])
+    if kind == AFFINE_HILL or kind == EXPONENTIAL_HILL:
+        return effort_factor(up, t) * hill_force(up, 0, x, xd)
+    if kind == DAMPER:
+        return -up[BODY] * xd
+    if kind == RANDOM:
+        # amplitude * sum_k w_k sin(2 pi f_k t + phi_k) with sum w_k = 1: bounded by the amplitude.
+        n = int(up[BODY + 1])
+        f = 0.0
+        o = BODY + 2
+        for i in range(n):
+            f += up[o + 2 * n + i] * math.sin(2.0 * math.pi * up[o + i] * t + up[o + n + i])
+        return up[BODY] * f
+    if kind == RECORDED:
+        n = int(up[BODY])
+        ts = BODY + 1
+        fs = ts + n
+        if t <= up[ts]:
+            return up[fs]
+        if t >= up[ts + n - 1]:
+            return up[fs + n - 1]
+        lo = 0
+        hi = n - 1
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if up[ts + mid] <= t:
+                lo = mid
+            else:
+                hi = mid
+        w = (t - up[ts + lo]) / (up[ts + hi] - up[ts + lo])
+        return (1.0 - w) * up[fs + lo] + w * up[fs + hi]
+    return math.nan

@@ -1,0 +1,164 @@
+"""User models. A user acts on the machine only through the force it produces.
+
+Hill users follow a force-velocity-position relation that is non-increasing in velocity (Li & Horowitz
+Part I eqs. 2-4, Fig. 4; Kapadia et al. eq. 2). The others ignore any Hill model on purpose: they exist
+to test the passivity guarantee of Part I eq. 7, which must hold for *any* user force.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smartgym.circle import PeriodicFunction
+from smartgym.users import kernels as k
+
+
+@dataclass(frozen=True)
+class Effort:
+    """A time-varying effort factor on a Hill user (motivation, fatigue: Part I Sec. II-B, Part II Sec. IV).
+
+    ``kind = "step"``: factor 1 before ``at`` (s), ``factor`` after. ``kind = "decay"``: 1 before ``start``,
+    then ``floor + (1 - floor) exp(-rate (t - start))`` with ``rate`` in 1/s.
+    """
+
+    kind: str
+    at: float = 0.0
+    factor: float = 1.0
+    rate: float = 0.0
+    floor: float = 1.0
+    start: float = 0.0
+
+    def pack(self) -> list[float]:
+        if self.kind == "step":
+            return [k.EFFORT_STEP, self.at, self.factor, 0.0]
+        if self.kind == "decay":
+            return [k.EFFORT_DECAY, self.rate, self.floor, self.start]
+        raise ValueError(f"effort kind must be 'step' or 'decay', not {self.kind!r}")
+
+
+def _head(kind: int, effort: Effort | None) -> list[float]:
+    return [kind] + (effort.pack() if effort else [k.NO_EFFORT, 0.0, 0.0, 0.0])
+
+
+class User:
+    """Protocol of a user: ``pack()`` for the kernels, ``force(t, x, xd)`` for inspection."""
+
+    is_hill = False
+
+    def pack(self) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def force(self, t: float, x: float, xd: float) -> float:
+        return float(k.user_force(self.pack(), t, x, xd))
+
+
+class HillUser(User):
+    """A user on a Hill surface; ``hill(x, v)`` is F_h without the effort factor."""
+
+    is_hill = True
+
+    def hill(self, x, v):
+        p = self.pack()
+        return np.vectorize(lambda xi, vi: k.hill_force(p, 0, xi, vi), otypes=[float])(x, v)
+
+    def hill_slope(self, x, v):
+        p = self.pack()
+        return np.vectorize(lambda xi, vi: k.hill_slope(p, 0, xi, vi), otypes=[float])(x, v)
+
+    def without_effort(self) -> HillUser:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class AffineHillUser(HillUser):
+    """Part I eq. 4: ``F = a(x) - b(x) xd`` with a > 0 (N m) and b > 0 (N m s/rad) on the circle."""
+
+    a: PeriodicFunction
+    b: PeriodicFunction
+    effort: Effort | None = None
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate([_head(k.AFFINE_HILL, self.effort), self.a.packed, self.b.packed])
+
+    def without_effort(self) -> AffineHillUser:
+        return AffineHillUser(self.a, self.b)
+
+
+@dataclass(frozen=True)
+class ExponentialHillUser(HillUser):
+    """Kapadia, Tatlicioglu & Dawson eq. 2 (their simulation): ``tau = b exp(-a qd)``, a in s/rad, b in N m."""
+
+    a: float
+    b: float
+    effort: Effort | None = None
+
+    def pack(self) -> np.ndarray:
+        return np.array(_head(k.EXPONENTIAL_HILL, self.effort) + [self.a, self.b])
+
+    def without_effort(self) -> ExponentialHillUser:
+        return ExponentialHillUser(self.a, self.b)
+
+
+@dataclass(frozen=True)
+class DamperUser(User):
+    """A braking user, ``F = -c xd`` (c >= 0, N m s/rad): only ever takes energy out of the machine."""
+
+    c: float
+
+    def pack(self) -> np.ndarray:
+        return np.array(_head(k.DAMPER, None) + [self.c])
+
+
+@dataclass(frozen=True)
+class RandomUser(User):
+    """A bounded random force: ``amplitude * sum_k w_k sin(2 pi f_k t + phi_k)``, ``sum w_k = 1``.
+
+    Frequencies are uniform on (0, bandwidth] Hz, phases uniform, weights Dirichlet; all drawn from
+    ``seed``. The force is smooth (so adaptive and fixed-step integrators agree), independent of the
+    step size, and never exceeds ``amplitude`` (N m) in magnitude.
+    """
+
+    amplitude: float
+    bandwidth: float
+    seed: int = 0
+    components: int = 16
+
+    def pack(self) -> np.ndarray:
+        rng = np.random.default_rng(self.seed)
+        n = self.components
+        freqs = rng.uniform(0.0, self.bandwidth, n) + self.bandwidth * 1e-3
+        phases = rng.uniform(0.0, 2 * math.pi, n)
+        weights = rng.dirichlet(np.ones(n))
+        return np.concatenate([_head(k.RANDOM, None), [self.amplitude, n], freqs, phases, weights])
+
+
+@dataclass(frozen=True)
+class RecordedUser(User):
+    """A force replayed from a record of (t, F): linear in between, held at the first/last value outside."""
+
+    t: tuple[float, ...]
+    F: tuple[float, ...]
+    source: str = ""
+
+    @classmethod
+    def from_csv(cls, path: str | Path) -> RecordedUser:
+        data = np.genfromtxt(path, delimiter=",", names=None, skip_header=_header_lines(path))
+        data = np.atleast_2d(data)
+        return cls(tuple(data[:, 0]), tuple(data[:, 1]), str(path))
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate([_head(k.RECORDED, None), [len(self.t)], self.t, self.F])
+
+
+def _header_lines(path: str | Path) -> int:
+    with open(path) as fh:
+        first = fh.readline()
+    try:
+        [float(v) for v in first.split(",")]
+        return 0
+    except ValueError:
+        return 1
