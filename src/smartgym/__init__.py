@@ -7,7 +7,14 @@
 """
 
 from smartgym.results import Result
-from smartgym.scenarios import Scenario, ScenarioError, builtin_names, builtin_path, load_scenario, parse_scenario
+from smartgym.scenarios import (
+    Scenario,
+    ScenarioError,
+    builtin_names,
+    builtin_path,
+    load_scenario,
+    parse_scenario,
+)
 from smartgym.simulate import simulate
 
 __version__ = "0.1.0"

@@ -65,7 +65,9 @@ def build_user(d: dict, seed: int, base_dir: Path) -> User:
     if kind == "damper":
         return DamperUser(float(d["c"]))
     if kind == "random":
-        return RandomUser(float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"]))
+        return RandomUser(
+            float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"])
+        )
     if kind == "recorded":
         path = Path(d["file"])
         return RecordedUser.from_csv(path if path.is_absolute() else base_dir / path)

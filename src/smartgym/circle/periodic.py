@@ -74,7 +74,7 @@ class PeriodicFunction:
 
     @classmethod
     def from_spec(cls, spec: object) -> PeriodicFunction:
-        """From the scenario form: a number, ``{cos=[...], sin=[...]}`` or ``{angles=[...], values=[...]}``."""
+        """From the scenario form: a number, ``{cos, sin}`` or ``{angles, values}`` (lists of numbers)."""
         if isinstance(spec, PeriodicFunction):
             return spec
         if isinstance(spec, bool):
@@ -87,7 +87,9 @@ class PeriodicFunction:
                 return cls.fourier(spec["cos"], spec.get("sin", ()))
             if keys == {"angles", "values"}:
                 return cls.table(spec["angles"], spec["values"])
-        raise TypeError("a periodic function is a number, {cos = [...], sin = [...]} or {angles = [...], values = [...]}")
+        raise TypeError(
+            "a periodic function is a number, {cos = [...], sin = [...]} or {angles = [...], values = [...]}"
+        )
 
     # -- evaluation --------------------------------------------------------------------------------
     def __call__(self, x):

@@ -125,14 +125,16 @@ class VelocityFieldController:
                 raise DesignError(
                     "reference",
                     f"F_d V_d must stay >= P_min > 0 (Part I Assumption 1.3: a concentric exercise); "
-                    f"at x = {x[i]:.3f} rad, F_d V_d = {p[i]:.4g} W; lower the field there or assume a stronger user",
+                    f"at x = {x[i]:.3f} rad, F_d V_d = {p[i]:.4g} W; "
+                    "lower the field there or assume a stronger user",
                 )
         if energy is None:
             energy = (1.0 + energy_margin) * kinetic_max
         elif energy <= kinetic_max:
             raise DesignError(
                 "controller.energy",
-                f"Ebar = {energy:.4g} J must exceed max_x 1/2 M V_d^2 = {kinetic_max:.4g} J (Part I eqs. 13-14); "
+                f"Ebar = {energy:.4g} J must exceed max_x 1/2 M V_d^2 = {kinetic_max:.4g} J "
+                "(Part I eqs. 13-14); "
                 "give a larger energy or omit it to choose it automatically",
             )
         a1 = Assumption1(float(v.min()), float(v.max()), p_min, kinetic_max)

@@ -74,7 +74,9 @@ def run(
     columns = cl.BASE_COLUMNS + tuple(loop.controller.output_columns)
     rec = np.full((n_steps + 1, len(columns)), np.nan)
     step, final = (
-        (cl.run_continuous, cl.record_final) if mode == "continuous" else (cl.run_sampled, cl.record_final_sampled)
+        (cl.run_continuous, cl.record_final)
+        if mode == "continuous"
+        else (cl.run_sampled, cl.record_final_sampled)
     )
     chunk = n_steps if progress is None else max(1, n_steps // 100)
     k = 0

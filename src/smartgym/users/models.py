@@ -90,7 +90,9 @@ class AffineHillUser(HillUser):
 
 @dataclass(frozen=True)
 class ExponentialHillUser(HillUser):
-    """Kapadia, Tatlicioglu & Dawson eq. 2 (their simulation): ``tau = b exp(-a qd)``, a in s/rad, b in N m."""
+    """Kapadia, Tatlicioglu & Dawson eq. 2 (their simulation): ``tau = b exp(-a qd)``.
+
+    ``a`` in s/rad, ``b`` in N m."""
 
     a: float
     b: float

@@ -1,0 +1,99 @@
+"""Li & Horowitz Part I, Theorems 1 and 2, on several machines and Hill surfaces."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import crank, dd_loop, hill_user
+from smartgym.circle import PeriodicFunction as P
+from smartgym.controllers import DesignError, VelocityFieldController
+from smartgym.engine import ClosedLoop, run
+from smartgym.machines import RotaryMachine
+from smartgym.references import ConstantField, PeriodicField
+from smartgym.results.summary import ERROR_FLOOR
+from smartgym.users import DamperUser
+
+MACHINES = {
+    "fourier crank": crank(),
+    "heavy crank": crank((0.9, 0.15), (0.05,)),
+    "measured table": RotaryMachine(
+        P.table(np.linspace(0, 2 * np.pi, 8, endpoint=False), [0.35, 0.42, 0.5, 0.44, 0.38, 0.31, 0.28, 0.3])
+    ),
+}
+USERS = {
+    "strong": hill_user(),
+    "weak, shifted": hill_user((8.0, 2.0), (-1.5,), (2.0, 0.4)),
+}
+
+
+@pytest.mark.parametrize("xdot0,v2_0", [(0.5, 1.0), (3.0, 0.2), (-0.5, 2.0)])
+def test_theorem1_energy_is_conserved_and_va_converges_to_beta_Va(xdot0, v2_0):
+    """Theorem 1: with F = 0, d/dt kappa_a = F xd = 0 (eq. 24) and v_a -> beta V_a,
+    beta = sqrt(kappa_a / Ebar), from every start but v_a(0) = -beta V_a."""
+    machine = crank()
+    field = PeriodicField(P.fourier([2.5, 0.3], [0.2]))
+    c = VelocityFieldController.design("pvfc", machine, field, None, 1.0, None, 2.0, flywheel_v0=v2_0)
+    loop = ClosedLoop(machine, DamperUser(0.0), c)
+    tr = run(loop, 30.0, x0=0.3, xdot0=xdot0)
+    kappa = tr.column("stored_energy")
+    assert np.max(np.abs(kappa - kappa[0])) < 1e-9 * kappa[0]
+    beta = math.sqrt(kappa[0] / c.energy)
+    e1 = tr.column("xdot") - beta * tr.column("v_desired")
+    e2 = tr.column("flywheel_velocity") - beta * tr.column("flywheel_v_desired")
+    e = np.hypot(e1, e2)
+    assert e[-1] < 1e-8 * max(1.0, e[0])
+    assert np.all(np.diff(e[e > 1e-10]) < 1e-12)  # Lyapunov stable (eq. 27): W_beta never grows
+
+
+@pytest.mark.parametrize("machine", MACHINES.values(), ids=MACHINES.keys())
+@pytest.mark.parametrize("user", USERS.values(), ids=USERS.keys())
+@pytest.mark.parametrize("xdot0", [0.5, 4.0])
+def test_theorem2_error_decays_at_least_at_zeta_over_two(machine, user, xdot0):
+    """Theorem 2.3 with zeta = P_min/Ebar (the statement; NOTES.md erratum on the proof's 'zeta = P_min'):
+    ||e(t)||_Ma <= ||e(0)||_Ma exp(-zeta t / 2) for a user on the assumed Hill surface."""
+    loop = dd_loop(machine=machine, user=user)
+    zeta = loop.controller.zeta
+    assert zeta == pytest.approx(loop.controller.assumption1.p_min / loop.controller.energy)
+    tr = run(loop, 12.0, x0=0.0, xdot0=xdot0)
+    t, en = tr.column("t"), tr.column("error_norm")
+    live = en > ERROR_FLOOR
+    bound = en[0] * np.exp(-0.5 * zeta * t)
+    assert np.all(en[live] <= bound[live] * (1 + 1e-6))
+    assert en[-1] < 1e-6 * en[0] or en[-1] < ERROR_FLOOR
+
+
+def test_theorem2_lyapunov_inequality_with_a_foreign_force():
+    """Eq. 38: Wdot <= -zeta W + e1 (F - F_d) holds for any force, here a braking user."""
+    base = dd_loop()
+    loop = ClosedLoop(base.machine, DamperUser(1.5), base.controller)
+    tr = run(loop, 5.0, control_rate=2000.0, x0=0.0, xdot0=2.0)
+    W = 0.5 * tr.column("error_norm") ** 2
+    t = tr.column("t")
+    x, v = tr.column("x"), tr.column("v_desired")
+    Fd = base.user.hill(x, v)
+    rhs = -base.controller.zeta * W + tr.column("e1") * (tr.column("user_force") - Fd)
+    Wdot = np.gradient(W, t)
+    assert np.all(Wdot[2:-2] <= rhs[2:-2] + 1e-4 * (1 + np.abs(rhs[2:-2])))
+
+
+def test_assumption1_is_checked_when_the_controller_is_designed():
+    """Part I Assumption 1: V_d > 0, F_d V_d >= P_min > 0, and Ebar above max 1/2 M V_d^2 (eq. 14)."""
+    machine, user = crank(), hill_user()
+    with pytest.raises(DesignError, match="positive") as e:
+        VelocityFieldController.design("dynamic_damping", machine, PeriodicField(P.fourier([0.5, 1.0])), user)
+    assert e.value.key == "reference"
+    with pytest.raises(DesignError, match="concentric"):  # a field faster than a/b: the user cannot push
+        VelocityFieldController.design("dynamic_damping", machine, ConstantField(6.0), user)
+    with pytest.raises(DesignError) as e:
+        VelocityFieldController.design("dynamic_damping", machine, ConstantField(2.0), user, energy=0.5)
+    assert e.value.key == "controller.energy"
+
+
+def test_energy_is_chosen_with_the_stated_margin():
+    """Ebar = (1 + margin) max_x 1/2 M V_d^2 when not given."""
+    c = dd_loop(energy_margin=0.5).controller
+    x = np.linspace(0, 2 * np.pi, 1024, endpoint=False)
+    assert c.energy == pytest.approx(1.5 * np.max(0.5 * c.machine.inertia(x) * c.field(x) ** 2))
