@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from hypothesis import given, target
 from hypothesis import strategies as st
@@ -44,9 +46,13 @@ users = st.one_of(
     st.sampled_from(["pvfc", "dynamic_damping"]),
 )
 def test_supplied_energy_never_below_minus_initial_stored(machine, hill, user, xdot0, gamma, kind):
-    """int_0^t F xd >= -kappa_a(0) for ANY force (eq. 7): the controller stores and dissipates only."""
+    """int_0^t F xd >= -kappa_a(0) for ANY force (eq. 7): the controller stores and dissipates only.
+
+    The theorem is one of continuous time, so the RK4 step must resolve the PVFC coupling, whose rate is
+    at most 4 gamma Ebar (eq. 29): the step is chosen so that this rate times the step stays below 0.05."""
     design = dd_loop(machine=machine, user=hill, kind=kind, gamma=gamma).controller
-    tr = run(ClosedLoop(machine, user, design), 4.0, x0=0.0, xdot0=xdot0)
+    substeps = max(1, math.ceil(4 * gamma * design.energy * 1e-3 / 0.05))
+    tr = run(ClosedLoop(machine, user, design), 4.0, substeps=substeps, x0=0.0, xdot0=xdot0)
     supplied, stored = tr.column("supplied_energy"), tr.column("stored_energy")
     margin = supplied.min() + stored[0]
     target(-float(margin / max(stored[0], 1e-9)), label="relative passivity margin (lower is worse)")

@@ -120,6 +120,7 @@ def build(scenario: Scenario) -> Plan:
         )
     except DesignError as err:
         raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
+    _check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"])
     m = scenario.data["machine"]
     return Plan(
         ClosedLoop(machine, user, controller),
@@ -131,6 +132,30 @@ def build(scenario: Scenario) -> Plan:
         float(m.get("x0", 0.0)),
         float(m.get("xdot0", 0.0)),
     )
+
+
+#: largest (fastest controller rate) x (integration step) accepted; RK4 is accurate well inside its
+#: stability limit of about 2.8, and the energy ledger needs that accuracy
+MAX_RATE_STEP = 0.5
+
+
+def _check_step(controller: VelocityFieldController, rate: float, substeps: int, mode: str) -> None:
+    """The PVFC coupling converges at up to ``4 gamma Ebar`` 1/s (Part I eq. 29); the step must resolve it."""
+    fastest = 4.0 * controller.gamma * controller.energy
+    step = 1.0 / (rate * (substeps if mode == "continuous" else 1))
+    if fastest * step > MAX_RATE_STEP:
+        need = math.ceil(fastest * step * (substeps if mode == "continuous" else 1) / MAX_RATE_STEP)
+        key, fix = (
+            ("simulation.substeps", f"use substeps >= {need} or a smaller controller.gamma")
+            if mode == "continuous"
+            else ("simulation.control_rate", f"use control_rate >= {rate * need:g} Hz or a smaller gamma")
+        )
+        raise ScenarioError(
+            key,
+            f"the PVFC coupling rate 4 gamma Ebar = {fastest:.4g} 1/s is too fast for a step of {step:.3g} s "
+            f"(rate x step = {fastest * step:.3g} > {MAX_RATE_STEP})",
+            fix,
+        )
 
 
 def _needs_hill(scenario: Scenario) -> bool:
