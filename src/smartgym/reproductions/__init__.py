@@ -1,0 +1,38 @@
+"""Reproductions of the papers' results: ``smartgym reproduce NAME``.
+
+Each reproduction runs a set of scenarios, saves every run in a subfolder of its output folder (each one
+keeps the output contract), draws the comparison figures the paper's claims call for, and checks the
+claims as numbers: ``run(outdir)`` returns ``{"checks": [{"name", "passed", "detail"}], ...}``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from smartgym.reproductions import li_horowitz_part1
+
+
+@dataclass(frozen=True)
+class Reproduction:
+    name: str
+    description: str
+    runner: Callable[..., dict]
+
+    def run(self, outdir: Path, progress: Callable[[float], None] | None = None) -> dict:
+        return self.runner(Path(outdir), progress)
+
+
+REPRODUCTIONS: dict[str, Reproduction] = {
+    r.name: r
+    for r in (
+        Reproduction(
+            "li-horowitz-part1",
+            "Li & Horowitz 1997 Part I: Theorem 1 (PVFC), Theorem 2 (decay >= zeta/2), passivity for non-Hill users",
+            li_horowitz_part1.reproduce,
+        ),
+    )
+}
+
+__all__ = ["REPRODUCTIONS", "Reproduction"]

@@ -1,0 +1,80 @@
+"""What every reproduction does: run scenario variants, save them, write an index with the checks."""
+
+from __future__ import annotations
+
+import copy
+import html
+import json
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from smartgym.results import Result, jsonable
+from smartgym.scenarios import builtin_path, load_scenario, parse_scenario
+from smartgym.simulate import simulate
+
+
+def variant(base: str, name: str, description: str, changes: dict) -> object:
+    """A built-in scenario with whole tables replaced or keys changed (``{"user": {...}, ...}``)."""
+    data = copy.deepcopy(load_scenario(builtin_path(base)).data)
+    for table, value in changes.items():
+        if isinstance(value, dict) and value.pop("_merge", False):
+            data[table] = {**data.get(table, {}), **value}
+        else:
+            data[table] = value
+    data["name"], data["description"] = name, description
+    return parse_scenario(data)
+
+
+def run_all(scenarios: list, progress: Callable[[float], None] | None) -> list[Result]:
+    results = []
+    for i, sc in enumerate(scenarios):
+        sub = None if progress is None else (lambda f, i=i: progress((i + f) / len(scenarios)))
+        results.append(simulate(sc, progress=sub))
+    return results
+
+
+def check(name: str, passed: bool, detail: str) -> dict:
+    return {"name": name, "passed": bool(passed), "detail": detail}
+
+
+def write_index(outdir: Path, title: str, results: list[Result], checks: list[dict], figures: dict) -> dict:
+    """Save every run and the index (summary.json, index.html, comparison PNGs) atomically."""
+    outdir = Path(outdir)
+    outdir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=outdir.parent))
+    try:
+        for r in results:
+            r.save(tmp / r.name)
+        for name, fig in figures.items():
+            fig.savefig(tmp / f"{name}.png", dpi=130)
+        summary = {"reproduction": title, "checks": checks, "runs": {r.name: r.summary for r in results}}
+        (tmp / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
+        (tmp / "index.html").write_text(_index_html(title, results, checks, figures))
+        if outdir.exists():
+            shutil.rmtree(outdir)
+        tmp.rename(outdir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return summary
+
+
+def _index_html(title: str, results: list[Result], checks: list[dict], figures: dict) -> str:
+    e = html.escape
+    rows = "".join(
+        f"<tr><td>{'PASS' if c['passed'] else 'FAIL'}</td><td>{e(c['name'])}</td><td>{e(c['detail'])}</td></tr>"
+        for c in checks
+    )
+    runs = "".join(
+        f'<li><a href="{e(r.name)}/report.html">{e(r.name)}</a>: {e(r.scenario.description)}</li>' for r in results
+    )
+    figs = "".join(f'<figure><img src="{e(n)}.png" alt="{e(n)}" style="max-width:100%"></figure>' for n in figures)
+    return (
+        f"<!doctype html><html><head><meta charset='utf-8'><title>{e(title)}</title>"
+        "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto}td{padding:.2em .6em;"
+        "border-bottom:1px solid #ccc}</style></head>"
+        f"<body><h1>{e(title)}</h1><h2>Checks</h2><table>{rows}</table>{figs}<h2>Runs</h2><ul>{runs}</ul>"
+        "</body></html>"
+    )

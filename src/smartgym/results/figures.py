@@ -1,0 +1,452 @@
+"""The figures of a run: a registry of functions ``(result) -> Figure | None``.
+
+Each figure is registered with :func:`figure`, under a name (its PNG file stem) and a caption that the
+HTML report prints under it (figures carry no title of their own, as in a paper). A function returns
+``None`` when the data it draws is absent, and the figure is then skipped. A controller picks an ordered
+subset by writing ``summary["figures"] = [names]``; by default every registered figure is drawn.
+
+Adding a figure is a matter of registering one more function::
+
+    @figure("flywheel", caption="Flywheel velocity v2 against time ...")
+    def flywheel(result):
+        ...
+        return fig
+
+Figures follow control-paper conventions: axes labelled with units, black and grey lines told apart by
+line style and marker (legible in grayscale print), a legend, a light grid. They are built with the
+object-oriented API on matplotlib's Agg canvas, never through pyplot, so no display is needed and no
+global figure state leaks between runs.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import matplotlib
+import numpy as np
+from cycler import cycler
+from matplotlib import patheffects
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+if TYPE_CHECKING:
+    from smartgym.results.result import Result
+
+__all__ = [
+    "FigureFunc",
+    "FigureSpec",
+    "REGISTRY",
+    "STYLE",
+    "DPI",
+    "figure",
+    "caption_of",
+    "selected_names",
+    "render_figures",
+    "figure_to_png",
+    "render_pngs",
+]
+
+FigureFunc = Callable[["Result"], Figure | None]
+
+TWO_PI = 2.0 * math.pi
+DPI = 130
+#: Samples shown in black in the velocity-field figure: the settled part of the run.
+LAST_FRACTION = 0.2
+#: Time plots of longer series are reduced to the min and max of this many buckets (see :func:`_envelope`).
+ENVELOPE_BUCKETS = 2000
+#: Floor of log-scale error plots, so that exact zeros (a run started on the field) stay drawable.
+LOG_FLOOR = 1e-12
+
+#: rcParams every figure is built and saved under. The property cycle is black/grey with distinct line
+#: styles so that a figure written later without explicit styles is still legible in grayscale.
+STYLE: dict[str, Any] = {
+    "figure.figsize": (6.4, 3.9),
+    "font.size": 10,
+    "axes.labelsize": 10,
+    "legend.fontsize": 8.5,
+    "legend.framealpha": 0.9,
+    "axes.grid": True,
+    "grid.color": "0.85",
+    "grid.linewidth": 0.6,
+    "axes.prop_cycle": cycler(color=["k", "0.45", "0.2", "0.6"]) + cycler(linestyle=["-", "--", "-.", ":"]),
+    "lines.linewidth": 1.3,
+    "image.cmap": "Greys",
+    # Long runs (10^5..10^6 samples) would otherwise overflow Agg's path cell limit.
+    "agg.path.chunksize": 20000,
+    "savefig.dpi": DPI,
+}
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """A registered figure: its name (file stem), drawing function and caption for the report."""
+
+    name: str
+    func: FigureFunc
+    caption: str
+
+
+#: All registered figures, in registration order (the default order of the report).
+REGISTRY: dict[str, FigureSpec] = {}
+
+
+def figure(name: str, caption: str) -> Callable[[FigureFunc], FigureFunc]:
+    """Register the decorated function as figure ``name`` with a title-free ``caption``.
+
+    Raises:
+        ValueError: if the name is taken or is not usable as a file stem.
+    """
+    if not name or not all(c.isalnum() or c in "_-" for c in name):
+        raise ValueError(f"figure name {name!r} must be a non-empty file stem of letters, digits, '_' or '-'")
+
+    def register(func: FigureFunc) -> FigureFunc:
+        if name in REGISTRY:
+            raise ValueError(f"figure {name!r} is already registered")
+        REGISTRY[name] = FigureSpec(name=name, func=func, caption=" ".join(caption.split()))
+        return func
+
+    return register
+
+
+def caption_of(name: str) -> str:
+    """The caption of a registered figure ('' for an unknown name)."""
+    spec = REGISTRY.get(name)
+    return spec.caption if spec else ""
+
+
+def selected_names(result: Result) -> list[str]:
+    """The figures to draw: ``summary["figures"]`` in its order if given, else all registered.
+
+    Raises:
+        ValueError: if the summary names a figure that is not registered (a typo should not pass silently).
+    """
+    chosen = result.summary.get("figures") if isinstance(result.summary, Mapping) else None
+    if chosen is None:
+        return list(REGISTRY)
+    if isinstance(chosen, str) or not isinstance(chosen, Iterable):
+        raise ValueError(f'summary["figures"] must be a list of figure names, got {chosen!r}')
+    names = [str(n) for n in chosen]
+    unknown = [n for n in names if n not in REGISTRY]
+    if unknown:
+        raise ValueError(f"summary names unknown figures {unknown}; registered: {list(REGISTRY)}")
+    return list(dict.fromkeys(names))  # keep the order, drop repeats
+
+
+def render_figures(result: Result, names: Iterable[str] | None = None) -> dict[str, Figure]:
+    """Draw the selected figures, skipping those whose data is absent (function returned ``None``)."""
+    out: dict[str, Figure] = {}
+    with matplotlib.rc_context(STYLE):
+        for name in selected_names(result) if names is None else names:
+            fig = REGISTRY[name].func(result)
+            if fig is not None:
+                out[name] = fig
+    return out
+
+
+def figure_to_png(fig: Figure, dpi: int = DPI) -> bytes:
+    """Encode a figure as PNG bytes on the Agg canvas."""
+    FigureCanvasAgg(fig)  # attach an Agg canvas: works headless whatever the default backend is
+    buf = io.BytesIO()
+    with matplotlib.rc_context(STYLE):
+        # No bbox_inches="tight": constrained layout already fits, and "tight" would draw everything twice.
+        fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def render_pngs(result: Result, dpi: int = DPI) -> dict[str, bytes]:
+    """Draw the selected figures and encode each as PNG, in report order."""
+    return {name: figure_to_png(fig, dpi) for name, fig in render_figures(result).items()}
+
+
+# --------------------------------------------------------------------------------------------------- helpers
+
+
+def _new_figure() -> tuple[Figure, Any]:
+    fig = Figure(layout="constrained")
+    return fig, fig.add_subplot()
+
+
+def _col(result: Result, name: str) -> np.ndarray | None:
+    """A time-series column as a float array, or None if absent."""
+    df = result.timeseries
+    return df[name].to_numpy(dtype=float) if name in df.columns else None
+
+
+def _field(result: Result, name: str) -> np.ndarray | None:
+    value = result.fields.get(name) if result.fields else None
+    return None if value is None else np.asarray(value, dtype=float)
+
+
+def _section(result: Result, key: str) -> Mapping[str, Any]:
+    value = result.summary.get(key) if isinstance(result.summary, Mapping) else None
+    return value if isinstance(value, Mapping) else {}
+
+
+def _finite(value: Any) -> float | None:
+    """``value`` as a finite float, else None (missing, null, NaN, inf or not a number)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE_BUCKETS) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` reduced to each bucket's min and max sample, in time order.
+
+    A figure is a few hundred pixels wide, so a 10^6-sample line is drawn as its envelope anyway; keeping
+    every bucket's extremes draws the same picture (spikes included, unlike striding) many times faster.
+    """
+    n = len(y)
+    if n <= 2 * buckets or not np.all(np.isfinite(y)):
+        return t, y
+    k = -(-n // buckets)  # samples per bucket, rounded up
+    m = n // k * k
+    rows = y[:m].reshape(-1, k)
+    lo, hi = rows.argmin(axis=1), rows.argmax(axis=1)
+    idx = np.sort(np.stack([lo, hi], axis=1), axis=1) + (np.arange(len(rows)) * k)[:, None]
+    idx = np.concatenate([idx.ravel(), np.arange(m, n)])  # the ragged tail, unreduced
+    return t[idx], y[idx]
+
+
+def _wrap(x: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``x mod 2 pi`` with NaN inserted where the angle wraps, so a line does not jump across the plot."""
+    xm = np.mod(x, TWO_PI)
+    cut = np.flatnonzero(np.abs(np.diff(xm)) > math.pi) + 1
+    return (np.insert(xm, cut, np.nan), *(np.insert(np.asarray(y, float), cut, np.nan) for y in ys))
+
+
+def _angle_axis(ax: Any) -> None:
+    """x axis on [0, 2 pi] with ticks at multiples of pi/2."""
+    ax.set_xlim(0.0, TWO_PI)
+    ax.set_xticks(np.arange(5) * math.pi / 2)
+    ax.set_xticklabels(["0", r"$\pi/2$", r"$\pi$", r"$3\pi/2$", r"$2\pi$"])
+    ax.set_xlabel(r"angle $x$ mod $2\pi$ (rad)")
+
+
+def _sorted_on_circle(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A field sampled on angles, sorted and closed at 2 pi so the curve spans the whole axis."""
+    xm = np.mod(x, TWO_PI)
+    order = np.argsort(xm)
+    xs, ys = xm[order], y[order]
+    if len(xs) and xs[0] < 1e-9:  # periodic: repeat the value at 0 at 2 pi
+        xs, ys = np.append(xs, TWO_PI), np.append(ys, ys[0])
+    return xs, ys
+
+
+_HALO = [patheffects.withStroke(linewidth=3.4, foreground="white")]
+
+
+# --------------------------------------------------------------------------------------------------- figures
+
+
+@figure(
+    "velocity_field",
+    caption="""Velocity against angle: the run's (x mod 2π, ẋ) in thin grey, its last 20 % of samples in
+    black, with the desired velocity field V_d(x) at t = 0 (dashed) and the user's optimal field
+    V*(x) = ρ/(ρ+1) a(x)/b(x) (dash-dot, Li & Horowitz Part I eq. 6). Under PVFC the trajectory converges to
+    V_d (Theorem 2); when V_d = V* the settled run traces V*.""",
+)
+def velocity_field(result: Result) -> Figure | None:
+    """ẋ against x mod 2 pi, with V_d and V* from the fields."""
+    x, xdot = _col(result, "x"), _col(result, "xdot")
+    if x is None or xdot is None or len(x) == 0:
+        return None
+    fig, ax = _new_figure()
+    n_last = max(int(round(LAST_FRACTION * len(x))), 1)
+    ax.plot(*_wrap(x, xdot), color="0.6", lw=0.6, ls="-", label="run")
+    ax.plot(*_wrap(x[-n_last:], xdot[-n_last:]), color="k", lw=1.1, ls="-", label="run, last 20 %")
+
+    grid, v_d, v_star = _field(result, "x_grid"), _field(result, "v_desired"), _field(result, "v_star")
+    if grid is not None and v_d is not None:
+        ax.plot(*_sorted_on_circle(grid, v_d), color="k", lw=1.8, ls="--", label=r"$V_d(x)$ at $t = 0$")
+    else:  # no static field: show V_d as the engine sampled it along the run
+        v_run = _col(result, "v_desired")
+        if v_run is not None:
+            ax.plot(*_wrap(x, v_run), color="k", lw=1.4, ls="--", label=r"$V_d$ along the run")
+    if grid is not None and v_star is not None:
+        xs, vs = _sorted_on_circle(grid, v_star)
+        ax.plot(xs, vs, color="0.3", lw=1.8, ls="-.", marker="o", mfc="white", ms=4,
+                markevery=max(len(xs) // 12, 1), label=r"$V^*(x)$ (eq. 6)")  # fmt: skip
+    _angle_axis(ax)
+    ax.set_ylabel(r"velocity $\dot x$ (rad/s)")
+    ax.legend(loc="best")
+    return fig
+
+
+@figure(
+    "tracking_error",
+    caption="""Velocity-field tracking error on a log scale: √(2W) with W = ½ eᵀM_a e (Li & Horowitz Part I
+    eq. 37), or |e₁| = |ẋ − V_d| when the controller has no augmented error. The dashed line is the
+    Theorem 2 bound |e(0)| exp(−ζt/2) with ζ = P_min/Ē: W decays at rate at least ζ, so |e| at rate ζ/2.
+    Values are floored at 1e−12 for the log axis.""",
+)
+def tracking_error(result: Result) -> Figure | None:
+    """The tracking error against time with the Theorem 2 exponential bound."""
+    t = _col(result, "t")
+    if t is None or len(t) == 0:
+        return None
+    err, label, unit = _col(result, "error_norm"), r"$\sqrt{2W}$ (eq. 37)", r"$\sqrt{\mathrm{J}}$"
+    if err is None:
+        e1 = _col(result, "e1")
+        if e1 is None:
+            xdot, v_d = _col(result, "xdot"), _col(result, "v_desired")
+            if xdot is None or v_d is None:
+                return None
+            e1 = xdot - v_d
+        err, label, unit = np.abs(e1), r"$|e_1| = |\dot x - V_d|$", "rad/s"
+    err = np.maximum(np.nan_to_num(np.abs(err), nan=LOG_FLOOR), LOG_FLOOR)
+
+    fig, ax = _new_figure()
+    ax.semilogy(*_envelope(t, err), color="k", lw=1.2, ls="-", label=label)
+    zeta, e0 = _finite(_section(result, "theorem2").get("zeta")), float(err[0])
+    if zeta is not None and e0 > LOG_FLOOR:
+        bound = np.maximum(e0 * np.exp(-0.5 * zeta * (t - t[0])), LOG_FLOOR)
+        ax.semilogy(t, bound, color="0.35", lw=1.5, ls="--",
+                    label=rf"Theorem 2 bound, rate $\zeta/2$ = {0.5 * zeta:.3g} 1/s")  # fmt: skip
+    # Frame the data, not the bound: the bound may fall many decades below the run's error floor.
+    ax.set_ylim(max(LOG_FLOOR, 0.3 * float(err.min())), 3.0 * max(float(err.max()), e0))
+    ax.set_xlim(t[0], t[-1])
+    ax.set_xlabel(r"time $t$ (s)")
+    ax.set_ylabel(f"tracking error ({unit})")
+    ax.grid(True, which="minor", color="0.93", lw=0.4)
+    ax.legend(loc="best")
+    return fig
+
+
+@figure(
+    "energy_ledger",
+    caption="""Energy ledger: the energy supplied by the user ∫F ẋ dt, the energy stored in the machine and
+    the flywheel, and the energy dissipated. The dotted horizontal line is the passivity floor −c², with c²
+    the stored energy at t = 0: passivity (Li & Horowitz Part I eq. 7) requires ∫₀ᵗ F ẋ dτ ≥ −c² for every
+    user force, so the supplied-energy curve must never cross it. When the energy exchanged dwarfs c², an
+    inset zooms on the start of the run near the floor.""",
+)
+def energy_ledger(result: Result) -> Figure | None:
+    """Supplied, stored and dissipated energy with the passivity floor of Part I eq. 7."""
+    t = _col(result, "t")
+    supplied, stored = _col(result, "supplied_energy"), _col(result, "stored_energy")
+    if t is None or supplied is None or stored is None or len(t) == 0:
+        return None
+    dissipated = _col(result, "dissipated_energy")
+    curves = [
+        (supplied, dict(color="k", lw=1.5, ls="-", label=r"supplied $\int F\dot x\,dt$")),
+        (stored, dict(color="0.4", lw=1.5, ls="--", label="stored")),
+    ]
+    if dissipated is not None:
+        curves.append((dissipated, dict(color="0.2", lw=1.3, ls="-.", label="dissipated")))
+    floor = dict(color="0.3", lw=1.6, ls=":", label=r"passivity floor $-c^2 = -E(0)$ (eq. 7)")
+
+    fig, ax = _new_figure()
+    for y, style in curves:
+        ax.plot(*_envelope(t, y), **style)
+    ax.axhline(-stored[0], **floor)
+    ax.set_xlim(t[0], t[-1])
+    ax.set_xlabel(r"time $t$ (s)")
+    ax.set_ylabel("energy (J)")
+    ax.legend(loc="upper left")
+    _floor_inset(ax, t, supplied, -float(stored[0]), curves, floor)
+    return fig
+
+
+def _floor_inset(
+    ax: Any, t: np.ndarray, supplied: np.ndarray, floor_y: float, curves: list, floor: dict
+) -> None:
+    """Zoom on the passivity floor when the run's energies dwarf c^2 (the floor is then a flat line at 0).
+
+    The window spans the start of the run up to where the supplied energy has clearly left the floor,
+    which is where passivity is decided for a user who starts pedalling from rest.
+    """
+    span = max(float(np.max(np.abs(y))) for y, _ in curves)
+    height = max(abs(floor_y), 1e-3 * span)  # c^2 may be 0: a run started at rest
+    if not span > 20.0 * height:
+        return
+    y_lo, y_hi = floor_y - 0.6 * height, floor_y + 4.0 * height
+    i_min = int(np.argmin(supplied))
+    above = np.flatnonzero(supplied[i_min:] > y_hi)
+    t_end = t[i_min + above[0]] if len(above) else t[-1]
+    t_end = min(max(t_end, t[i_min] + 0.02 * (t[-1] - t[0]), t[0] + 0.02 * (t[-1] - t[0])), t[-1])
+    if not t_end > t[0]:
+        return
+    inset = ax.inset_axes([0.56, 0.1, 0.41, 0.42])
+    window = t <= t_end
+    for y, style in curves:
+        inset.plot(*_envelope(t[window], y[window]), **{**style, "label": None})
+    inset.axhline(floor_y, **{**floor, "label": None})
+    inset.set_xlim(t[0], t_end)
+    inset.set_ylim(y_lo, y_hi)
+    inset.tick_params(labelsize=7)
+    inset.set_title("zoom on the floor", fontsize=7.5)
+    ax.indicate_inset_zoom(inset, edgecolor="0.4")
+
+
+@figure(
+    "hill_surface",
+    caption="""The user's true Hill surface F_h(x, v) (Li & Horowitz Part I eqs. 3–4; force non-increasing in
+    velocity) as filled grey contours labelled in N m, over angle and velocity. Overlaid: the run's
+    trajectory (x mod 2π, ẋ) (solid) and the optimal velocity field V*(x) (dash-dot, eq. 6). The force the
+    user produces at each sample is the surface's value under the trajectory.""",
+)
+def hill_surface(result: Result) -> Figure | None:
+    """Filled contours of F_h(x, v) with the trajectory and V* overlaid."""
+    hx, hv, hf = _field(result, "hill_x"), _field(result, "hill_v"), _field(result, "hill_F")
+    if hx is None or hv is None or hf is None:
+        return None
+    if hf.shape != (len(hv), len(hx)):
+        raise ValueError(f"fields['hill_F'] has shape {hf.shape}, expected (len(hill_v), len(hill_x)) = "
+                         f"{(len(hv), len(hx))}")  # fmt: skip
+    fig, ax = _new_figure()
+    # Only the light half of the grey map: the black overlays must stay visible on the darkest level.
+    cmap = ListedColormap(matplotlib.colormaps["Greys"](np.linspace(0.04, 0.5, 256)))
+    f_min, f_max = float(np.nanmin(hf)), float(np.nanmax(hf))
+    if not f_max > f_min:  # a flat surface: contourf needs increasing levels
+        f_min, f_max = f_min - 0.5, f_max + 0.5
+    levels = MaxNLocator(nbins=10).tick_values(f_min, f_max)  # round numbers for the labels
+    filled = ax.contourf(hx, hv, hf, levels=levels, cmap=cmap)
+    lines = ax.contour(hx, hv, hf, levels=levels, colors="0.25", linewidths=0.5)
+    ax.clabel(lines, levels=lines.levels[1:-1:2], fmt="%.3g", fontsize=7, inline=True)
+    fig.colorbar(filled, ax=ax, label=r"$F_h(x, v)$ (N m)")
+
+    x, xdot = _col(result, "x"), _col(result, "xdot")
+    if x is not None and xdot is not None and len(x):
+        ax.plot(*_wrap(x, xdot), color="k", lw=0.8, ls="-", label=r"run $(x, \dot x)$")
+    grid, v_star = _field(result, "x_grid"), _field(result, "v_star")
+    if grid is not None and v_star is not None:
+        xs, vs = _sorted_on_circle(grid, v_star)
+        ax.plot(xs, vs, color="k", lw=1.8, ls="-.", path_effects=_HALO, label=r"$V^*(x)$ (eq. 6)")
+    _angle_axis(ax)
+    ax.set_xlim(max(0.0, float(hx.min())), min(TWO_PI, float(hx.max())))
+    ax.set_ylim(float(hv.min()), float(hv.max()))
+    ax.set_ylabel(r"velocity $v$ (rad/s)")
+    ax.grid(False)  # the contour lines are the grid here
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right")
+    return fig
+
+
+@figure(
+    "torques",
+    caption="""The user's torque F (solid) and the motor torque T (dashed) against time, the two inputs of the
+    machine M(x)ẍ + C(x)ẋ² = F + T (Li & Horowitz Part I eq. 1). For the dynamic damping controller, T is the
+    first row of eq. 35.""",
+)
+def torques(result: Result) -> Figure | None:
+    """User torque and motor torque against time."""
+    t, f, tau = _col(result, "t"), _col(result, "user_force"), _col(result, "motor_torque")
+    if t is None or f is None or tau is None or len(t) == 0:
+        return None
+    fig, ax = _new_figure()
+    ax.plot(*_envelope(t, f), color="k", lw=1.2, ls="-", label="user torque $F$")
+    ax.plot(*_envelope(t, tau), color="0.45", lw=1.2, ls="--", label="motor torque $T$")
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlim(t[0], t[-1])
+    ax.set_xlabel(r"time $t$ (s)")
+    ax.set_ylabel("torque (N m)")
+    ax.legend(loc="best")
+    return fig

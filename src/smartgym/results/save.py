@@ -1,0 +1,132 @@
+"""Write a run to its output folder, all or nothing.
+
+The folder holds ``summary.json``, ``timeseries.parquet``, ``scenario.toml`` (the resolved scenario),
+``figures/<name>.png`` and ``report.html``. Everything is first written to a hidden sibling folder (same
+parent, so the final rename stays on one file system); only when every file is written is it renamed into
+place. A failure at any point removes the temporary folder and re-raises, so an interrupted or failed run
+never leaves a half-written folder, and an existing output folder is replaced only on success.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from smartgym.results.figures import DPI, render_pngs
+from smartgym.results.report import render_report
+from smartgym.results.result import jsonable
+
+if TYPE_CHECKING:
+    from smartgym.results.result import Result
+
+__all__ = ["save_result", "OUTPUT_FILES", "FIGURES_DIR", "is_output_folder"]
+
+OUTPUT_FILES: tuple[str, ...] = ("summary.json", "timeseries.parquet", "scenario.toml", "report.html")
+FIGURES_DIR = "figures"
+
+
+def _foreign_entries(folder: Path) -> list[str]:
+    """Entries of ``folder`` that a smartgym save does not write (empty list: safe to replace)."""
+    foreign = []
+    for entry in folder.iterdir():
+        if entry.name in OUTPUT_FILES and entry.is_file() and not entry.is_symlink():
+            continue
+        if entry.name == FIGURES_DIR and entry.is_dir() and not entry.is_symlink():
+            foreign += [
+                f"{FIGURES_DIR}/{f.name}"
+                for f in entry.iterdir()
+                if not (f.suffix == ".png" and f.is_file() and not f.is_symlink())
+            ]
+            continue
+        foreign.append(entry.name)
+    return sorted(foreign)
+
+
+def is_output_folder(folder: str | Path) -> bool:
+    """True if ``folder`` is a directory holding only files a smartgym save writes (or nothing)."""
+    folder = Path(folder)
+    return folder.is_dir() and not _foreign_entries(folder)
+
+
+def _check_target(outdir: Path, overwrite: bool) -> None:
+    """Refuse to replace anything that is not a previous smartgym output."""
+    if not outdir.exists() and not outdir.is_symlink():
+        return
+    if outdir.is_symlink() or not outdir.is_dir():
+        raise ValueError(f"{outdir} exists and is not a folder; refusing to replace it with a run's output")
+    foreign = _foreign_entries(outdir)
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+        raise ValueError(
+            f"{outdir} is not a smartgym output folder (it holds {shown}); refusing to delete it. "
+            "Choose another output folder or remove those files."
+        )
+    if not overwrite and any(outdir.iterdir()):
+        raise FileExistsError(f"{outdir} already holds a run's output and overwrite=False")
+
+
+def _write_contents(result: Result, folder: Path, dpi: int) -> None:
+    """Write every output file into ``folder`` (which exists and is empty)."""
+    # Cheap, strict parts first so a bad summary fails before any figure is drawn.
+    summary = jsonable(result.summary)
+    text = json.dumps(summary, indent=2, ensure_ascii=False, allow_nan=False)
+    (folder / "summary.json").write_text(text + "\n", encoding="utf-8")
+    (folder / "scenario.toml").write_text(result.scenario.to_toml(), encoding="utf-8")
+    # index=False: the row number carries no information, and a clean schema reads back identically.
+    result.timeseries.to_parquet(folder / "timeseries.parquet", engine="pyarrow", index=False)
+
+    pngs = render_pngs(result, dpi=dpi)
+    (folder / FIGURES_DIR).mkdir()
+    for name, png in pngs.items():
+        (folder / FIGURES_DIR / f"{name}.png").write_bytes(png)
+    (folder / "report.html").write_text(render_report(result, pngs), encoding="utf-8")
+
+
+def save_result(result: Result, outdir: str | Path, overwrite: bool = True, dpi: int = DPI) -> Path:
+    """Write ``result`` to ``outdir`` atomically and return the folder's path.
+
+    Args:
+        result: the run.
+        outdir: the output folder; its parent is created if needed.
+        overwrite: replace an existing smartgym output folder (else raise :class:`FileExistsError`).
+        dpi: resolution of the PNG figures.
+
+    Raises:
+        ValueError: if ``outdir`` exists and holds files a smartgym save does not write (the user's files
+            are never deleted), or is not a folder.
+        FileExistsError: if ``outdir`` holds a previous output and ``overwrite`` is False.
+        Any error of writing the files, after the temporary folder has been removed.
+    """
+    outdir = Path(outdir).expanduser().absolute()
+    parent = outdir.parent
+    _check_target(outdir, overwrite)
+    parent.mkdir(parents=True, exist_ok=True)
+
+    # Not tempfile.mkdtemp: its 0700 mode would stick to the output folder; mkdir honours the umask.
+    tmp = parent / f".{outdir.name}.tmp-{secrets.token_hex(4)}"
+    tmp.mkdir()
+    try:
+        _write_contents(result, tmp, dpi)
+        # Checked again right before the swap: the folder may have changed while the run was written.
+        _check_target(outdir, overwrite)
+        if outdir.exists():
+            # A non-empty directory cannot be renamed over: move the old one aside, swap, then delete it.
+            old = parent / f".{outdir.name}.old-{secrets.token_hex(4)}"
+            os.rename(outdir, old)
+            try:
+                os.rename(tmp, outdir)
+            except BaseException:
+                os.rename(old, outdir)  # put the previous output back
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, outdir)
+    except BaseException:
+        # BaseException: a Ctrl-C during a long figure must not leave the hidden folder behind either.
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return outdir
