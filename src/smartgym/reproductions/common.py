@@ -42,8 +42,11 @@ def check(name: str, passed: bool, detail: str) -> dict:
 def write_index(outdir: Path, title: str, results: list[Result], checks: list[dict], figures: dict) -> dict:
     """Save every run and the index (summary.json, index.html, comparison PNGs) atomically."""
     outdir = Path(outdir)
+    if outdir.exists() and any(outdir.iterdir()) and not is_reproduction_folder(outdir):
+        raise ValueError(f"refusing to replace {outdir}: it is not the output of a smartgym reproduction")
     outdir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=outdir.parent))
+    tmp.chmod(0o755)  # mkdtemp's 0700 would make the result private to this user
     try:
         for r in results:
             r.save(tmp / r.name)
@@ -59,6 +62,14 @@ def write_index(outdir: Path, title: str, results: list[Result], checks: list[di
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return summary
+
+
+def is_reproduction_folder(folder: Path) -> bool:
+    """A folder this module wrote: an index naming a reproduction. Anything else is never deleted."""
+    try:
+        return "reproduction" in json.loads((folder / "summary.json").read_text()) and (folder / "index.html").is_file()
+    except (OSError, ValueError):
+        return False
 
 
 def _index_html(title: str, results: list[Result], checks: list[dict], figures: dict) -> str:

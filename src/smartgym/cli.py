@@ -1,0 +1,418 @@
+"""The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``.
+
+Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
+one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
+output folder written. An unexpected internal error keeps its traceback (exit status 1). A progress bar is
+drawn on stderr for runs that take more than about a second, and only when stderr is a terminal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import functools
+import os
+import re
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from pathlib import Path
+from typing import Any, TextIO
+
+import click
+
+import smartgym
+from smartgym.scenarios import Scenario, ScenarioError, builtin_description, builtin_names, builtin_path
+from smartgym.scenarios import load_scenario as _load_file
+
+__all__ = ["DEFAULT_SCENARIO", "OUT_ROOT", "ProgressBar", "cli", "main"]
+
+#: The built-in scenario ``smartgym demo`` runs.
+DEFAULT_SCENARIO = "crank-part1"
+#: ``smartgym demo``'s default folder (relative to the working directory).
+DEMO_OUT = Path("smartgym-out")
+#: Where ``run`` and ``reproduce`` write when no ``--out`` is given: ``smartgym-runs/<name>/``. Not below
+#: DEMO_OUT, because a save refuses a folder holding anything it does not write (another run's folder).
+OUT_ROOT = Path("smartgym-runs")
+
+
+# -- errors ------------------------------------------------------------------------------------------
+class InputError(click.ClickException):
+    """Bad input: printed as one ``error: ...`` line, exit status 2."""
+
+    exit_code = 2
+
+    def show(self, file: Any = None) -> None:
+        click.echo(f"error: {self.format_message()}", err=True)
+
+
+def _usage_error(exc: click.UsageError) -> InputError:
+    """click's own usage errors (missing argument, unknown option) as one ``error:`` line too."""
+    ctx = exc.ctx
+    where = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+    message = " ".join(exc.format_message().split())
+    return InputError(f"{message}{where}")
+
+
+class _Command(click.Command):
+    def make_context(self, info_name, args, parent=None, **extra):
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.exceptions.NoArgsIsHelpError:
+            raise
+        except click.UsageError as exc:
+            raise _usage_error(exc) from None
+
+
+class _Group(click.Group):
+    command_class = _Command
+
+    def make_context(self, info_name, args, parent=None, **extra):
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.exceptions.NoArgsIsHelpError:
+            raise
+        except click.UsageError as exc:
+            raise _usage_error(exc) from None
+
+    def resolve_command(self, ctx, args):
+        try:
+            return super().resolve_command(ctx, args)
+        except click.UsageError as exc:
+            raise _usage_error(exc) from None
+
+
+# -- progress ----------------------------------------------------------------------------------------
+def _isatty(stream: Any) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
+class ProgressBar:
+    """A one-line progress bar fed by a ``progress(fraction)`` callback.
+
+    It draws nothing unless ``stream`` is a terminal, and nothing during the first ``delay`` seconds, so a
+    short run stays silent. Use it as a context manager: leaving clears the line.
+    """
+
+    def __init__(
+        self,
+        label: str,
+        stream: TextIO | None = None,
+        delay: float = 1.0,
+        width: int = 30,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        self.label, self.delay, self.width, self.clock = label, delay, width, clock
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = _isatty(self.stream)
+        self.start = clock()
+        self.drawn = 0  # length of the line on screen (0: nothing drawn)
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        elapsed = self.clock() - self.start
+        if elapsed < self.delay:
+            return
+        f = min(max(float(fraction), 0.0), 1.0)
+        filled = round(f * self.width)
+        eta = f"  {elapsed * (1 - f) / f:4.0f} s left" if 0 < f < 1 else ""
+        line = f"{self.label} [{'#' * filled}{'-' * (self.width - filled)}] {f:4.0%}{eta}"
+        self.stream.write("\r" + line.ljust(self.drawn))
+        self.stream.flush()
+        self.drawn = max(self.drawn, len(line))
+
+    def close(self) -> None:
+        if self.drawn:
+            self.stream.write("\r" + " " * self.drawn + "\r")
+            self.stream.flush()
+            self.drawn = 0
+
+    def __enter__(self) -> ProgressBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@contextlib.contextmanager
+def _status(message: str, stream: TextIO | None = None) -> Iterator[None]:
+    """A transient ``message...`` line on a terminal's stderr while a step without progress runs."""
+    stream = stream if stream is not None else sys.stderr
+    if not _isatty(stream):
+        yield
+        return
+    stream.write(f"{message}...")
+    stream.flush()
+    try:
+        yield
+    finally:
+        stream.write("\r" + " " * (len(message) + 3) + "\r")
+        stream.flush()
+
+
+# -- helpers -----------------------------------------------------------------------------------------
+def _load(spec: str, overrides: Iterable[str]) -> Scenario:
+    """A scenario from a TOML file's path or a built-in's name."""
+    path = Path(spec).expanduser()
+    names = builtin_names()
+    if path.is_file():
+        return _load_file(path, overrides)
+    if spec in names:  # a built-in's name wins over a folder of that name (e.g. a previous --out)
+        return _load_file(builtin_path(spec), overrides)
+    if path.exists() or path.is_symlink() or spec.endswith(".toml") or os.sep in spec or "/" in spec:
+        return _load_file(path, overrides)  # "no such scenario file", with the built-ins as the hint
+    close = difflib.get_close_matches(spec, names, n=1)
+    extra = f" (did you mean {close[0]!r}?)" if close else ""
+    raise InputError(
+        f"SCENARIO: {spec!r} is neither a scenario file nor a built-in scenario{extra}; "
+        f"give the path to a .toml file or one of: {', '.join(names)}"
+    )
+
+
+def _safe_name(name: str) -> str:
+    """A scenario name as a folder name (names are free text)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
+
+
+def _shown(path: Path) -> str:
+    """A path relative to the working directory when it lies below it, else absolute."""
+    path = Path(path).absolute()
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def _check_out(out: Path) -> None:
+    """Refuse, before any work, an output folder a save would refuse (it never deletes the user's files)."""
+    from smartgym.results.save import FIGURES_DIR, OUTPUT_FILES, is_output_folder
+
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise InputError(f"--out: {out} exists and is not a folder; choose a new folder or a smartgym output folder")
+    if out.is_dir() and not is_output_folder(out):
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in (*OUTPUT_FILES, FIGURES_DIR))
+        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        held = f" (it holds {shown})" if shown else ""
+        raise InputError(
+            f"--out: {out} is not a smartgym output folder{held} and would not be replaced; "
+            "choose a new folder or a previous smartgym output folder"
+        )
+
+
+def _check_reproduction_out(out: Path) -> None:
+    """Refuse an output folder that is not empty and not a previous reproduction's: a reproduction replaces
+    its whole folder. Ours holds the index (summary.json, index.html, *.png) and one run folder per run."""
+    from smartgym.results.save import is_output_folder
+
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise InputError(f"--out: {out} exists and is not a folder; choose a new folder")
+    if not out.is_dir():
+        return
+    foreign = sorted(
+        p.name
+        for p in out.iterdir()
+        if not (
+            (p.is_file() and not p.is_symlink() and (p.name in ("summary.json", "index.html") or p.suffix == ".png"))
+            or (p.is_dir() and not p.is_symlink() and is_output_folder(p))
+        )
+    )
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        raise InputError(
+            f"--out: {out} is not a reproduction's output folder (it holds {shown}) and would not be replaced; "
+            "choose a new folder or a previous reproduction's folder"
+        )
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return "n/a" if value is None else str(value)
+    return f"{value:.4g}"
+
+
+def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
+    """The few numbers worth a glance: passivity, then the headline (or tracking and the theorem's rates)."""
+    lines = []
+    p = summary.get("passivity")
+    if isinstance(p, Mapping):
+        verdict = "yes" if p.get("passive") else "NO"
+        lines.append(f"passive: {verdict} (margin {_fmt(p.get('margin'))} J)")
+    headline = summary.get("headline")
+    if headline:
+        for item in headline:
+            unit = f" {item['unit']}" if item.get("unit") else ""
+            lines.append(f"{item.get('label', '?')}: {_fmt(item.get('value'))}{unit}")
+        return lines
+    tracking = summary.get("tracking")
+    if isinstance(tracking, Mapping) and "e1_rms_final" in tracking:
+        lines.append(f"tracking error e1, rms over the final window: {_fmt(tracking['e1_rms_final'])} rad/s")
+    t2 = summary.get("theorem2")
+    if isinstance(t2, Mapping):
+        holds = "holds" if t2.get("bound_holds") else "VIOLATED"
+        lines.append(
+            f"error decay rate: {_fmt(t2.get('measured_rate'))} 1/s measured, "
+            f">= {_fmt(t2.get('bound_rate'))} 1/s guaranteed (Theorem 2, bound {holds})"
+        )
+    t1 = summary.get("theorem1")
+    if isinstance(t1, Mapping):
+        lines.append(
+            f"Theorem 1: beta {_fmt(t1.get('beta'))}, e_beta final {_fmt(t1.get('e_beta_final'))}, "
+            f"relative energy drift {_fmt(t1.get('energy_drift_relative'))}"
+        )
+    return lines
+
+
+def _run_and_save(scenario: Scenario, out: Path) -> None:
+    """Simulate, save, and print the summary. Nothing is written unless the whole run succeeds."""
+    _check_out(out)
+    with ProgressBar(f"simulating {scenario.name}") as bar:
+        result = smartgym.simulate(scenario, progress=bar)
+    try:
+        with _status(f"writing {_shown(out)}"):
+            folder = result.save(out)
+    except ValueError as exc:  # the folder changed while the run was simulated
+        from smartgym.results.save import is_output_folder
+
+        if out.exists() and not is_output_folder(out):
+            raise InputError(f"--out: {exc}") from None
+        raise
+    except OSError as exc:
+        raise InputError(
+            f"--out: cannot write {out} ({type(exc).__name__}: {exc}); choose a folder you can write to"
+        ) from None
+    click.echo(f"wrote {_shown(folder)}")
+    for line in _summary_lines(result.summary):
+        click.echo(f"  {line}")
+    click.echo(f"report: {_shown(folder / 'report.html')}")
+
+
+def _reproductions() -> Mapping[str, Any]:
+    """The registry of paper reproductions (empty while the package provides none)."""
+    try:
+        import smartgym.reproductions as module
+    except ModuleNotFoundError as exc:
+        if exc.name != "smartgym.reproductions":
+            raise
+        return {}
+    return getattr(module, "REPRODUCTIONS", {}) or {}
+
+
+def _bad_input(f: Callable[..., Any]) -> Callable[..., Any]:
+    """Report a :class:`ScenarioError` raised anywhere in a command as bad input."""
+
+    @functools.wraps(f)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return f(*args, **kwargs)
+        except ScenarioError as exc:
+            raise InputError(str(exc)) from None
+
+    return wrapped
+
+
+def _is_refusal(exc: BaseException) -> bool:
+    """A save refusing to replace a folder that is not a smartgym output (its messages say "refusing")."""
+    return isinstance(exc, FileExistsError) or "refusing" in str(exc)
+
+
+# -- commands ----------------------------------------------------------------------------------------
+SET_HELP = "Override a scenario value, e.g. --set simulation.duration=30 (repeatable)."
+OUT_HELP = "Output folder."
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(smartgym.__version__, "--version", prog_name="smartgym")
+def cli() -> None:
+    """Control of smart exercise machines: simulate scenarios, reproduce the papers' results."""
+
+
+@cli.command()
+@click.option("--out", type=click.Path(path_type=Path), default=DEMO_OUT, show_default=True, help=OUT_HELP)
+@_bad_input
+def demo(out: Path) -> None:
+    """Run the built-in default scenario and write its report."""
+    _run_and_save(_load(DEFAULT_SCENARIO, ()), out)
+
+
+@cli.command()
+@click.argument("scenario")
+@click.option("--out", type=click.Path(path_type=Path), help=f"{OUT_HELP}  [default: {OUT_ROOT}/<name>]")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@_bad_input
+def run(scenario: str, out: Path | None, overrides: tuple[str, ...]) -> None:
+    """Simulate SCENARIO (a TOML file or a built-in's name) and write its output folder."""
+    loaded = _load(scenario, overrides)
+    _run_and_save(loaded, out if out is not None else OUT_ROOT / _safe_name(loaded.name))
+
+
+@cli.command()
+@click.argument("name")
+@click.option("--out", type=click.Path(path_type=Path), help=f"{OUT_HELP}  [default: {OUT_ROOT}/reproduce-<NAME>]")
+@_bad_input
+def reproduce(name: str, out: Path | None) -> None:
+    """Reproduce a result of the papers; exit status 1 if any check fails."""
+    registry = _reproductions()
+    if name not in registry:
+        names = sorted(registry)
+        if not names:
+            raise InputError(f"NAME: unknown reproduction {name!r}; this version of smartgym provides none")
+        close = difflib.get_close_matches(name, names, n=1)
+        extra = f" (did you mean {close[0]!r}?)" if close else ""
+        raise InputError(f"NAME: unknown reproduction {name!r}{extra}; choose one of: {', '.join(names)}")
+    out = out if out is not None else OUT_ROOT / f"reproduce-{_safe_name(name)}"
+    _check_reproduction_out(out)
+    with ProgressBar(f"reproducing {name}") as bar:
+        try:
+            summary = registry[name].run(out, progress=bar)
+        except ScenarioError:
+            raise
+        except (ValueError, FileExistsError) as exc:
+            if _is_refusal(exc):
+                raise InputError(f"--out: {exc}") from None
+            raise
+    checks = list(summary.get("checks", []))
+    for check in checks:
+        mark = "PASS" if check.get("passed") else "FAIL"
+        detail = f": {check['detail']}" if check.get("detail") else ""
+        click.echo(f"{mark}  {check.get('name', '?')}{detail}")
+    failed = sum(1 for c in checks if not c.get("passed"))
+    click.echo(f"{len(checks) - failed}/{len(checks)} checks passed; output in {_shown(out)}")
+    if failed:
+        sys.exit(1)
+
+
+@cli.command(name="list")
+@_bad_input
+def list_() -> None:
+    """List the built-in scenarios and the reproductions."""
+    scenarios = {n: builtin_description(n) for n in builtin_names()}
+    reproductions = {n: r.description for n, r in sorted(_reproductions().items())}
+    width = max((len(n) for n in (*scenarios, *reproductions)), default=0) + 2
+    for title, entries in (("scenarios", scenarios), ("reproductions", reproductions)):
+        click.echo(f"{title}:")
+        if not entries:
+            click.echo("  (none)")
+        for n, description in entries.items():
+            click.echo(f"  {n.ljust(width)}{' '.join(str(description).split())}".rstrip())
+
+
+@cli.command()
+@click.argument("scenario")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@_bad_input
+def validate(scenario: str, overrides: tuple[str, ...]) -> None:
+    """Check SCENARIO and its models (the papers' assumptions) without simulating."""
+    from smartgym.build import build
+
+    loaded = _load(scenario, overrides)
+    build(loaded)
+    click.echo(f"ok: {loaded.name}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """The ``smartgym`` entry point."""
+    cli.main(args=argv)

@@ -1,0 +1,352 @@
+"""The command line: listing, validation, runs, reproductions, and one clear line for each bad input."""
+
+from __future__ import annotations
+
+import io
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+import smartgym
+import smartgym.cli as cli_module
+from smartgym.cli import DEFAULT_SCENARIO, ProgressBar, cli
+
+CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
+SHORT = ("--set", "simulation.duration=1")
+
+GOOD = """
+name = "tiny-crank"
+
+[simulation]
+duration = 1.0
+
+[machine]
+kind = "rotary"
+inertia = { cos = [0.5, 0.08], sin = [0.03] }
+xdot0 = 1.0
+
+[user]
+kind = "hill"
+a = { cos = [20.0, 4.0], sin = [2.0] }
+b = { cos = [4.0, 0.5] }
+
+[controller]
+kind = "dynamic_damping"
+flywheel_inertia = 1.0
+gamma = 1.0
+"""
+
+
+@pytest.fixture
+def runner():
+    return CliRunner()
+
+
+@pytest.fixture
+def in_tmp(tmp_path, monkeypatch):
+    """Run in an empty working directory, so default output folders land in tmp_path."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def write(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def assert_input_error(result, *needles: str) -> None:
+    """Exit 2, a single ``error:`` line on stderr naming what is wrong, no traceback."""
+    assert result.exit_code == 2, (result.exit_code, result.output, result.stderr)
+    assert result.stderr.startswith("error: "), result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "Traceback" not in result.output + result.stderr
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    for needle in needles:
+        assert needle in result.stderr, (needle, result.stderr)
+
+
+# -- list, validate, version -------------------------------------------------------------------------
+def test_list_shows_builtins(runner):
+    result = runner.invoke(cli, ["list"])
+    assert result.exit_code == 0, result.output
+    for name in smartgym.builtin_names():
+        (line,) = [ln for ln in result.stdout.splitlines() if ln.split()[:1] == [name]]
+        assert smartgym.scenarios.builtin_description(name)[:30] in line
+    assert DEFAULT_SCENARIO in result.stdout
+
+
+def test_version(runner):
+    result = runner.invoke(cli, ["--version"])
+    assert result.exit_code == 0
+    assert smartgym.__version__ in result.stdout
+
+
+def test_validate_builtin(runner):
+    result = runner.invoke(cli, ["validate", DEFAULT_SCENARIO])
+    assert result.exit_code == 0, result.output
+    assert result.stdout.strip() == f"ok: {DEFAULT_SCENARIO}"
+
+
+def test_validate_file(runner, tmp_path):
+    result = runner.invoke(cli, ["validate", str(write(tmp_path, "good.toml", GOOD))])
+    assert result.exit_code == 0, result.output
+    assert result.stdout.strip() == "ok: tiny-crank"
+
+
+BAD_FILES = {
+    "unknown key": (GOOD.replace("gamma = 1.0", "gamma = 1.0\ngamm = 2.0"), (), "controller.gamm"),
+    "unknown table": (GOOD + "\n[machin]\nkind = 'rotary'\n", (), "machin"),
+    "negative inertia": (GOOD.replace("cos = [0.5, 0.08]", "cos = [-0.5, 0.08]"), (), "machine.inertia"),
+    "bad TOML": (GOOD.replace("gamma = 1.0", "gamma = "), (), "bad.toml"),
+    "bad --set value": (GOOD, ("--set", "simulation.duration=abc"), "simulation.duration"),
+    "negative --set value": (GOOD, ("--set", "machine.inertia=-1"), "machine.inertia"),
+    "malformed --set": (GOOD, ("--set", "simulation.duration"), "--set"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_FILES))
+def test_validate_bad_scenarios(runner, tmp_path, case):
+    text, extra, key = BAD_FILES[case]
+    path = write(tmp_path, "bad.toml", text)
+    assert_input_error(runner.invoke(cli, ["validate", str(path), *extra]), key)
+
+
+def test_validate_unreadable_and_unknown(runner, tmp_path):
+    assert_input_error(runner.invoke(cli, ["validate", str(tmp_path / "missing.toml")]), "missing.toml")
+    assert_input_error(runner.invoke(cli, ["validate", str(tmp_path)]), str(tmp_path))
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes(b'name = "caf\xe9"\n')
+    assert_input_error(runner.invoke(cli, ["validate", str(bad)]), "latin1.toml", "UTF-8")
+    # an unknown name lists what would be valid and suggests the closest
+    result = runner.invoke(cli, ["validate", DEFAULT_SCENARIO[:-1]])
+    assert_input_error(result, "SCENARIO", DEFAULT_SCENARIO, "did you mean")
+
+
+def test_builtin_name_wins_over_a_folder_of_that_name(runner, in_tmp):
+    (in_tmp / DEFAULT_SCENARIO).mkdir()
+    result = runner.invoke(cli, ["validate", DEFAULT_SCENARIO])
+    assert result.exit_code == 0, result.output
+
+
+def test_usage_errors_are_one_line(runner):
+    assert_input_error(runner.invoke(cli, ["run"]), "SCENARIO")
+    assert_input_error(runner.invoke(cli, ["run", DEFAULT_SCENARIO, "--bogus"]), "--bogus")
+    assert_input_error(runner.invoke(cli, ["frobnicate"]), "frobnicate")
+
+
+# -- run and demo ------------------------------------------------------------------------------------
+def test_run_writes_a_valid_folder(runner, in_tmp):
+    result = runner.invoke(cli, ["run", DEFAULT_SCENARIO, "--set", "simulation.duration=2"])
+    assert result.exit_code == 0, (result.output, result.exception)
+    out = in_tmp / "smartgym-runs" / DEFAULT_SCENARIO
+    assert (out / "report.html").is_file()
+    assert "passive: yes" in result.stdout
+    assert str(Path("smartgym-runs") / DEFAULT_SCENARIO / "report.html") in result.stdout
+    assert result.stderr == ""  # no progress bar when stderr is not a terminal
+    assert json.loads((out / "summary.json").read_text())["duration"] == 2.0
+    if CHECK_OUTPUT.is_file():
+        check = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(out)], capture_output=True, text=True)
+        assert check.returncode == 0, check.stdout + check.stderr
+    # a second run replaces a previous smartgym output folder
+    again = runner.invoke(cli, ["run", DEFAULT_SCENARIO, *SHORT, "--out", str(out)])
+    assert again.exit_code == 0, again.output
+    assert json.loads((out / "summary.json").read_text())["duration"] == 1.0
+
+
+def test_run_file_default_folder_is_the_scenario_name(runner, in_tmp):
+    path = write(in_tmp, "good.toml", GOOD.replace('"tiny-crank"', '"my crank/../v2"'))
+    result = runner.invoke(cli, ["run", str(path)])
+    assert result.exit_code == 0, (result.output, result.exception)
+    assert [p.name for p in (in_tmp / "smartgym-runs").iterdir()] == ["my_crank_.._v2"]
+
+
+def test_failed_validation_writes_nothing(runner, in_tmp):
+    path = write(in_tmp, "bad.toml", GOOD.replace("cos = [0.5, 0.08]", "cos = [-0.5, 0.08]"))
+    assert_input_error(runner.invoke(cli, ["run", str(path)]), "machine.inertia")
+    result = runner.invoke(cli, ["run", DEFAULT_SCENARIO, "--set", "simulation.duration=-1", "--out", "o"])
+    assert_input_error(result, "simulation.duration")
+    assert_input_error(runner.invoke(cli, ["run", "no-such-scenario"]), "SCENARIO")
+    assert sorted(p.name for p in in_tmp.iterdir()) == ["bad.toml"]
+
+
+def test_run_refuses_a_foreign_folder(runner, in_tmp):
+    out = in_tmp / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("precious")
+    result = runner.invoke(cli, ["run", DEFAULT_SCENARIO, *SHORT, "--out", str(out)])
+    assert_input_error(result, "--out", "notes.txt")
+    assert [p.name for p in out.iterdir()] == ["notes.txt"]
+    assert (out / "notes.txt").read_text() == "precious"
+    file_out = in_tmp / "afile"
+    file_out.write_text("x")
+    assert_input_error(runner.invoke(cli, ["run", DEFAULT_SCENARIO, *SHORT, "--out", str(file_out)]), "--out")
+    assert file_out.read_text() == "x"
+    assert sorted(p.name for p in in_tmp.iterdir()) == ["afile", "mine"]
+
+
+def test_demo(runner, in_tmp, monkeypatch):
+    # the demo's scenario, shortened: its real length is for people, not for the test suite
+    real_load = cli_module._load
+    monkeypatch.setattr(cli_module, "_load", lambda spec, overrides: real_load(spec, ("simulation.duration=1",)))
+    result = runner.invoke(cli, ["demo"])
+    assert result.exit_code == 0, (result.output, result.exception)
+    out = in_tmp / cli_module.DEMO_OUT
+    assert (out / "report.html").is_file()
+    assert "passive: yes" in result.stdout and "report.html" in result.stdout
+
+
+def test_summary_uses_headline_when_present():
+    summary = {
+        "passivity": {"margin": -0.5, "passive": False},
+        "headline": [{"label": "mean power", "value": 12.3456, "unit": "W"}, {"label": "n", "value": None}],
+        "tracking": {"e1_rms_final": 1.0},
+    }
+    lines = cli_module._summary_lines(summary)
+    assert lines == ["passive: NO (margin -0.5 J)", "mean power: 12.35 W", "n: n/a"]
+
+
+# -- reproduce ---------------------------------------------------------------------------------------
+class FakeReproduction:
+    def __init__(self, name, passed=True, error=None):
+        self.name, self.passed, self.error = name, passed, error
+        self.description = f"fake reproduction {name}"
+
+    def run(self, outdir, progress=None):
+        if self.error is not None:
+            raise self.error
+        outdir = Path(outdir)
+        shutil.rmtree(outdir, ignore_errors=True)  # as the real ones do: the whole folder is replaced
+        (outdir / "run-1").mkdir(parents=True)
+        (outdir / "index.html").write_text("<html></html>")
+        if progress is not None:
+            progress(0.5)
+            progress(1.0)
+        checks = [
+            {"name": "energy bound", "passed": True, "detail": "margin 1.0 J"},
+            {"name": "decay rate", "passed": self.passed, "detail": "8.5 >= 3.0"},
+        ]
+        return {"checks": checks}
+
+
+@pytest.fixture
+def fake_registry(monkeypatch):
+    registry = {
+        "fig-ok": FakeReproduction("fig-ok"),
+        "fig-fails": FakeReproduction("fig-fails", passed=False),
+        "fig-refuses": FakeReproduction("fig-refuses", error=ValueError("x is not ours; refusing to delete it")),
+        "fig-bad-scenario": FakeReproduction("fig-bad-scenario", error=smartgym.ScenarioError("machine.x", "bad")),
+    }
+    monkeypatch.setattr(cli_module, "_reproductions", lambda: registry)
+    return registry
+
+
+def test_reproduce_passes(runner, in_tmp, fake_registry):
+    result = runner.invoke(cli, ["reproduce", "fig-ok"])
+    assert result.exit_code == 0, result.output
+    assert "PASS  energy bound: margin 1.0 J" in result.stdout
+    assert "PASS  decay rate" in result.stdout and "2/2 checks passed" in result.stdout
+    assert (in_tmp / "smartgym-runs" / "reproduce-fig-ok" / "index.html").is_file()
+
+
+def test_reproduce_failed_check_exits_1(runner, in_tmp, fake_registry):
+    result = runner.invoke(cli, ["reproduce", "fig-fails", "--out", "elsewhere"])
+    assert result.exit_code == 1, result.output
+    assert "FAIL  decay rate" in result.stdout and "1/2 checks passed" in result.stdout
+    assert (in_tmp / "elsewhere" / "run-1").is_dir()
+
+
+def test_reproduce_bad_input(runner, in_tmp, fake_registry):
+    result = runner.invoke(cli, ["reproduce", "fig-okk"])
+    assert_input_error(result, "NAME", "fig-ok", "fig-fails", "did you mean 'fig-ok'")
+    assert_input_error(runner.invoke(cli, ["reproduce", "fig-refuses"]), "--out", "refusing")
+    assert_input_error(runner.invoke(cli, ["reproduce", "fig-bad-scenario"]), "machine.x")
+    assert list(in_tmp.iterdir()) == []
+
+
+def test_reproduce_refuses_a_foreign_folder(runner, in_tmp, fake_registry):
+    out = in_tmp / "mine"
+    (out / "sub").mkdir(parents=True)
+    (out / "sub" / "notes.txt").write_text("precious")
+    (out / "summary.json").write_text("{}")
+    assert_input_error(runner.invoke(cli, ["reproduce", "fig-ok", "--out", str(out)]), "--out", "sub")
+    assert (out / "sub" / "notes.txt").read_text() == "precious"
+    # a previous reproduction's folder is replaced
+    assert runner.invoke(cli, ["reproduce", "fig-ok", "--out", "again"]).exit_code == 0
+    (in_tmp / "again" / "run-1" / "summary.json").write_text("{}")
+    (in_tmp / "again" / "figure.png").write_bytes(b"")
+    assert runner.invoke(cli, ["reproduce", "fig-ok", "--out", "again"]).exit_code == 0
+
+
+def test_reproduce_internal_error_keeps_traceback(runner, in_tmp, monkeypatch):
+    registry = {"boom": FakeReproduction("boom", error=ZeroDivisionError("bug"))}
+    monkeypatch.setattr(cli_module, "_reproductions", lambda: registry)
+    result = runner.invoke(cli, ["reproduce", "boom"])
+    assert result.exit_code == 1
+    assert isinstance(result.exception, ZeroDivisionError)
+
+
+def test_list_shows_reproductions(runner, fake_registry):
+    result = runner.invoke(cli, ["list"])
+    assert result.exit_code == 0
+    lines = result.stdout.splitlines()
+    assert any(ln.split()[:3] == ["fig-ok", "fake", "reproduction"] for ln in lines)
+    # names are padded to one column across both sections
+    starts = {ln.index(ln.split()[1]) for ln in lines if ln.startswith("  ") and "(none)" not in ln}
+    assert len(starts) == 1
+
+
+def test_registry_from_the_reproductions_module(runner, monkeypatch):
+    """The real lookup reads ``smartgym.reproductions.REPRODUCTIONS``."""
+    import importlib
+
+    module = importlib.import_module("smartgym.reproductions")
+    monkeypatch.setattr(module, "REPRODUCTIONS", {"fake": FakeReproduction("fake")}, raising=False)
+    result = runner.invoke(cli, ["list"])
+    assert result.exit_code == 0
+    assert "fake reproduction fake" in result.stdout
+
+
+# -- progress bar ------------------------------------------------------------------------------------
+class TTY(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_silent_when_not_a_tty():
+    stream = io.StringIO()
+    clock = iter(range(100)).__next__
+    with ProgressBar("x", stream=stream, delay=0.0, clock=clock) as bar:
+        for k in range(1, 11):
+            bar(k / 10)
+    assert stream.getvalue() == ""
+
+
+def test_progress_bar_on_a_tty_waits_then_draws_and_clears():
+    stream = TTY()
+    now = [0.0]
+    with ProgressBar("simulating", stream=stream, delay=1.0, width=10, clock=lambda: now[0]) as bar:
+        bar(0.1)
+        assert stream.getvalue() == ""  # a short run draws nothing
+        now[0] = 2.0
+        bar(0.5)
+        assert "[#####-----]  50%" in stream.getvalue() and "2 s left" in stream.getvalue()
+    assert stream.getvalue().endswith("\r")
+
+
+# -- the real entry point ----------------------------------------------------------------------------
+def test_python_m_smartgym(tmp_path):
+    bad = write(tmp_path, "bad.toml", GOOD.replace("gamma = 1.0", "gamma = 1.0\ngamm = 2.0"))
+    ok = subprocess.run(
+        [sys.executable, "-m", "smartgym", "validate", DEFAULT_SCENARIO], capture_output=True, text=True
+    )
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout.strip() == f"ok: {DEFAULT_SCENARIO}" and ok.stderr == ""
+    res = subprocess.run([sys.executable, "-m", "smartgym", "validate", str(bad)], capture_output=True, text=True)
+    assert res.returncode == 2
+    assert res.stderr.startswith("error: controller.gamm") and "Traceback" not in res.stderr
