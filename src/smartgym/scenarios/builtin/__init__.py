@@ -1,0 +1,1 @@
+"""Scenario files shipped with smartgym (read with importlib.resources)."""

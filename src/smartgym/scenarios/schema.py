@@ -1,0 +1,814 @@
+"""The declarative schema of a scenario file.
+
+A scenario is a TOML document; this module says, as data, which keys it may hold, of which type, with
+which unit, default and one-line doc. Nothing here is specific to one controller, machine or user: a new
+kind is one more :class:`Kind` entry in the ``kinds`` of its table (see ``CONTROLLER``, ``MACHINE``...),
+a new table is one more :class:`Field` in :data:`SCHEMA`. The same entries drive validation
+(:func:`validate`), the error messages and the reference documentation (:func:`render_markdown`).
+
+Field types: :class:`Number`, :class:`Integer`, :class:`Boolean`, :class:`String`, :class:`Choice`,
+:class:`Periodic`, :class:`FilePath`, and the containers :class:`Table`, :class:`KindTable` (a table whose
+``kind`` key selects its field list) and :class:`ArrayOf` (e.g. a TOML array of tables ``[[faults]]``).
+Each ``check`` returns the normalized value (floats for numbers, absolute paths, defaults filled in) or
+raises :class:`ScenarioError`.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import json
+import math
+import re
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NoReturn
+
+__all__ = [
+    "OPTIONAL",
+    "REQUIRED",
+    "SCHEMA",
+    "ArrayOf",
+    "Boolean",
+    "Choice",
+    "Context",
+    "Field",
+    "FieldType",
+    "FilePath",
+    "Integer",
+    "Kind",
+    "KindTable",
+    "Number",
+    "Periodic",
+    "Ref",
+    "ScenarioError",
+    "String",
+    "Table",
+    "iter_fields",
+    "iter_kinds",
+    "render_markdown",
+    "validate",
+]
+
+
+# -- errors -----------------------------------------------------------------------------------------
+class ScenarioError(ValueError):
+    """A scenario that cannot be used. ``key`` is the dotted path of the culprit (``"machine.inertia"``).
+
+    The message is one line, ``<key>: <what is wrong>; <what would be valid>``, so that the CLI can print it
+    as is and a test can match it.
+    """
+
+    def __init__(self, key: str, problem: str, hint: str = ""):
+        self.key, self.problem, self.hint = key, problem, hint
+        message = f"{key}: {problem}; {hint}" if hint else f"{key}: {problem}"
+        super().__init__(" ".join(message.splitlines()))  # one line, whatever the parts held
+
+    def __reduce__(self):  # keeps the error picklable across worker processes
+        return type(self), (self.key, self.problem, self.hint)
+
+
+def fail(key: str, problem: str, hint: str = "") -> NoReturn:
+    raise ScenarioError(key, problem, hint)
+
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def join(key: str, name: str) -> str:
+    """The dotted key of ``name`` in table ``key``; odd names are quoted as in TOML (``a."b c"``)."""
+    name = name if _BARE_KEY.fullmatch(name) else json.dumps(name)
+    return f"{key}.{name}" if key else name
+
+
+def show(value: Any, limit: int = 40) -> str:
+    """A short one-line repr of a user value for messages."""
+    try:
+        text = f"{value:g}" if isinstance(value, float) else repr(value)
+    except ValueError:  # an int of more than sys.get_int_max_str_digits() digits
+        text = "<a very long number>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def what(value: Any) -> str:
+    """The TOML name of a value's type, with the value: ``a string ('fast')``."""
+    if isinstance(value, bool):
+        return f"a boolean ({str(value).lower()})"
+    if isinstance(value, int | float):
+        return f"a number ({show(value)})"
+    if isinstance(value, str):
+        return f"a string ({show(value)})"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, Mapping):
+        return "a table"
+    return f"a {type(value).__name__} ({show(value)})"  # TOML dates and times
+
+
+def suggest(name: str, valid: list[str]) -> str:
+    """The hint for an unknown key: the closest valid one (difflib), else the list of valid ones."""
+    close = difflib.get_close_matches(name, valid, n=1, cutoff=0.6)
+    if close:
+        return f"did you mean {close[0]!r}?"
+    return f"valid keys here are {', '.join(valid)}" if valid else "this table takes no keys"
+
+
+def with_unit(text: str, unit: str) -> str:
+    return f"{text} ({unit})" if unit and unit != "1" else text
+
+
+# -- defaults and context ----------------------------------------------------------------------------
+class _Marker:
+    def __init__(self, name: str):
+        self.name = name
+
+    def __repr__(self) -> str:
+        return self.name
+
+
+REQUIRED = _Marker("REQUIRED")  #: the key must be given
+OPTIONAL = _Marker("OPTIONAL")  #: the key may be absent, and is then absent from the normalized data
+
+
+@dataclass(frozen=True)
+class Ref:
+    """A default copied from another, earlier validated key, e.g. ``Ref("simulation.seed")``."""
+
+    path: str
+
+
+@dataclass
+class Context:
+    """What a check may need besides the value: the folder relative paths start from, and the normalized
+    document so far (for :class:`Ref` defaults; the referenced table must come earlier in the schema)."""
+
+    base_dir: Path
+    root: dict = field(default_factory=dict)
+
+    def lookup(self, path: str) -> Any:
+        node: Any = self.root
+        for part in path.split("."):
+            node = node[part]
+        return node
+
+
+# -- field types -------------------------------------------------------------------------------------
+class FieldType:
+    """A type of value. ``check`` validates and normalizes; ``describe`` names the valid values."""
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> Any:
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        raise NotImplementedError
+
+
+def _finite(value: Any, key: str, hint: str) -> float:
+    """``value`` as a finite float; bool is refused (TOML true is no number), int accepted."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        fail(key, f"expected a number, got {what(value)}", hint)
+    try:
+        x = float(value)
+    except OverflowError:
+        fail(key, f"{show(value)} is too large", hint)
+    if not math.isfinite(x):
+        fail(key, f"must be finite, got {show(x)}", hint)
+    return x
+
+
+@dataclass(frozen=True)
+class Number(FieldType):
+    """A finite real number, optionally bounded: ``gt`` / ``ge`` below, ``lt`` / ``le`` above."""
+
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+
+    def _bounds(self) -> list[tuple[str, float, Callable[[float, float], bool]]]:
+        ops = [
+            (">", self.gt, float.__gt__),
+            (">=", self.ge, float.__ge__),
+            ("<", self.lt, float.__lt__),
+            ("<=", self.le, float.__le__),
+        ]
+        return [(op, b, ok) for op, b, ok in ops if b is not None]
+
+    def describe(self) -> str:
+        if self.ge is not None and self.le is not None and self.gt is None and self.lt is None:
+            return f"a number in [{self.ge:g}, {self.le:g}]"
+        parts = [f"{op} {b:g}" for op, b, _ in self._bounds()]
+        return "a number" + (" " + " and ".join(parts) if parts else "")
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> float:
+        hint = "give " + with_unit(self.describe(), unit)
+        x = _finite(value, key, hint)
+        for op, bound, ok in self._bounds():
+            if not ok(x, float(bound)):
+                u = f" {unit}" if unit and unit != "1" else ""
+                fail(key, f"must be {op} {bound:g} (got {x:g}{u})", hint)
+        return x
+
+
+@dataclass(frozen=True)
+class Integer(FieldType):
+    """A whole number (a TOML integer; ``2.0`` is refused so that counts stay counts), ``>= ge``."""
+
+    ge: int | None = None
+
+    def describe(self) -> str:
+        return "an integer" + (f" >= {self.ge}" if self.ge is not None else "")
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> int:
+        hint = "give " + self.describe()
+        if isinstance(value, bool) or not isinstance(value, int):
+            fail(key, f"expected an integer, got {what(value)}", hint)
+        if self.ge is not None and value < self.ge:
+            fail(key, f"must be >= {self.ge} (got {show(value)})", hint)
+        if not -(2**63) <= value < 2**63:  # TOML integers are 64-bit; beyond, the scenario could not be written
+            fail(key, f"{show(value)} is outside the 64-bit TOML integer range", hint)
+        return value
+
+
+@dataclass(frozen=True)
+class Boolean(FieldType):
+    def describe(self) -> str:
+        return "true or false"
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> bool:
+        if not isinstance(value, bool):
+            fail(key, f"expected a boolean, got {what(value)}", "give true or false")
+        return value
+
+
+@dataclass(frozen=True)
+class String(FieldType):
+    nonempty: bool = False
+
+    def describe(self) -> str:
+        return "a non-empty string" if self.nonempty else "a string"
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> str:
+        if not isinstance(value, str):
+            fail(key, f"expected a string, got {what(value)}", "give " + self.describe())
+        if self.nonempty and not value.strip():
+            fail(key, "must not be empty", "give " + self.describe())
+        return value
+
+
+@dataclass(frozen=True)
+class Choice(FieldType):
+    options: tuple[str, ...]
+
+    def describe(self) -> str:
+        return "one of " + ", ".join(repr(o) for o in self.options)
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> str:
+        if not isinstance(value, str) or value not in self.options:
+            close = difflib.get_close_matches(str(value), self.options, n=1, cutoff=0.6)
+            extra = f" (did you mean {close[0]!r}?)" if close else ""
+            fail(key, f"{show(value) if isinstance(value, str) else what(value)} is not valid", self.describe() + extra)
+        return value
+
+
+@dataclass(frozen=True)
+class Periodic(FieldType):
+    """A function of the angle on the circle: a number, ``{cos, sin}`` (Fourier) or ``{angles, values}``
+    (periodic spline), see :class:`smartgym.circle.PeriodicFunction`. ``positive`` demands min > 0."""
+
+    positive: bool = True
+
+    FORMS = "a number, {cos = [...], sin = [...]} or {angles = [...], values = [...]}"
+
+    def describe(self) -> str:
+        return "a periodic function" + (" > 0 everywhere" if self.positive else "")
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> float | dict:
+        from smartgym.circle.periodic import PeriodicFunction
+
+        hint = f"give {self.FORMS}"
+        if isinstance(value, bool) or not isinstance(value, int | float | Mapping):
+            fail(key, f"expected a periodic function, got {what(value)}", hint)
+        if isinstance(value, Mapping):
+            spec = self._normalize_form(value, key)
+        else:
+            spec = _finite(value, key, hint)
+        try:
+            fn = PeriodicFunction.from_spec(spec)
+            lo, hi = fn.extrema()
+        except (TypeError, ValueError) as exc:
+            fail(key, str(exc), hint)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            fail(key, "takes non-finite values", "give coefficients of a moderate size")
+        if self.positive and lo <= 0:
+            u = f" {unit}" if unit and unit != "1" else ""
+            fail(
+                key,
+                f"must be positive everywhere on the circle (its minimum is {lo:.3g}{u})",
+                "give a function whose minimum is > 0",
+            )
+        return spec
+
+    def _normalize_form(self, value: Mapping, key: str) -> dict:
+        fourier, table = ("cos", "sin"), ("angles", "values")
+        for k in value:
+            if k not in fourier + table:
+                fail(join(key, str(k)), "unknown key in a periodic function", suggest(str(k), [*fourier, *table]))
+        if not value:
+            fail(key, "is an empty table", f"give {self.FORMS}")
+        is_fourier, is_table = bool(set(value) & set(fourier)), bool(set(value) & set(table))
+        if is_fourier and is_table:
+            fail(key, "mixes the Fourier form (cos, sin) and the table form (angles, values)", "use one")
+        for k in ("cos",) if is_fourier else table:
+            if k not in value:
+                fail(join(key, k), "missing required key", f"give {self.FORMS}")
+        out = {k: self._numbers(value.get(k, []), join(key, k)) for k in (fourier if is_fourier else table)}
+        if is_fourier and not out["cos"]:
+            fail(join(key, "cos"), "must not be empty", "give at least the mean value c0")
+        if is_table:
+            n, m = len(out["angles"]), len(out["values"])
+            if n != m:
+                fail(key, f"has {n} angles but {m} values", "give one value per angle")
+            if n < 3:
+                fail(key, "a table needs at least 3 points", "give 3 or more (angle, value) pairs")
+        return out
+
+    @staticmethod
+    def _numbers(value: Any, key: str) -> list[float]:
+        hint = "give an array of finite numbers"
+        if not isinstance(value, list):
+            fail(key, f"expected an array of numbers, got {what(value)}", hint)
+        return [_finite(v, f"{key}[{i}]", hint) for i, v in enumerate(value)]
+
+
+def csv_series(path: Path, key: str) -> None:
+    """Check a recorded (t, value) series: two numeric columns, optional header line, ``#`` comments,
+    at least 2 rows, finite values, strictly increasing t."""
+    hint = "give a CSV of rows 't, F' with finite numbers and strictly increasing t"
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        fail(key, f"cannot read {path.name} ({type(exc).__name__})", hint)
+    rows: list[tuple[int, list[float]]] = []
+    for n, cells in enumerate(csv.reader(lines), start=1):
+        if not cells or not "".join(cells).strip() or cells[0].lstrip().startswith("#"):
+            continue
+        try:
+            numbers = [float(c) for c in cells]
+        except ValueError:
+            if not rows and n == 1:  # a header line
+                continue
+            fail(key, f"{path.name} line {n} is not numeric ({show(','.join(cells))})", hint)
+        if len(numbers) != 2:
+            fail(key, f"{path.name} line {n} has {len(numbers)} columns, not 2", hint)
+        if not all(math.isfinite(x) for x in numbers):
+            fail(key, f"{path.name} line {n} holds a non-finite value", hint)
+        rows.append((n, numbers))
+    if len(rows) < 2:
+        fail(key, f"{path.name} has {len(rows)} data rows, needs at least 2", hint)
+    for (_, (t0, _f0)), (n, (t1, _f1)) in zip(rows, rows[1:], strict=False):
+        if t1 <= t0:
+            fail(key, f"{path.name} line {n}: t = {t1:g} does not increase (previous {t0:g})", hint)
+
+
+@dataclass(frozen=True)
+class FilePath(FieldType):
+    """A path to an existing file, relative to the scenario file's folder; normalized to an absolute
+    path so that a resolved scenario runs from anywhere. ``content`` checks the file itself."""
+
+    content: Callable[[Path, str], None] | None = None
+    what: str = "a file"
+
+    def describe(self) -> str:
+        return f"a path to {self.what}"
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> str:
+        if not isinstance(value, str) or not value.strip():
+            fail(key, f"expected a path, got {what(value)}", "give " + self.describe())
+        try:
+            path = Path(value).expanduser()
+            path = (path if path.is_absolute() else ctx.base_dir / path).resolve()
+            found = path.is_file()
+        except (OSError, ValueError, RuntimeError):  # NUL bytes, names too long, "~nobody"
+            found = False
+        if not found:
+            fail(
+                key,
+                f"file not found: {show(value, 80)}",
+                f"give a path relative to the scenario's folder {ctx.base_dir}",
+            )
+        if self.content is not None:
+            self.content(path, key)
+        return str(path)
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key of a table: name, type, unit (``"1"`` for dimensionless numbers), a one-line doc and a
+    default (a value, which is checked like a given one, :data:`REQUIRED`, :data:`OPTIONAL` or a
+    :class:`Ref`)."""
+
+    name: str
+    type: FieldType
+    unit: str
+    doc: str
+    default: Any = REQUIRED
+
+
+def _check_fields(
+    fields: tuple[Field, ...],
+    value: Mapping,
+    key: str,
+    ctx: Context,
+    kind: str | None = None,
+    elsewhere: Mapping[str, list[str]] | None = None,
+    out: dict | None = None,
+) -> dict:
+    """Validate the keys of one table (of kind ``kind``, in a :class:`KindTable`). ``elsewhere`` maps keys
+    valid only for other kinds to those kinds, for a better message than "unknown key"."""
+    names = [f.name for f in fields]
+    for k in value:
+        if k in names:
+            continue
+        if elsewhere and k in elsewhere:
+            fail(
+                join(key, k),
+                f"not used by {key}.kind = {kind!r}",
+                f"only by kind {', '.join(map(repr, elsewhere[k]))}; remove it or change {key}.kind",
+            )
+        fail(join(key, str(k)), "unknown key", suggest(str(k), names))
+    out = {} if out is None else out
+    for f in fields:
+        sub = join(key, f.name)
+        if f.name in value:
+            out[f.name] = f.type.check(value[f.name], sub, f.unit, ctx)
+        elif f.default is REQUIRED:
+            fail(sub, "missing required key", "give " + with_unit(f.type.describe(), f.unit))
+        elif f.default is not OPTIONAL:
+            default = ctx.lookup(f.default.path) if isinstance(f.default, Ref) else f.default
+            out[f.name] = f.type.check(default, sub, f.unit, ctx)
+    return out
+
+
+@dataclass(frozen=True)
+class Table(FieldType):
+    """A TOML table with a fixed field list."""
+
+    fields: tuple[Field, ...]
+
+    def describe(self) -> str:
+        return "a table"
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> dict:
+        if not isinstance(value, Mapping):
+            fail(key, f"expected a table, got {what(value)}", f"write it as a [{key}] table")
+        return _check_fields(self.fields, value, key, ctx)
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One ``kind`` of a :class:`KindTable`: its doc and its own fields."""
+
+    doc: str
+    fields: tuple[Field, ...] = ()
+
+
+@dataclass(frozen=True)
+class KindTable(FieldType):
+    """A table whose ``kind`` key selects the fields: those of ``kinds[kind]`` plus ``common``.
+    ``default`` is the kind when ``kind`` is absent (None: ``kind`` is required)."""
+
+    kinds: dict[str, Kind]
+    common: tuple[Field, ...] = ()
+    default: str | None = None
+
+    def describe(self) -> str:
+        return "a table with kind = " + " | ".join(repr(k) for k in self.kinds)
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> dict:
+        if not isinstance(value, Mapping):
+            fail(key, f"expected a table, got {what(value)}", f"write it as a [{key}] table")
+        kind_key, choices = join(key, "kind"), "choose one of " + ", ".join(map(repr, self.kinds))
+        kind = value.get("kind", self.default)
+        if kind is None:
+            fail(kind_key, "missing required key", choices)
+        if not isinstance(kind, str) or kind not in self.kinds:
+            close = difflib.get_close_matches(str(kind), list(self.kinds), n=1, cutoff=0.6)
+            extra = f" (did you mean {close[0]!r}?)" if close else ""
+            got = f"unknown kind {kind!r}" if isinstance(kind, str) else f"expected a string, got {what(kind)}"
+            fail(kind_key, got, choices + extra)
+        fields = self.kinds[kind].fields + self.common
+        mine = {f.name for f in fields}
+        elsewhere: dict[str, list[str]] = {}
+        for name, other in self.kinds.items():
+            for f in other.fields:
+                if f.name not in mine:
+                    elsewhere.setdefault(f.name, []).append(name)
+        body = {k: v for k, v in value.items() if k != "kind"}
+        return {"kind": kind, **_check_fields(fields, body, key, ctx, kind, elsewhere)}
+
+
+@dataclass(frozen=True)
+class ArrayOf(FieldType):
+    """A TOML array of items of one type, e.g. an array of tables ``[[faults]]``."""
+
+    item: FieldType
+    min_len: int = 0
+
+    def describe(self) -> str:
+        return f"an array, each item {self.item.describe()}"
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> list:
+        if not isinstance(value, list):
+            fail(key, f"expected an array, got {what(value)}", "give " + self.describe())
+        if len(value) < self.min_len:
+            fail(key, f"has {len(value)} items, needs at least {self.min_len}", "give " + self.describe())
+        return [self.item.check(v, f"{key}[{i}]", unit, ctx) for i, v in enumerate(value)]
+
+
+# -- the scenario schema -----------------------------------------------------------------------------
+# Units are those of the paper (SI, angles in rad). To add a kind, add a Kind entry to the dict of its
+# table; to add a table, add a Field to SCHEMA. Keep the order meaningful: it is the order of the
+# normalized data, of the docs, and Ref defaults may only point to earlier tables.
+
+POSITIVE, NONNEGATIVE, ANY = Number(gt=0), Number(ge=0), Number()
+FRACTION = Number(ge=0, le=1)
+SEED = Integer(ge=0)
+
+SIMULATION = Table(
+    (
+        Field("duration", POSITIVE, "s", "Simulated session length."),
+        Field(
+            "mode",
+            Choice(("continuous", "sampled")),
+            "",
+            "continuous: the controller acts on the continuous plant; sampled: zero-order hold at control_rate.",
+            "continuous",
+        ),
+        Field("control_rate", POSITIVE, "Hz", "Control (and output sampling) rate.", 1000),
+        Field("substeps", Integer(ge=1), "", "Integrator steps per control period.", 1),
+        Field("seed", SEED, "", "Seed of every random draw of the run.", 0),
+    )
+)
+
+MACHINE = KindTable(
+    {
+        "rotary": Kind(
+            "A one-degree-of-freedom rotary machine (arm crank, ergometer) with angle-dependent inertia.",
+            (Field("inertia", Periodic(), "kg m^2", "Inertia M(x) of the machine as seen at the crank."),),
+        ),
+        "constant_inertia": Kind(
+            "A rotary machine whose inertia does not depend on the angle.",
+            (Field("inertia", POSITIVE, "kg m^2", "Constant inertia M."),),
+        ),
+    },
+    common=(
+        Field("x0", ANY, "rad", "Initial angle.", 0),
+        Field("xdot0", ANY, "rad/s", "Initial angular velocity.", 0),
+        Field("torque_limit", POSITIVE, "N m", "Saturation of the machine's actuator torque.", OPTIONAL),
+    ),
+)
+
+EFFORT = KindTable(
+    {
+        "step": Kind(
+            "The user's force is multiplied by factor from time at on.",
+            (
+                Field("at", NONNEGATIVE, "s", "Time of the step."),
+                Field("factor", NONNEGATIVE, "1", "Multiplier of the force after the step."),
+            ),
+        ),
+        "decay": Kind(
+            "Fatigue: the force multiplier decays exponentially from 1 towards floor, from time start.",
+            (
+                Field("rate", NONNEGATIVE, "1/s", "Decay rate of the multiplier."),
+                Field("floor", FRACTION, "1", "Multiplier reached in the long run."),
+                Field("start", NONNEGATIVE, "s", "Time the decay begins.", 0),
+            ),
+        ),
+    }
+)
+
+_EFFORT_FIELD = Field("effort", EFFORT, "", "How the user's force changes over the session.", OPTIONAL)
+
+USER = KindTable(
+    {
+        "hill": Kind(
+            "Hill surface tau = a(x) - b(x) xdot (Part I eq. 4).",
+            (
+                Field("a", Periodic(), "N m", "Isometric torque a(x)."),
+                Field("b", Periodic(), "N m s/rad", "Velocity slope b(x)."),
+                _EFFORT_FIELD,
+            ),
+        ),
+        "exponential": Kind(
+            "Exponential force-velocity law tau = b exp(-a xdot).",
+            (
+                Field("a", POSITIVE, "s/rad", "Velocity decay constant a."),
+                Field("b", POSITIVE, "N m", "Isometric torque b."),
+                _EFFORT_FIELD,
+            ),
+        ),
+        "damper": Kind(
+            "A passive viscous load F = -c xdot (not a person: a test load).",
+            (Field("c", NONNEGATIVE, "N m s/rad", "Damping coefficient."),),
+        ),
+        "random": Kind(
+            "Band-limited random torque: a sum of sinusoids of random phase.",
+            (
+                Field("amplitude", NONNEGATIVE, "N m", "RMS amplitude of the torque."),
+                Field("bandwidth", POSITIVE, "Hz", "Highest frequency of the components."),
+                Field("components", Integer(ge=1), "", "Number of sinusoids.", 16),
+                Field("seed", SEED, "", "Seed of the phases and frequencies.", Ref("simulation.seed")),
+            ),
+        ),
+        "recorded": Kind(
+            "A recorded torque F(t), linearly interpolated.",
+            (
+                Field(
+                    "file",
+                    FilePath(csv_series, "a CSV file of (t, F) rows"),
+                    "",
+                    "CSV of (t in s, F in N m), relative to the scenario file's folder.",
+                ),
+            ),
+        ),
+    }
+)
+
+OBJECTIVE = Table(
+    (Field("rho", POSITIVE, "1", "Parameter rho of the objective (rho = 1: the mechanical power F xdot).", 1.0),)
+)
+
+REFERENCE = KindTable(
+    {
+        "optimal": Kind("The velocity field that optimizes the objective on the Hill surface the controller assumes."),
+        "constant": Kind("A constant velocity.", (Field("value", POSITIVE, "rad/s", "The velocity."),)),
+        "field": Kind("A given velocity field V(x).", (Field("v", Periodic(), "rad/s", "The velocity field V(x)."),)),
+    },
+    default="optimal",
+)
+
+CONTROLLER_HILL = KindTable(
+    {
+        "hill": Kind(
+            "Hill surface tau = a(x) - b(x) xdot.",
+            (
+                Field("a", Periodic(), "N m", "Isometric torque a(x)."),
+                Field("b", Periodic(), "N m s/rad", "Velocity slope b(x)."),
+            ),
+        ),
+        "exponential": Kind(
+            "Exponential law tau = b exp(-a xdot).",
+            (
+                Field("a", POSITIVE, "s/rad", "Velocity decay constant a."),
+                Field("b", POSITIVE, "N m", "Isometric torque b."),
+            ),
+        ),
+    },
+    default="hill",
+)
+
+CONTROLLER = KindTable(
+    {
+        "pvfc": Kind("Passive velocity field control with a virtual flywheel (Li & Horowitz)."),
+        "dynamic_damping": Kind("Passive velocity field control by dynamic damping (Part I)."),
+    },
+    common=(
+        Field("flywheel_inertia", POSITIVE, "kg m^2", "Inertia M2 of the virtual flywheel.", 1.0),
+        Field(
+            "energy",
+            POSITIVE,
+            "J",
+            "Total kinetic energy Ebar of the augmented system (absent: chosen automatically).",
+            OPTIONAL,
+        ),
+        Field("energy_margin", POSITIVE, "1", "Relative margin of the automatic Ebar over its lower bound.", 0.25),
+        Field("gamma", NONNEGATIVE, "1", "Convergence gain gamma of the velocity field controller.", 1.0),
+        Field("flywheel_v0", ANY, "rad/s", "Initial flywheel velocity (absent: chosen by the design).", OPTIONAL),
+        Field("hill", CONTROLLER_HILL, "", "The Hill surface the controller assumes (absent: the user's).", OPTIONAL),
+    ),
+)
+
+SCHEMA = Table(
+    (
+        Field("name", String(nonempty=True), "", "Short name of the scenario (used in file and figure names)."),
+        Field("description", String(), "", "What the scenario shows.", ""),
+        Field("simulation", SIMULATION, "", "How the session is simulated."),
+        Field("machine", MACHINE, "", "The exercise machine."),
+        Field("user", USER, "", "The person (or load) at the machine."),
+        Field("objective", OBJECTIVE, "", "What the optimal reference optimizes.", {}),
+        Field("reference", REFERENCE, "", "The velocity field the controller tracks.", {}),
+        Field("controller", CONTROLLER, "", "The passive controller."),
+    )
+)
+
+
+def validate(doc: Mapping, base_dir: Path) -> dict:
+    """The normalized scenario data of ``doc``: all defaults filled in, optional absent keys omitted."""
+    if not isinstance(doc, Mapping):
+        fail("<scenario>", f"expected a table, got {what(doc)}", "give a TOML document")
+    ctx = Context(Path(base_dir))
+    return _check_fields(SCHEMA.fields, doc, "", ctx, out=ctx.root)
+
+
+# -- introspection and docs --------------------------------------------------------------------------
+def iter_fields(table: FieldType = SCHEMA, prefix: str = "") -> Iterator[tuple[str, Field]]:
+    """Every field of the schema, recursively, as (``"user[hill].effort[step].at"``, field)."""
+    groups: list[tuple[str, tuple[Field, ...]]] = []
+    if isinstance(table, Table):
+        groups = [(prefix, table.fields)]
+    elif isinstance(table, KindTable):
+        groups = [(f"{prefix}[{name}]", kind.fields) for name, kind in table.kinds.items()]
+        groups.append((prefix, table.common))
+    elif isinstance(table, ArrayOf):
+        yield from iter_fields(table.item, prefix + "[]")
+    for path, fields in groups:
+        for f in fields:
+            sub = join(path, f.name)
+            yield sub, f
+            yield from iter_fields(f.type, sub)
+
+
+def iter_kinds(table: FieldType = SCHEMA, prefix: str = "") -> Iterator[tuple[str, str, Kind]]:
+    """Every kind of every :class:`KindTable`, as (table path, kind name, kind)."""
+    if isinstance(table, KindTable):
+        for name, kind in table.kinds.items():
+            yield prefix, name, kind
+    for path, f in iter_fields(table, prefix):
+        if isinstance(f.type, KindTable):
+            for name, kind in f.type.kinds.items():
+                yield path, name, kind
+
+
+def _default_text(f: Field) -> str:
+    if f.default is REQUIRED:
+        return "required"
+    if f.default is OPTIONAL:
+        return "optional"
+    if isinstance(f.default, Ref):
+        return f"`{f.default.path}`"
+    if isinstance(f.default, dict):
+        return "all defaults"
+    if isinstance(f.default, str):
+        return f'`"{f.default}"`'
+    return f"`{f.default}`"
+
+
+def _rows(fields: tuple[Field, ...], path: str, subtables: list[tuple[str, Field]]) -> list[str]:
+    """A Markdown table of ``fields``; the sub-tables among them are appended to ``subtables``."""
+    out = ["| key | type | unit | default | meaning |", "|---|---|---|---|---|"]
+    for f in fields:
+        kind = f.type.describe()
+        if isinstance(f.type, Table | KindTable | ArrayOf):
+            kind = f"table, see `[{join(path, f.name)}]`"
+            subtables.append((join(path, f.name), f))
+        unit = f"`{f.unit}`" if f.unit else ""
+        out.append(f"| `{f.name}` | {kind} | {unit} | {_default_text(f)} | {f.doc} |")
+    return out
+
+
+def _section(path: str, f: Field, done: set[str]) -> list[str]:
+    """The section of the sub-table ``f`` at ``path``, followed by those of its own sub-tables."""
+    if path in done:  # a sub-table shared by several kinds (user.effort) is listed once
+        return []
+    done.add(path)
+    presence = {"required": "Required.", "optional": "Optional."}.get(_default_text(f), "May be omitted.")
+    header = f"[[{path}]]" if isinstance(f.type, ArrayOf) else f"[{path}]"
+    lines = ["", f"## `{header}`", "", f"{f.doc} {presence}", ""]
+    t = f.type.item if isinstance(f.type, ArrayOf) else f.type
+    subtables: list[tuple[str, Field]] = []
+    if isinstance(t, Table):
+        lines += _rows(t.fields, path, subtables)
+    elif isinstance(t, KindTable):
+        default = f'default `"{t.default}"`' if t.default else "required"
+        lines.append(f"`kind` ({default}): " + ", ".join(f"`{k}`" for k in t.kinds) + ".")
+        if t.common:
+            lines += ["", "Keys of every kind:", "", *_rows(t.common, path, subtables)]
+        for name, kind in t.kinds.items():
+            lines += ["", f'### `{path}.kind = "{name}"`', "", kind.doc]
+            if kind.fields:
+                lines += ["", *_rows(kind.fields, path, subtables)]
+    for sub_path, sub in subtables:
+        lines += _section(sub_path, sub, done)
+    return lines
+
+
+def render_markdown(schema: Table = SCHEMA) -> str:
+    """The schema as Markdown: one section per table (depth first), one sub-section per kind."""
+    lines = [
+        "# Scenario reference",
+        "",
+        "Generated from `smartgym.scenarios.schema`; do not edit by hand.",
+        f"A periodic function is {Periodic.FORMS} (angles in rad).",
+        "",
+        "## Top level",
+        "",
+    ]
+    subtables: list[tuple[str, Field]] = []
+    lines += _rows(schema.fields, "", subtables)
+    done: set[str] = set()
+    for path, f in subtables:
+        lines += _section(path, f, done)
+    return "\n".join(lines) + "\n"
