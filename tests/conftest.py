@@ -16,9 +16,7 @@ from smartgym.users import AffineHillUser
 
 # Heavy property runs live behind a profile; CI still tries hundreds of cases.
 settings.register_profile("ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile(
-    "deep", max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
+settings.register_profile("deep", max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
@@ -30,9 +28,7 @@ def hill_user(a=(20.0, 4.0), a_s=(2.0,), b=(4.0, 0.5)):
     return AffineHillUser(P.fourier(list(a), list(a_s)), P.fourier(list(b)))
 
 
-def dd_loop(
-    machine=None, user=None, kind="dynamic_damping", field=None, gamma=1.0, flywheel_inertia=1.0, **kw
-):
+def dd_loop(machine=None, user=None, kind="dynamic_damping", field=None, gamma=1.0, flywheel_inertia=1.0, **kw):
     machine = machine or crank()
     user = user or hill_user()
     field = field or ModifiedPower(1.0).optimal_field(user)

@@ -48,9 +48,7 @@ def test_coriolis_is_half_the_inertia_slope(cos_tail, sin):
     m = RotaryMachine(P.fourier([1.5, *cos_tail], sin))
     x = np.linspace(0, 2 * np.pi, 17)
     h = 1e-6
-    np.testing.assert_allclose(
-        m.coriolis(x), 0.5 * (m.inertia(x + h) - m.inertia(x - h)) / (2 * h), atol=1e-7
-    )
+    np.testing.assert_allclose(m.coriolis(x), 0.5 * (m.inertia(x + h) - m.inertia(x - h)) / (2 * h), atol=1e-7)
 
 
 def test_machine_acceleration_is_eq1():

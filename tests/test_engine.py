@@ -46,9 +46,7 @@ def test_observed_order_of_convergence_is_four():
 def test_ledger_balances_in_continuous_mode(loop):
     """stored(t) - stored(0) = supplied(t) - dissipated(t) (Theorem 2 proof, item 1), to RK4 accuracy."""
     tr = run(loop, 20.0, x0=0.0, xdot0=1.0)
-    stored, supplied, dissipated = (
-        tr.column(c) for c in ("stored_energy", "supplied_energy", "dissipated_energy")
-    )
+    stored, supplied, dissipated = (tr.column(c) for c in ("stored_energy", "supplied_energy", "dissipated_energy"))
     residual = stored - stored[0] - supplied + dissipated
     assert np.max(np.abs(residual)) < 1e-8 * max(1.0, supplied[-1])
     assert np.all(np.diff(dissipated) >= -1e-12)  # B is positive definite (eq. 32)
@@ -84,9 +82,7 @@ def test_pure_python_path_equals_the_compiled_one(tmp_path):
     )
     env = dict(os.environ, SMARTGYM_PURE_PYTHON="1")
     root = os.path.dirname(os.path.dirname(__file__))
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True, check=True
-    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True, check=True)
     pure = np.array(json.loads(out.stdout))
     compiled = run(dd_loop(), 0.05, x0=0.0, xdot0=1.0).data[-1]
     np.testing.assert_allclose(pure, compiled, rtol=1e-12, atol=1e-12)

@@ -16,11 +16,13 @@ PURE_PYTHON = os.environ.get("SMARTGYM_PURE_PYTHON", "") not in ("", "0")
 if PURE_PYTHON:
 
     def kernel(func):
+        """Pure-Python path: the function itself."""
         return func
 
 else:
     from numba import njit
 
     def kernel(func):
+        """Compiled path: numba, cached on disk."""
         # fastmath stays off: the energy ledger and the passivity margin depend on exact IEEE order.
         return njit(cache=True, nogil=True, error_model="numpy")(func)

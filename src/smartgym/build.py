@@ -45,6 +45,7 @@ class Plan:
 
 
 def build_machine(d: dict) -> RotaryMachine:
+    """The true machine of [machine]: rotary (Part I eq. 1) or constant inertia (Kapadia eq. 1)."""
     limit = float(d.get("torque_limit", math.inf))
     if d["kind"] == "constant_inertia":
         return ConstantInertiaMachine.from_inertia(float(d["inertia"]), limit)
@@ -52,12 +53,14 @@ def build_machine(d: dict) -> RotaryMachine:
 
 
 def build_hill(d: dict, effort: Effort | None = None) -> HillUser:
+    """A Hill surface from a table with kind "hill" (a(x), b(x), Part I eq. 4) or "exponential"."""
     if d.get("kind", "hill") == "exponential":
         return ExponentialHillUser(float(d["a"]), float(d["b"]), effort)
     return AffineHillUser(PeriodicFunction.from_spec(d["a"]), PeriodicFunction.from_spec(d["b"]), effort)
 
 
 def build_user(d: dict, seed: int, base_dir: Path) -> User:
+    """The simulated user of [user]: the truth, which the controller never reads."""
     kind = d["kind"]
     if kind in ("hill", "exponential"):
         effort = Effort(**d["effort"]) if "effort" in d else None
@@ -65,9 +68,7 @@ def build_user(d: dict, seed: int, base_dir: Path) -> User:
     if kind == "damper":
         return DamperUser(float(d["c"]))
     if kind == "random":
-        return RandomUser(
-            float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"])
-        )
+        return RandomUser(float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"]))
     if kind == "recorded":
         path = Path(d["file"])
         return RecordedUser.from_csv(path if path.is_absolute() else base_dir / path)
@@ -89,6 +90,7 @@ def assumed_hill(scenario: Scenario, user: User) -> HillUser:
 
 
 def build_reference(d: dict, objective: ModifiedPower, hill: HillUser) -> VelocityField:
+    """The desired velocity field of [reference]; "optimal" is V* of the assumed Hill surface (eq. 6)."""
     kind = d.get("kind", "optimal")
     if kind == "constant":
         return ConstantField(float(d["value"]))

@@ -38,11 +38,10 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
 
 
 def summarize(scenario: Scenario, plan: Plan, df: pd.DataFrame) -> dict:
+    """The summary.json of a Part I run: passivity, ledger, tracking, design, and the theorem it shows."""
     c = plan.loop.controller
     t = df["t"].to_numpy()
-    col = {
-        k: df[k].to_numpy() for k in ("supplied_energy", "stored_energy", "dissipated_energy", "motor_work")
-    }
+    col = {k: df[k].to_numpy() for k in ("supplied_energy", "stored_energy", "dissipated_energy", "motor_work")}
     out = {
         "name": scenario.name,
         "controller": c.kind,
@@ -50,9 +49,7 @@ def summarize(scenario: Scenario, plan: Plan, df: pd.DataFrame) -> dict:
         "duration": plan.duration,
         "control_rate": plan.control_rate,
         "passivity": S.passivity(t, col["supplied_energy"], col["stored_energy"]),
-        "ledger": S.ledger(
-            col["supplied_energy"], col["stored_energy"], col["dissipated_energy"], col["motor_work"]
-        ),
+        "ledger": S.ledger(col["supplied_energy"], col["stored_energy"], col["dissipated_energy"], col["motor_work"]),
         "tracking": S.tracking(t, df["e1"].to_numpy()),
         "design": {
             "flywheel_inertia": c.flywheel_inertia,

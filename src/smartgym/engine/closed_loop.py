@@ -198,6 +198,7 @@ def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
 
 @kernel
 def record_final_sampled(k, t, y, rec, mp, up, cp, out, work):
+    """Record the last sample of a sampled run (measure, compute the torque, no update)."""
     force = user_force(up, t, y[0], y[1])
     control_law(cp, t, y[0], y[1], force, y, work[0], N_PLANT, out, True)
     torque = saturate_torque(mp, out[0])

@@ -20,6 +20,7 @@ DYNAMIC_DAMPING = 1
 
 @kernel
 def control_law(cp, t, x, xd, f_meas, y, dy, o, out, full):
+    """Run the control law of the controller kind packed in cp[0] (see the module docstring)."""
     kind = int(cp[0])
     if kind == PVFC or kind == DYNAMIC_DAMPING:
         velocity_field_control(cp, t, x, xd, y, dy, o, out, full)

@@ -40,6 +40,7 @@ class Trajectory:
 
 
 def initial_state(loop: ClosedLoop, x0: float, xdot0: float) -> np.ndarray:
+    """y(0) = [x0, xdot0, 0, 0, 0, z0]: the ledger starts at zero, the controller at its own z0."""
     z0 = loop.controller.initial_state(x0, xdot0)
     return np.concatenate([[x0, xdot0, 0.0, 0.0, 0.0], z0])
 
@@ -74,9 +75,7 @@ def run(
     columns = cl.BASE_COLUMNS + tuple(loop.controller.output_columns)
     rec = np.full((n_steps + 1, len(columns)), np.nan)
     step, final = (
-        (cl.run_continuous, cl.record_final)
-        if mode == "continuous"
-        else (cl.run_sampled, cl.record_final_sampled)
+        (cl.run_continuous, cl.record_final) if mode == "continuous" else (cl.run_sampled, cl.record_final_sampled)
     )
     chunk = n_steps if progress is None else max(1, n_steps // 100)
     k = 0

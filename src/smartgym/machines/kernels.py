@@ -36,6 +36,7 @@ def machine_kinetic_energy(mp, x, xd):
 
 @kernel
 def saturate_torque(mp, torque):
+    """Clip the commanded torque to the actuator limit mp[1]."""
     lim = mp[1]
     if torque > lim:
         return lim

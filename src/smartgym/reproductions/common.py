@@ -28,6 +28,7 @@ def variant(base: str, name: str, description: str, changes: dict) -> object:
 
 
 def run_all(scenarios: list, progress: Callable[[float], None] | None) -> list[Result]:
+    """Simulate each scenario, reporting progress over the whole set."""
     results = []
     for i, sc in enumerate(scenarios):
         sub = None if progress is None else (lambda f, i=i: progress((i + f) / len(scenarios)))
@@ -36,6 +37,7 @@ def run_all(scenarios: list, progress: Callable[[float], None] | None) -> list[R
 
 
 def check(name: str, passed: bool, detail: str) -> dict:
+    """One claim of the paper, checked: name, passed, and the numbers behind it."""
     return {"name": name, "passed": bool(passed), "detail": detail}
 
 

@@ -24,6 +24,7 @@ FIELD = {"kind": "field", "v": {"cos": [2.5, 0.3], "sin": [0.2]}}
 
 
 def scenarios() -> list:
+    """The runs: Theorem 1 from two starts, Theorem 2 from two starts, passivity for two non-Hill users."""
     sim = {"duration": 20.0, "mode": "continuous", "control_rate": 1000.0}
     out = [
         variant(
@@ -75,6 +76,7 @@ def _dd_with_hill() -> dict:
 
 
 def reproduce(outdir: Path, progress=None) -> dict:
+    """Run, check and save the Part I reproduction into outdir."""
     results = run_all(scenarios(), progress)
     by = {r.name: r for r in results}
     checks = []

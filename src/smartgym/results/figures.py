@@ -355,9 +355,7 @@ def energy_ledger(result: Result) -> Figure | None:
     return fig
 
 
-def _floor_inset(
-    ax: Any, t: np.ndarray, supplied: np.ndarray, floor_y: float, curves: list, floor: dict
-) -> None:
+def _floor_inset(ax: Any, t: np.ndarray, supplied: np.ndarray, floor_y: float, curves: list, floor: dict) -> None:
     """Zoom on the passivity floor when the run's energies dwarf c^2 (the floor is then a flat line at 0).
 
     The window spans the start of the run up to where the supplied energy has clearly left the floor,

@@ -207,8 +207,7 @@ def _glance_html(items: list[GlanceItem]) -> str:
     for it in items:
         cls = ' class="warn"' if it.warn else ""
         rows.append(
-            f"<tr{cls}><td>{_esc(it.label)}</td>{_value_cell(it.value)}"
-            f'<td class="unit">{_esc(it.unit)}</td></tr>'
+            f'<tr{cls}><td>{_esc(it.label)}</td>{_value_cell(it.value)}<td class="unit">{_esc(it.unit)}</td></tr>'
         )
     return '<table class="glance">\n' + "\n".join(rows) + "\n</table>"
 
@@ -230,9 +229,7 @@ def _figures_html(figure_pngs: Mapping[str, bytes]) -> str:
 
 def _summary_html(summary: Mapping[str, Any]) -> str:
     rows = [
-        f"<tr><td><code>{_esc(key)}</code></td>{_value_cell(value)}</tr>"
-        for key, value in _flatten(summary)
-        if key
+        f"<tr><td><code>{_esc(key)}</code></td>{_value_cell(value)}</tr>" for key, value in _flatten(summary) if key
     ]
     if not rows:
         return "<p>The summary is empty.</p>"

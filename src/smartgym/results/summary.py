@@ -48,6 +48,7 @@ def ledger(supplied, stored, dissipated, motor_work) -> dict:
 
 
 def tracking(t, e1) -> dict:
+    """RMS of e1 = xdot - V_d over the run and over its final window, and its largest value there."""
     tail = t >= t[0] + (1.0 - FINAL_FRACTION) * (t[-1] - t[0])
     return {
         "e1_rms": float(np.sqrt(np.mean(e1**2))),

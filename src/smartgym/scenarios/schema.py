@@ -70,6 +70,7 @@ class ScenarioError(ValueError):
 
 
 def fail(key: str, problem: str, hint: str = "") -> NoReturn:
+    """Raise the one-line ScenarioError for key."""
     raise ScenarioError(key, problem, hint)
 
 
@@ -115,6 +116,7 @@ def suggest(name: str, valid: list[str]) -> str:
 
 
 def with_unit(text: str, unit: str) -> str:
+    """Append the unit in parentheses, unless it is dimensionless ("1")."""
     return f"{text} ({unit})" if unit and unit != "1" else text
 
 
