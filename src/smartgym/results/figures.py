@@ -312,7 +312,10 @@ def tracking_error(result: Result) -> Figure | None:
                     label=rf"Theorem 2 bound, rate $\zeta/2$ = {0.5 * zeta:.3g} 1/s")  # fmt: skip
     # Frame the data, not the bound: the bound may fall many decades below the run's error floor.
     ax.set_ylim(max(LOG_FLOOR, 0.3 * float(err.min())), 3.0 * max(float(err.max()), e0))
-    ax.set_xlim(t[0], t[-1])
+    # A fast decay reaches round-off within seconds of a long run: show the decay, not the floor.
+    settled = np.nonzero(err < max(1e-9, 1e-9 * e0))[0]
+    t_end = t[-1] if not len(settled) else min(t[-1], t[0] + 2.0 * (t[settled[0]] - t[0]))
+    ax.set_xlim(t[0], t_end if t_end > t[0] else t[-1])
     ax.set_xlabel(r"time $t$ (s)")
     ax.set_ylabel(f"tracking error ({unit})")
     ax.grid(True, which="minor", color="0.93", lw=0.4)
