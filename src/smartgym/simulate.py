@@ -33,7 +33,7 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
         xdot0=plan.xdot0,
         progress=progress,
     )
-    df = pd.DataFrame(traj.data, columns=list(traj.columns))
+    df = pd.DataFrame(traj.data, columns=list(traj.columns), copy=False)
     return Result(scenario, df, summarize(scenario, plan, df), fields(plan))
 
 

@@ -8,6 +8,10 @@ A periodic function lives at an offset ``o`` of a parameter array ``p``:
   ``x_0 < ... < x_n = x_0 + 2 pi`` and ``4 n`` coefficients; on interval i, with ``s = x - x_i``,
   the value is ``c_i0 + c_i1 s + c_i2 s^2 + c_i3 s^3``.
 
+Functions are evaluated at an *angle* ``ang = (x, cos x, sin x)`` (:func:`angle`): one right-hand side
+evaluates several functions at the same x (inertia, Hill parameters, velocity field), and the cosine and
+sine, the dearest part of a Fourier evaluation, are computed once for all of them.
+
 :func:`packed_size` tells how many slots a function takes, so that models can pack several in a row.
 """
 
@@ -22,7 +26,13 @@ SPLINE = 1
 TWO_PI = 2.0 * math.pi
 
 
-@kernel
+@kernel(inline=True)
+def angle(x):
+    """The point x on the circle as ``(x, cos x, sin x)``, the form every periodic kernel takes."""
+    return (x, math.cos(x), math.sin(x))
+
+
+@kernel(inline=True)
 def packed_size(p, o):
     """Number of array slots used by the periodic function stored at offset ``o``."""
     n = int(p[o + 1])
@@ -31,18 +41,18 @@ def packed_size(p, o):
     return 2 + (n + 1) + 4 * n
 
 
-@kernel
-def periodic_eval(p, o, x):
-    """Value and derivative d/dx of the periodic function stored at offset ``o``, at angle ``x`` (rad)."""
+@kernel(inline=True)
+def periodic_eval(p, o, ang):
+    """Value and derivative d/dx of the periodic function stored at offset ``o``, at ``ang = angle(x)``."""
     kind = int(p[o])
     n = int(p[o + 1])
     if kind == FOURIER:
         v = p[o + 2]
         dv = 0.0
         if n > 0:
-            # Chebyshev-like recurrence for cos(kx), sin(kx): one cos and one sin per call.
-            c1 = math.cos(x)
-            s1 = math.sin(x)
+            # cos(kx), sin(kx) by the angle-addition recurrence from cos x, sin x: no further trig calls.
+            c1 = ang[1]
+            s1 = ang[2]
             ck = 1.0
             sk = 0.0
             for k in range(1, n + 1):
@@ -55,7 +65,7 @@ def periodic_eval(p, o, x):
     # Periodic spline: wrap into [x_0, x_0 + 2 pi), then locate the interval by bisection.
     k0 = o + 2
     x0 = p[k0]
-    xw = x0 + ((x - x0) % TWO_PI)
+    xw = x0 + ((ang[0] - x0) % TWO_PI)
     lo = 0
     hi = n
     while hi - lo > 1:
@@ -69,3 +79,16 @@ def periodic_eval(p, o, x):
     v = p[c] + s * (p[c + 1] + s * (p[c + 2] + s * p[c + 3]))
     dv = p[c + 1] + s * (2.0 * p[c + 2] + s * 3.0 * p[c + 3])
     return v, dv
+
+
+@kernel
+def periodic_eval_at(p, o, x):
+    """:func:`periodic_eval` at a bare angle x (rad), for callers outside the hot loop."""
+    return periodic_eval(p, o, angle(x))
+
+
+@kernel
+def periodic_eval_many(p, o, xs, v, dv):
+    """:func:`periodic_eval` at every angle of ``xs``, into ``v`` and ``dv`` (one compiled call)."""
+    for i in range(xs.shape[0]):
+        v[i], dv[i] = periodic_eval(p, o, angle(xs[i]))

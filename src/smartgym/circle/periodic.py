@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smartgym.circle.packed import FOURIER, SPLINE, TWO_PI, periodic_eval
+from smartgym.circle.packed import FOURIER, SPLINE, TWO_PI, periodic_eval_many
 
 __all__ = ["PeriodicFunction"]
 
@@ -101,11 +101,10 @@ class PeriodicFunction:
     def value_and_derivative(self, x):
         """Value and d/dx at x (scalar or array)."""
         xs = np.asarray(x, float)
-        flat = xs.reshape(-1)
+        flat = np.ascontiguousarray(xs.reshape(-1))
         v = np.empty_like(flat)
         dv = np.empty_like(flat)
-        for i, xi in enumerate(flat):
-            v[i], dv[i] = periodic_eval(self.packed, 0, xi)
+        periodic_eval_many(self.packed, 0, flat, v, dv)
         if xs.ndim == 0:
             return float(v[0]), float(dv[0])
         return v.reshape(xs.shape), dv.reshape(xs.shape)

@@ -145,11 +145,12 @@ class VelocityFieldController:
         ref = self.field.pack()
         hill = self.hill.without_effort().pack() if self.hill is not None else np.zeros(0)
         mach = self.machine.pack()
-        head = 7
+        head = 9
         ro, ho = head, head + len(ref)
         mo = ho + len(hill)
         kind = k.PVFC if self.kind == "pvfc" else k.DYNAMIC_DAMPING
-        hdr = [kind, self.flywheel_inertia, self.energy, self.gamma, ro, ho if len(hill) else -1, mo]
+        M2, E = self.flywheel_inertia, self.energy
+        hdr = [kind, M2, E, self.gamma, ro, ho if len(hill) else -1, mo, 0.5 / E, 1.0 / M2]
         return np.concatenate([hdr, ref, hill, mach])
 
     def initial_state(self, x0: float, xdot0: float) -> np.ndarray:

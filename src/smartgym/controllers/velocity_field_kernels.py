@@ -1,6 +1,7 @@
 """Compiled PVFC and dynamic damping control laws (Li & Horowitz Part I, eqs. 8-35).
 
-Parameter layout ``cp``: ``[kind, M2, Ebar, gamma, ref_offset, hill_offset, machine_offset]`` followed by
+Parameter layout ``cp``: ``[kind, M2, Ebar, gamma, ref_offset, hill_offset, machine_offset, 1/(2 Ebar),
+1/M2]`` (the reciprocals packed once: a division costs several multiplications in the hot loop) followed by
 the packed reference field, the packed Hill surface the controller *assumes* (dynamic damping only) and
 the packed machine model the controller *assumes*. The controller never reads the simulated truth.
 
@@ -46,13 +47,14 @@ def flywheel_field(M, dM, V, Vx, Vt, M2, Ebar):
     if rad < floor:
         rad = floor
     V2 = math.sqrt(rad)
-    V2x = -(dM * V * V + 2.0 * M * V * Vx) / (2.0 * M2 * V2)
-    V2t = -(M * V * Vt) / (M2 * V2)
+    inv = 1.0 / (M2 * V2)
+    V2x = -0.5 * (dM * V * V + 2.0 * M * V * Vx) * inv
+    V2t = -(M * V * Vt) * inv
     return V2, V2x, V2t
 
 
-@kernel
-def velocity_field_control(cp, t, x, xd, y, dy, o, out, full):
+@kernel(inline=True)
+def velocity_field_control(cp, t, ang, xd, y, dy, o, out, full):
     """PVFC (eq. 19) or the dynamic damping controller (eq. 35).
 
     The controller's state is ``y[o:]``; it writes ``dy[o] = d(v2)/dt`` and the outputs (only the first
@@ -66,15 +68,16 @@ def velocity_field_control(cp, t, x, xd, y, dy, o, out, full):
     mo = int(cp[6])
     v2 = y[o]
 
-    M, dM = periodic_eval(cp, mo + INERTIA_OFFSET, x)
-    V, Vx, Vt = reference_eval(cp, ro, t, x)
+    inv2E = cp[7]
+    M, dM = periodic_eval(cp, mo + INERTIA_OFFSET, ang)
+    V, Vx, Vt = reference_eval(cp, ro, t, ang)
     V2, V2x, V2t = flywheel_field(M, dM, V, Vx, Vt, M2, Ebar)
 
     P1 = M * V
     P2 = M2 * V2
     w1 = (M * Vx + 0.5 * dM * V) * xd + M * Vt
     w2 = M2 * (V2x * xd + V2t)
-    G12 = (w1 * P2 - P1 * w2) / (2.0 * Ebar)
+    G12 = (w1 * P2 - P1 * w2) * inv2E
     R12 = P1 * (M2 * v2) - (M * xd) * P2
     K12 = G12 + gamma * R12
 
@@ -82,14 +85,14 @@ def velocity_field_control(cp, t, x, xd, y, dy, o, out, full):
     D22 = 0.0
     B12 = 0.0
     if kind == DYNAMIC_DAMPING:
-        c = hill_force(cp, ho, x, V) / (2.0 * Ebar)
+        c = hill_force(cp, ho, ang, V) * inv2E
         D11 = c * M * V
         D22 = c * M2 * V
         B12 = c * M2 * V2
     D12 = -K12 + B12
 
     torque = -(D11 * xd + D12 * v2)
-    dy[o] = -(-D12 * xd + D22 * v2) / M2
+    dy[o] = (D12 * xd - D22 * v2) * cp[8]
 
     out[0] = torque
     out[1] = V

@@ -18,6 +18,7 @@ All loops work in place on arrays passed in, so they can run in chunks (for a pr
 from __future__ import annotations
 
 from smartgym._jit import kernel
+from smartgym.circle.packed import angle
 from smartgym.engine.dispatch import control_law
 from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy, saturate_torque
 from smartgym.users.kernels import user_force
@@ -46,16 +47,16 @@ def make_work(n_state: int, n_out: int):
     return np.zeros((WORK_ROWS, max(n_state, n_out)))
 
 
-@kernel
+@kernel(inline=True)
 def closed_loop_rhs(t, y, dy, mp, up, cp, out, full):
     """dy/dt of the continuous closed loop; returns (F, T) and leaves the controller outputs in out."""
-    x = y[0]
+    ang = angle(y[0])
     xd = y[1]
-    force = user_force(up, t, x, xd)
-    control_law(cp, t, x, xd, force, y, dy, N_PLANT, out, full)
+    force = user_force(up, t, ang, xd)
+    control_law(cp, t, ang, xd, force, y, dy, N_PLANT, out, full)
     torque = saturate_torque(mp, out[0])
     dy[0] = xd
-    dy[1] = machine_acceleration(mp, x, xd, force, torque)
+    dy[1] = machine_acceleration(mp, ang, xd, force, torque)
     dy[2] = force * xd
     dy[3] = torque * xd
     dy[4] = out[2]
@@ -70,7 +71,7 @@ def _record(rec, k, t, y, force, torque, out, mp):
     rec[k, 3] = force
     rec[k, 4] = torque
     rec[k, 5] = out[1]
-    rec[k, 6] = machine_kinetic_energy(mp, y[0], y[1]) + out[3]
+    rec[k, 6] = machine_kinetic_energy(mp, angle(y[0]), y[1]) + out[3]
     rec[k, 7] = y[2]
     rec[k, 8] = y[4]
     rec[k, 9] = y[3]
@@ -86,31 +87,36 @@ def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
     state."""
     n = y.shape[0]
     h = dt / nsub
-    s1 = work[0]
-    s2 = work[1]
-    s3 = work[2]
-    s4 = work[3]
     ys = work[4]
     for k in range(k0, k1):
         t = t0 + k * dt
         for sub in range(nsub):
             ts = t + sub * h
-            if sub == 0:
-                # The first RK4 stage is the closed loop at the sample itself: record it for free.
-                force, torque = closed_loop_rhs(ts, y, s1, mp, up, cp, out, True)
-                _record(rec, k, t, y, force, torque, out, mp)
-            else:
-                closed_loop_rhs(ts, y, s1, mp, up, cp, out, False)
             for i in range(n):
-                ys[i] = y[i] + 0.5 * h * s1[i]
-            closed_loop_rhs(ts + 0.5 * h, ys, s2, mp, up, cp, out, False)
-            for i in range(n):
-                ys[i] = y[i] + 0.5 * h * s2[i]
-            closed_loop_rhs(ts + 0.5 * h, ys, s3, mp, up, cp, out, False)
-            for i in range(n):
-                ys[i] = y[i] + h * s3[i]
-            closed_loop_rhs(ts + h, ys, s4, mp, up, cp, out, False)
-            for i in range(n):
+                ys[i] = y[i]
+            # The four stages in one loop, so that the closed loop, inlined, is compiled once. Each state
+            # loop is split at N_PLANT: a loop of known length is unrolled into registers (measured: the
+            # engine 25% faster), the controller's part stays general.
+            for st in range(4):
+                c = 0.0 if st == 0 else (1.0 if st == 3 else 0.5)
+                if st > 0:
+                    prev = work[st - 1]
+                    for i in range(N_PLANT):
+                        ys[i] = y[i] + c * h * prev[i]
+                    for i in range(N_PLANT, n):
+                        ys[i] = y[i] + c * h * prev[i]
+                record = st == 0 and sub == 0
+                force, torque = closed_loop_rhs(ts + c * h, ys, work[st], mp, up, cp, out, record)
+                if record:
+                    # The first stage is the closed loop at the sample itself: record it for free.
+                    _record(rec, k, t, y, force, torque, out, mp)
+            s1 = work[0]
+            s2 = work[1]
+            s3 = work[2]
+            s4 = work[3]
+            for i in range(N_PLANT):
+                y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
+            for i in range(N_PLANT, n):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
 
@@ -123,17 +129,18 @@ def record_final(k, t, y, rec, mp, up, cp, out, work):
 
 @kernel
 def _plant_rhs(t, y, dy, mp, up, torque):
-    x = y[0]
+    """The machine with the torque held: d/dt of x, xd and the user's and motor's work."""
+    ang = angle(y[0])
     xd = y[1]
-    force = user_force(up, t, x, xd)
+    force = user_force(up, t, ang, xd)
     dy[0] = xd
-    dy[1] = machine_acceleration(mp, x, xd, force, torque)
+    dy[1] = machine_acceleration(mp, ang, xd, force, torque)
     dy[2] = force * xd
     dy[3] = torque * xd
 
 
 @kernel
-def _controller_sample(cp, t, dt, x, xd, f_meas, y, out, work):
+def _controller_sample(cp, t, dt, ang, xd, f_meas, y, out, work):
     """One RK4 step of the controller's state ``y[N_PLANT:]`` with its measured inputs held; ``out``
     keeps the outputs at the sample itself (the first stage)."""
     n = y.shape[0]
@@ -144,16 +151,16 @@ def _controller_sample(cp, t, dt, x, xd, f_meas, y, out, work):
     ys = work[4]
     tmp = work[5]
     o = N_PLANT
-    control_law(cp, t, x, xd, f_meas, y, s1, o, out, True)
+    control_law(cp, t, ang, xd, f_meas, y, s1, o, out, True)
     for i in range(o, n):
         ys[i] = y[i] + 0.5 * dt * s1[i]
-    control_law(cp, t + 0.5 * dt, x, xd, f_meas, ys, s2, o, tmp, False)
+    control_law(cp, t + 0.5 * dt, ang, xd, f_meas, ys, s2, o, tmp, False)
     for i in range(o, n):
         ys[i] = y[i] + 0.5 * dt * s2[i]
-    control_law(cp, t + 0.5 * dt, x, xd, f_meas, ys, s3, o, tmp, False)
+    control_law(cp, t + 0.5 * dt, ang, xd, f_meas, ys, s3, o, tmp, False)
     for i in range(o, n):
         ys[i] = y[i] + dt * s3[i]
-    control_law(cp, t + dt, x, xd, f_meas, ys, s4, o, tmp, False)
+    control_law(cp, t + dt, ang, xd, f_meas, ys, s4, o, tmp, False)
     for i in range(o, n):
         y[i] += dt / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
@@ -173,10 +180,10 @@ def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
     ys = work[10]
     for k in range(k0, k1):
         t = t0 + k * dt
-        x = y[0]
+        ang = angle(y[0])
         xd = y[1]
-        force = user_force(up, t, x, xd)
-        _controller_sample(cp, t, dt, x, xd, force, y, out, work)
+        force = user_force(up, t, ang, xd)
+        _controller_sample(cp, t, dt, ang, xd, force, y, out, work)
         torque = saturate_torque(mp, out[0])
         _record(rec, k, t, y, force, torque, out, mp)
         y[4] += out[2] * dt
@@ -199,7 +206,8 @@ def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
 @kernel
 def record_final_sampled(k, t, y, rec, mp, up, cp, out, work):
     """Record the last sample of a sampled run (measure, compute the torque, no update)."""
-    force = user_force(up, t, y[0], y[1])
-    control_law(cp, t, y[0], y[1], force, y, work[0], N_PLANT, out, True)
+    ang = angle(y[0])
+    force = user_force(up, t, ang, y[1])
+    control_law(cp, t, ang, y[1], force, y, work[0], N_PLANT, out, True)
     torque = saturate_torque(mp, out[0])
     _record(rec, k, t, y, force, torque, out, mp)

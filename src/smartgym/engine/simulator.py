@@ -73,7 +73,9 @@ def run(
     out = np.zeros(n_out)
     work = cl.make_work(len(y), n_out)
     columns = cl.BASE_COLUMNS + tuple(loop.controller.output_columns)
-    rec = np.full((n_steps + 1, len(columns)), np.nan)
+    # Column-major, so that the DataFrame of the result wraps the columns without copying them.
+    # Every row is written by the loop, so the record needs no initial fill.
+    rec = np.empty((n_steps + 1, len(columns)), order="F")
     step, final = (
         (cl.run_continuous, cl.record_final) if mode == "continuous" else (cl.run_sampled, cl.record_final_sampled)
     )

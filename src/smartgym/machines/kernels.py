@@ -15,22 +15,22 @@ INERTIA_OFFSET = 2
 
 
 @kernel
-def machine_inertia(mp, x):
-    """M(x) and M'(x) (kg m^2, kg m^2/rad)."""
-    return periodic_eval(mp, INERTIA_OFFSET, x)
+def machine_inertia(mp, ang):
+    """M(x) and M'(x) (kg m^2, kg m^2/rad) at ``ang = angle(x)``."""
+    return periodic_eval(mp, INERTIA_OFFSET, ang)
 
 
 @kernel
-def machine_acceleration(mp, x, xd, force, torque):
+def machine_acceleration(mp, ang, xd, force, torque):
     """xdd from Part I eq. 1, M xdd + C xd^2 = F + T, with C = M'/2 (the paper's dM/dx = 2C)."""
-    m, dm = periodic_eval(mp, INERTIA_OFFSET, x)
+    m, dm = periodic_eval(mp, INERTIA_OFFSET, ang)
     return (force + torque - 0.5 * dm * xd * xd) / m
 
 
 @kernel
-def machine_kinetic_energy(mp, x, xd):
+def machine_kinetic_energy(mp, ang, xd):
     """1/2 M(x) xd^2 (J), the machine's part of Part I eq. 11."""
-    m, _ = periodic_eval(mp, INERTIA_OFFSET, x)
+    m, _ = periodic_eval(mp, INERTIA_OFFSET, ang)
     return 0.5 * m * xd * xd
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from smartgym.circle import PeriodicFunction
+from smartgym.circle.packed import angle
 from smartgym.machines import kernels as k
 
 
@@ -40,10 +41,10 @@ class RotaryMachine:
         return 0.5 * self.inertia.derivative(x)
 
     def acceleration(self, x: float, xd: float, force: float, torque: float) -> float:
-        return float(k.machine_acceleration(self.pack(), x, xd, force, torque))
+        return float(k.machine_acceleration(self.pack(), angle(x), xd, force, torque))
 
     def kinetic_energy(self, x: float, xd: float) -> float:
-        return float(k.machine_kinetic_energy(self.pack(), x, xd))
+        return float(k.machine_kinetic_energy(self.pack(), angle(x), xd))
 
     def inertia_bounds(self) -> tuple[float, float]:
         return self.inertia.extrema()

@@ -24,10 +24,11 @@ class VelocityField:
 
     def evaluate(self, x, t: float = 0.0):
         """(V_d, dV_d/dx, dV_d/dt) at angle(s) x (rad) and time t (s)."""
-        p = self.pack()
-        xs = np.atleast_1d(np.asarray(x, float))
-        out = np.array([k.reference_eval(p, 0, t, xi) for xi in xs]).T
-        return tuple(o if np.ndim(x) else float(o[0]) for o in out)
+        xs = np.ascontiguousarray(np.atleast_1d(np.asarray(x, float)).ravel())
+        out = np.empty((3, xs.size))
+        k.reference_eval_many(self.pack(), 0, float(t), xs, out)
+        shape = np.shape(x)
+        return tuple(o.reshape(shape) if shape else float(o[0]) for o in out)
 
     def __call__(self, x, t: float = 0.0):
         return self.evaluate(x, t)[0]

@@ -8,7 +8,7 @@ optimal field of Part I eq. 6 for an affine Hill surface, kept exact with its de
 from __future__ import annotations
 
 from smartgym._jit import kernel
-from smartgym.circle.packed import packed_size, periodic_eval
+from smartgym.circle.packed import angle, packed_size, periodic_eval
 
 CONSTANT = 0
 FIELD = 1
@@ -16,15 +16,24 @@ RATIO = 2
 
 
 @kernel
-def reference_eval(rp, o, t, x):
-    """V_d, dV_d/dx and dV_d/dt (rad/s, 1/s, rad/s^2) of the field stored at offset ``o``."""
+def reference_eval(rp, o, t, ang):
+    """V_d, dV_d/dx and dV_d/dt (rad/s, 1/s, rad/s^2) of the field stored at offset ``o``, at
+    ``ang = angle(x)``."""
     kind = int(rp[o])
     if kind == CONSTANT:
         return rp[o + 1], 0.0, 0.0
     if kind == FIELD:
-        v, dv = periodic_eval(rp, o + 1, x)
+        v, dv = periodic_eval(rp, o + 1, ang)
         return v, dv, 0.0
     gain = rp[o + 1]
-    a, da = periodic_eval(rp, o + 2, x)
-    b, db = periodic_eval(rp, o + 2 + packed_size(rp, o + 2), x)
-    return gain * a / b, gain * (da * b - a * db) / (b * b), 0.0
+    a, da = periodic_eval(rp, o + 2, ang)
+    b, db = periodic_eval(rp, o + 2 + packed_size(rp, o + 2), ang)
+    ib = 1.0 / b
+    return gain * a * ib, gain * (da * b - a * db) * ib * ib, 0.0
+
+
+@kernel
+def reference_eval_many(rp, o, t, xs, out):
+    """:func:`reference_eval` at every angle of ``xs``: ``out[:, i] = (V_d, dV_d/dx, dV_d/dt)``."""
+    for i in range(xs.shape[0]):
+        out[0, i], out[1, i], out[2, i] = reference_eval(rp, o, t, angle(xs[i]))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from smartgym._jit import kernel
-from smartgym.circle.packed import packed_size, periodic_eval
+from smartgym.circle.packed import angle, packed_size, periodic_eval
 
 AFFINE_HILL = 0
 EXPONENTIAL_HILL = 1
@@ -26,14 +26,14 @@ BODY = 5
 
 
 @kernel
-def hill_force(up, o, x, v):
+def hill_force(up, o, ang, v):
     """F_h(x, v) of the Hill user packed at offset o, without its effort factor (Part I eqs. 2-4;
     Kapadia et al. eq. 2)."""
     kind = int(up[o])
     body = o + BODY
     if kind == AFFINE_HILL:
-        a, _ = periodic_eval(up, body, x)
-        b, _ = periodic_eval(up, body + packed_size(up, body), x)
+        a, _ = periodic_eval(up, body, ang)
+        b, _ = periodic_eval(up, body + packed_size(up, body), ang)
         return a - b * v
     if kind == EXPONENTIAL_HILL:
         return up[body + 1] * math.exp(-up[body] * v)
@@ -41,16 +41,23 @@ def hill_force(up, o, x, v):
 
 
 @kernel
-def hill_slope(up, o, x, v):
+def hill_slope(up, o, ang, v):
     """dF_h/dv, non-positive for a Hill surface (Part I Assumption 1.1)."""
     kind = int(up[o])
     body = o + BODY
     if kind == AFFINE_HILL:
-        b, _ = periodic_eval(up, body + packed_size(up, body), x)
+        b, _ = periodic_eval(up, body + packed_size(up, body), ang)
         return -b
     if kind == EXPONENTIAL_HILL:
         return -up[body] * up[body + 1] * math.exp(-up[body] * v)
     return math.nan
+
+
+@kernel
+def hill_force_many(up, o, xs, vs, out):
+    """:func:`hill_force` at every pair (xs[i], vs[i]) (one compiled call, for grids and figures)."""
+    for i in range(xs.shape[0]):
+        out[i] = hill_force(up, o, angle(xs[i]), vs[i])
 
 
 @kernel
@@ -68,12 +75,12 @@ def effort_factor(up, t):
     return 1.0
 
 
-@kernel
-def user_force(up, t, x, xd):
-    """The force (N m) the simulated user applies at time t, position x, velocity xd."""
+@kernel(inline=True)
+def user_force(up, t, ang, xd):
+    """The force (N m) the simulated user applies at time t, position ``ang = angle(x)``, velocity xd."""
     kind = int(up[0])
     if kind == AFFINE_HILL or kind == EXPONENTIAL_HILL:
-        return effort_factor(up, t) * hill_force(up, 0, x, xd)
+        return effort_factor(up, t) * hill_force(up, 0, ang, xd)
     if kind == DAMPER:
         return -up[BODY] * xd
     if kind == RANDOM:

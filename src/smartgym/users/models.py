@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from smartgym.circle import PeriodicFunction
+from smartgym.circle.packed import angle
 from smartgym.users import kernels as k
 
 
@@ -53,7 +54,7 @@ class User:
         raise NotImplementedError
 
     def force(self, t: float, x: float, xd: float) -> float:
-        return float(k.user_force(self.pack(), t, x, xd))
+        return float(k.user_force(self.pack(), t, angle(x), xd))
 
 
 class HillUser(User):
@@ -62,12 +63,15 @@ class HillUser(User):
     is_hill = True
 
     def hill(self, x, v):
-        p = self.pack()
-        return np.vectorize(lambda xi, vi: k.hill_force(p, 0, xi, vi), otypes=[float])(x, v)
+        """F_h(x, v) without the effort factor, broadcast over arrays x (rad) and v (rad/s)."""
+        xs, vs = np.broadcast_arrays(np.asarray(x, float), np.asarray(v, float))
+        out = np.empty(xs.size)
+        k.hill_force_many(self.pack(), 0, np.ascontiguousarray(xs.ravel()), np.ascontiguousarray(vs.ravel()), out)
+        return out.reshape(xs.shape) if xs.ndim else float(out[0])
 
     def hill_slope(self, x, v):
         p = self.pack()
-        return np.vectorize(lambda xi, vi: k.hill_slope(p, 0, xi, vi), otypes=[float])(x, v)
+        return np.vectorize(lambda xi, vi: k.hill_slope(p, 0, angle(xi), vi), otypes=[float])(x, v)
 
     def without_effort(self) -> HillUser:  # pragma: no cover - overridden
         raise NotImplementedError
