@@ -97,3 +97,39 @@ def test_energy_is_chosen_with_the_stated_margin():
     c = dd_loop(energy_margin=0.5).controller
     x = np.linspace(0, 2 * np.pi, 1024, endpoint=False)
     assert c.energy == pytest.approx(1.5 * np.max(0.5 * c.machine.inertia(x) * c.field(x) ** 2))
+
+
+def _modulated_loop(kind, user=None):
+    from smartgym.references import ModulatedField
+
+    machine, user = crank(), user or hill_user()
+    field = ModulatedField(P.fourier([2.2, 0.2], [0.1]), 0.15, 1.3)
+    c = VelocityFieldController.design(kind, machine, field, hill_user(), 1.0, None, 2.0)
+    return ClosedLoop(machine, user, c)
+
+
+def test_theorem1_holds_for_a_field_that_varies_in_time():
+    """With V_d(x, t), G of eq. 20 carries S_a (eq. 18) so that eq. 22 still holds: kappa_a is conserved
+    (eq. 24) and v_a -> beta V_a(x, t). Without S_a the PVFC would not follow the modulation."""
+    loop = _modulated_loop("pvfc", DamperUser(0.0))
+    tr = run(loop, 30.0, control_rate=2000.0, x0=0.0, xdot0=0.8)
+    kappa = tr.column("stored_energy")
+    assert np.max(np.abs(kappa - kappa[0])) < 1e-9 * kappa[0]
+    beta = math.sqrt(kappa[0] / loop.controller.energy)
+    e = np.hypot(
+        tr.column("xdot") - beta * tr.column("v_desired"),
+        tr.column("flywheel_velocity") - beta * tr.column("flywheel_v_desired"),
+    )
+    assert e[-1] < 1e-7 and e[0] > 0.1
+    assert np.ptp(tr.column("v_desired")[-4000:]) > 0.3  # the field really moved in time
+
+
+def test_theorem2_holds_for_a_field_that_varies_in_time():
+    """Theorem 2 with V_d(x, t): P_min is the minimum of F_d V_d over x and t (Assumption 1.3)."""
+    loop = _modulated_loop("dynamic_damping")
+    zeta = loop.controller.zeta
+    tr = run(loop, 10.0, control_rate=2000.0, x0=0.0, xdot0=4.0)
+    t, en = tr.column("t"), tr.column("error_norm")
+    live = en > ERROR_FLOOR
+    assert np.all(en[live] <= en[0] * np.exp(-0.5 * zeta * t[live]) * (1 + 1e-6))
+    assert en[-1] < 1e-6 * en[0]

@@ -105,12 +105,12 @@ class VelocityFieldController:
         if kind not in ("pvfc", "dynamic_damping"):
             raise DesignError("controller.kind", f"must be 'pvfc' or 'dynamic_damping', not {kind!r}")
         x = np.linspace(0.0, 2 * math.pi, grid, endpoint=False)
-        v = field(x)
-        if not np.all(np.isfinite(v)) or v.min() <= 0.0:
+        v_lo, v = field.envelope(x)  # a time-varying field is checked at its extremes over time
+        if not np.all(np.isfinite(v)) or v_lo.min() <= 0.0:
             raise DesignError(
                 "reference",
                 f"the desired velocity field must be positive and bounded (Part I Assumption 1.2); "
-                f"its minimum on the circle is {v.min():.4g} rad/s",
+                f"its minimum on the circle is {v_lo.min():.4g} rad/s",
             )
         m = machine.inertia(x)
         kinetic_max = float(np.max(0.5 * m * v * v))
@@ -118,7 +118,8 @@ class VelocityFieldController:
         if kind == "dynamic_damping":
             if hill is None:
                 raise DesignError("controller.hill", "dynamic damping needs the Hill surface it assumes")
-            p = hill.hill(x, v) * v
+            # F_h(x, V) V is concave in V on an affine surface: its minimum over the envelope is at an end.
+            p = np.minimum(hill.hill(x, v) * v, hill.hill(x, v_lo) * v_lo)
             p_min = float(p.min())
             if not p_min > 0.0:
                 i = int(np.argmin(p))
@@ -137,7 +138,7 @@ class VelocityFieldController:
                 "(Part I eqs. 13-14); "
                 "give a larger energy or omit it to choose it automatically",
             )
-        a1 = Assumption1(float(v.min()), float(v.max()), p_min, kinetic_max)
+        a1 = Assumption1(float(v_lo.min()), float(v.max()), p_min, kinetic_max)
         return cls(kind, machine, field, hill, flywheel_inertia, float(energy), gamma, flywheel_v0, a1)
 
     # -- what the engine needs ---------------------------------------------------------------------

@@ -1,5 +1,5 @@
 """Reference generators: the desired velocity fields V_d(x, t) a controller tracks."""
 
-from smartgym.references.fields import ConstantField, PeriodicField, RatioField, VelocityField
+from smartgym.references.fields import ConstantField, ModulatedField, PeriodicField, RatioField, VelocityField
 
-__all__ = ["ConstantField", "PeriodicField", "RatioField", "VelocityField"]
+__all__ = ["ConstantField", "ModulatedField", "PeriodicField", "RatioField", "VelocityField"]

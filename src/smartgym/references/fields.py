@@ -33,6 +33,11 @@ class VelocityField:
     def __call__(self, x, t: float = 0.0):
         return self.evaluate(x, t)[0]
 
+    def envelope(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """(min over t, max over t) of V_d(x, t) at each angle; a time-invariant field is its own."""
+        v = self(x)
+        return v, v
+
     def bounds(self, samples: int = 2048) -> tuple[float, float]:
         x = np.linspace(0.0, 2 * np.pi, samples, endpoint=False)
         v = self(x)
@@ -57,6 +62,25 @@ class PeriodicField(VelocityField):
 
     def pack(self) -> np.ndarray:
         return np.concatenate([[k.FIELD], self.v.packed])
+
+
+@dataclass(frozen=True)
+class ModulatedField(VelocityField):
+    """V_d(x, t) = v(x) (1 + eps sin(omega t)) (rad/s; omega in rad/s): a field that varies in time.
+
+    It exercises the time-variation term S_a of Part I eq. 18, which Part II's reference generator needs;
+    |eps| < 1 keeps it positive."""
+
+    v: PeriodicFunction
+    eps: float
+    omega: float
+
+    def pack(self) -> np.ndarray:
+        return np.concatenate([[k.MODULATED, self.eps, self.omega], self.v.packed])
+
+    def envelope(self, x):
+        v = self.v(x)
+        return v * (1.0 - abs(self.eps)), v * (1.0 + abs(self.eps))
 
 
 @dataclass(frozen=True)

@@ -2,10 +2,14 @@
 
 Layout: ``rp[0]`` kind; constant: ``rp[1]`` value; field: ``rp[1:]`` a packed periodic function;
 ratio: ``rp[1]`` a gain k and two packed functions a, b with ``V = k a(x) / b(x)`` (the closed-form
-optimal field of Part I eq. 6 for an affine Hill surface, kept exact with its derivative).
+optimal field of Part I eq. 6 for an affine Hill surface, kept exact with its derivative); modulated:
+``rp[1:3] = (eps, omega)`` and a packed v with ``V = v(x) (1 + eps sin(omega t))``, a field that varies
+in time, so that the S_a term of Part I eq. 18 is exercised.
 """
 
 from __future__ import annotations
+
+import math
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle, packed_size, periodic_eval
@@ -13,6 +17,7 @@ from smartgym.circle.packed import angle, packed_size, periodic_eval
 CONSTANT = 0
 FIELD = 1
 RATIO = 2
+MODULATED = 3
 
 
 @kernel
@@ -25,6 +30,12 @@ def reference_eval(rp, o, t, ang):
     if kind == FIELD:
         v, dv = periodic_eval(rp, o + 1, ang)
         return v, dv, 0.0
+    if kind == MODULATED:
+        eps = rp[o + 1]
+        omega = rp[o + 2]
+        v, dv = periodic_eval(rp, o + 3, ang)
+        s = 1.0 + eps * math.sin(omega * t)
+        return v * s, dv * s, v * eps * omega * math.cos(omega * t)
     gain = rp[o + 1]
     a, da = periodic_eval(rp, o + 2, ang)
     b, db = periodic_eval(rp, o + 2 + packed_size(rp, o + 2), ang)

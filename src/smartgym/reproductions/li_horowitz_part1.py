@@ -10,12 +10,12 @@ V_high = 6 rad/s that Part II's experiment (Sec. V) uses to bracket its subject'
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from smartgym.realization import realize, simulate_mechanism
 from smartgym.reproductions.common import check, run_all, variant, write_index
 
 BASE = "crank-part1"
@@ -112,8 +112,36 @@ def reproduce(outdir: Path, progress=None) -> dict:
                     f"initial stored {p['initial_stored_energy']:.4g} J)",
                 )
             )
-    figures = {"theorem1": _theorem1_figure(by), "theorem2": _theorem2_figure(by), "passivity": _passivity_figure(by)}
+    realization = _realization(by["theorem2-xdot0-5"])
+    checks.append(realization["check"])
+    figures = {
+        "theorem1": _theorem1_figure(by),
+        "theorem2": _theorem2_figure(by),
+        "passivity": _passivity_figure(by),
+        "realization": realization["figure"],
+    }
     return write_index(outdir, "Li & Horowitz 1997, Part I, in simulation", results, checks, figures)
+
+
+def _realization(r) -> dict:
+    """Sec. IV, Proposition 1: the spring-and-dampers mechanism of Fig. 7, scheduled from the run's D(t)
+    and driven by its xdot(t), reproduces the controller's torque."""
+    df = r.timeseries.iloc[:4001]  # the first 4 s hold the transient, where D(t) moves most
+    t = df.t.to_numpy()
+    M2 = r.summary["design"]["flywheel_inertia"]
+    real = realize(t, df.damping_D11.to_numpy(), df.damping_D12.to_numpy(), df.damping_D22.to_numpy(), M2)
+    f0 = real.spring_force(df.flywheel_velocity.to_numpy()[0])
+    torque, _ = simulate_mechanism(t, df.xdot.to_numpy(), real, f0)
+    T = df.motor_torque.to_numpy()
+    err = float(np.max(np.abs(torque - T)) / np.max(np.abs(T)))
+    fig, ax = _axes("torque T (N m)")
+    ax.plot(t, T, "k-", label="dynamic damping controller (eq. 35)")
+    ax.plot(t[::50], torque[::50], "o", color="0.4", mfc="none", ms=4, label="spring + 4 dampers (Fig. 7)")
+    ax.legend(title=f"K = {real.K:.3g} N m/rad, delta = {real.delta:.3g}")
+    passed = real.report.holds and err < 1e-4
+    detail = f"Assumption 2 holds: {real.report.holds}; K = {real.K:.4g}; max |T_mech - T| / max |T| = {err:.2e}"
+    return {"check": check("passive realization reproduces the controller (Sec. IV, Prop. 1)", passed, detail),
+            "figure": fig}  # fmt: skip
 
 
 def _axes(ylabel: str):
@@ -159,4 +187,4 @@ def _passivity_figure(by: dict) -> Figure:
     return fig
 
 
-__all__ = ["reproduce", "scenarios", "math"]
+__all__ = ["reproduce", "scenarios"]
