@@ -17,21 +17,12 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import pandas as pd
 
+from smartgym.engine.closed_loop import BASE_COLUMNS
+
 __all__ = ["Result", "ScenarioLike", "TIMESERIES_CORE", "TIMESERIES_OPTIONAL", "FIELD_KEYS", "jsonable"]
 
-#: Columns every time series carries (units: s, rad, rad/s, N m, N m, rad/s, J, J, J, J).
-TIMESERIES_CORE: tuple[str, ...] = (
-    "t",
-    "x",
-    "xdot",
-    "user_force",
-    "motor_torque",
-    "v_desired",
-    "stored_energy",
-    "supplied_energy",
-    "dissipated_energy",
-    "motor_work",
-)
+#: Columns every time series carries (units: s, rad, rad/s, N m, N m, rad/s, J, J, J, J): the engine's.
+TIMESERIES_CORE: tuple[str, ...] = BASE_COLUMNS
 
 #: Columns drawn only when present: flywheel velocity (rad/s), sqrt(2W) (sqrt(J), Part I eq. 37),
 #: e1 = xdot - V_d (rad/s).
