@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from smartgym.controllers import velocity_field_kernels as k
+from smartgym.controllers.base import Controller
 from smartgym.machines import RotaryMachine
 from smartgym.references import VelocityField
 from smartgym.users import HillUser
@@ -54,7 +55,7 @@ class Assumption1:
 
 
 @dataclass(frozen=True)
-class VelocityFieldController:
+class VelocityFieldController(Controller):
     """PVFC / dynamic damping design. Build with :meth:`design`, which validates and fills Ebar.
 
     Parameters (units)

@@ -48,12 +48,12 @@ def make_work(n_state: int, n_out: int):
 
 
 @kernel(inline=True)
-def closed_loop_rhs(t, y, dy, mp, up, cp, out, full):
+def closed_loop_rhs(t, y, dy, mp, up, cp, q, out, full):
     """dy/dt of the continuous closed loop; returns (F, T) and leaves the controller outputs in out."""
     ang = angle(y[0])
     xd = y[1]
     force = user_force(up, t, ang, xd)
-    control_law(cp, t, ang, xd, force, y, dy, N_PLANT, out, full)
+    control_law(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
     torque = saturate_torque(mp, out[0])
     dy[0] = xd
     dy[1] = machine_acceleration(mp, ang, xd, force, torque)
@@ -80,7 +80,7 @@ def _record(rec, k, t, y, force, torque, out, mp):
 
 
 @kernel
-def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
+def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
     """Advance samples k0 -> k1 (rows k0 .. k1-1 recorded, state left at sample k1).
 
     ``work`` is the scratch array of :func:`make_work`: rows 0-3 hold the RK4 stages, row 4 the stage
@@ -106,7 +106,7 @@ def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
                     for i in range(N_PLANT, n):
                         ys[i] = y[i] + c * h * prev[i]
                 record = st == 0 and sub == 0
-                force, torque = closed_loop_rhs(ts + c * h, ys, work[st], mp, up, cp, out, record)
+                force, torque = closed_loop_rhs(ts + c * h, ys, work[st], mp, up, cp, q, out, record)
                 if record:
                     # The first stage is the closed loop at the sample itself: record it for free.
                     _record(rec, k, t, y, force, torque, out, mp)
@@ -121,9 +121,9 @@ def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
 
 
 @kernel
-def record_final(k, t, y, rec, mp, up, cp, out, work):
+def record_final(k, t, y, rec, mp, up, cp, q, out, work):
     """Record the last sample (the state the loop ended on)."""
-    force, torque = closed_loop_rhs(t, y, work[0], mp, up, cp, out, True)
+    force, torque = closed_loop_rhs(t, y, work[0], mp, up, cp, q, out, True)
     _record(rec, k, t, y, force, torque, out, mp)
 
 
@@ -140,7 +140,7 @@ def _plant_rhs(t, y, dy, mp, up, torque):
 
 
 @kernel
-def _controller_sample(cp, t, dt, ang, xd, f_meas, y, out, work):
+def _controller_sample(cp, q, t, dt, ang, xd, f_meas, y, out, work):
     """One RK4 step of the controller's state ``y[N_PLANT:]`` with its measured inputs held; ``out``
     keeps the outputs at the sample itself (the first stage)."""
     n = y.shape[0]
@@ -151,22 +151,22 @@ def _controller_sample(cp, t, dt, ang, xd, f_meas, y, out, work):
     ys = work[4]
     tmp = work[5]
     o = N_PLANT
-    control_law(cp, t, ang, xd, f_meas, y, s1, o, out, True)
+    control_law(cp, q, t, ang, xd, f_meas, y, s1, o, out, True)
     for i in range(o, n):
         ys[i] = y[i] + 0.5 * dt * s1[i]
-    control_law(cp, t + 0.5 * dt, ang, xd, f_meas, ys, s2, o, tmp, False)
+    control_law(cp, q, t + 0.5 * dt, ang, xd, f_meas, ys, s2, o, tmp, False)
     for i in range(o, n):
         ys[i] = y[i] + 0.5 * dt * s2[i]
-    control_law(cp, t + 0.5 * dt, ang, xd, f_meas, ys, s3, o, tmp, False)
+    control_law(cp, q, t + 0.5 * dt, ang, xd, f_meas, ys, s3, o, tmp, False)
     for i in range(o, n):
         ys[i] = y[i] + dt * s3[i]
-    control_law(cp, t + dt, ang, xd, f_meas, ys, s4, o, tmp, False)
+    control_law(cp, q, t + dt, ang, xd, f_meas, ys, s4, o, tmp, False)
     for i in range(o, n):
         y[i] += dt / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
 
 @kernel
-def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
+def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
     """Sampled-data loop: measure, compute and hold the torque, step the controller, integrate the plant.
 
     ``work`` is the scratch array of :func:`make_work`. The controller's dissipation is booked at the
@@ -183,7 +183,7 @@ def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
         ang = angle(y[0])
         xd = y[1]
         force = user_force(up, t, ang, xd)
-        _controller_sample(cp, t, dt, ang, xd, force, y, out, work)
+        _controller_sample(cp, q, t, dt, ang, xd, force, y, out, work)
         torque = saturate_torque(mp, out[0])
         _record(rec, k, t, y, force, torque, out, mp)
         y[4] += out[2] * dt
@@ -204,10 +204,10 @@ def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, out, work):
 
 
 @kernel
-def record_final_sampled(k, t, y, rec, mp, up, cp, out, work):
+def record_final_sampled(k, t, y, rec, mp, up, cp, q, out, work):
     """Record the last sample of a sampled run (measure, compute the torque, no update)."""
     ang = angle(y[0])
     force = user_force(up, t, ang, y[1])
-    control_law(cp, t, ang, y[1], force, y, work[0], N_PLANT, out, True)
+    control_law(cp, q, t, ang, y[1], force, y, work[0], N_PLANT, out, True)
     torque = saturate_torque(mp, out[0])
     _record(rec, k, t, y, force, torque, out, mp)

@@ -18,10 +18,11 @@ def oracle(loop: ClosedLoop, t_eval: np.ndarray, x0: float, xdot0: float, rtol: 
     mp, up, cp = loop.machine.pack(), loop.user.pack(), loop.controller.pack()
     y0 = initial_state(loop, x0, xdot0)
     out = np.zeros(4 + len(loop.controller.output_columns))
+    q = loop.controller.initial_discrete_state()
 
     def f(t, y):
         dy = np.empty_like(y)
-        cl.closed_loop_rhs(t, y, dy, mp, up, cp, out, False)
+        cl.closed_loop_rhs(t, y, dy, mp, up, cp, q, out, False)
         return dy
 
     sol = solve_ivp(f, (t_eval[0], t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=rtol)

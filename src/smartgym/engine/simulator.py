@@ -24,7 +24,7 @@ class ClosedLoop:
 
     machine: RotaryMachine
     user: User
-    controller: object  # a controller design: pack(), state_size, output_columns, initial_state()
+    controller: object  # a controller design, see :class:`Controller`
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,7 @@ class Trajectory:
     columns: tuple[str, ...]
     data: np.ndarray
     final_state: np.ndarray
+    final_discrete_state: np.ndarray
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
@@ -67,8 +68,10 @@ def run(
     n_steps = int(round(duration * control_rate))
     if n_steps < 1 or not math.isclose(n_steps * dt, duration, rel_tol=1e-9, abs_tol=1e-12):
         raise ValueError("duration must be a positive whole number of control periods")
-    mp, up, cp = loop.machine.pack(), loop.user.pack(), loop.controller.pack()
+    ctrl = loop.controller
+    mp, up, cp = loop.machine.pack(), loop.user.pack(), ctrl.pack()
     y = initial_state(loop, x0, xdot0)
+    q = ctrl.initial_discrete_state()
     n_out = 4 + len(loop.controller.output_columns)
     out = np.zeros(n_out)
     work = cl.make_work(len(y), n_out)
@@ -82,10 +85,15 @@ def run(
     chunk = n_steps if progress is None else max(1, n_steps // 100)
     k = 0
     while k < n_steps:
-        k1 = min(n_steps, k + chunk)
-        step(k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, out, work)
+        # Events happen at samples: the loop stops at the first sample at or after the event time.
+        t_event = ctrl.next_event(q)
+        k_event = n_steps if not t_event < n_steps * dt else max(k + 1, math.ceil(t_event / dt - 1e-9))
+        k1 = min(n_steps, k + chunk, k_event)
+        step(k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work)
         k = k1
+        if k == k_event and k < n_steps:
+            ctrl.on_event(k * dt, y, q, rec[:k])
         if progress is not None:
             progress(k / n_steps)
-    final(n_steps, n_steps * dt, y, rec, mp, up, cp, out, work)
-    return Trajectory(columns, rec, y.copy())
+    final(n_steps, n_steps * dt, y, rec, mp, up, cp, q, out, work)
+    return Trajectory(columns, rec, y.copy(), q.copy())

@@ -1,0 +1,29 @@
+"""The protocol every controller design keeps, so that the Simulator (and later a hardware loop) can run it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class Controller:
+    """What the Simulator asks of a controller design (a protocol; the controllers implement it).
+
+    ``pack()`` its parameters for the compiled law, ``initial_state(x0, xdot0)`` its continuous state
+    z(0), ``output_columns`` the names of its own recorded signals, ``initial_discrete_state()`` its
+    discrete state q(0), and, for controllers with events (a supervisor), ``next_event(q)``: the time of
+    the next event (``inf`` when none), and ``on_event(t, y, q, record)``: the transition at that time,
+    which may change q and the controller's part of y; ``record`` holds the rows recorded so far.
+    """
+
+    output_columns: tuple[str, ...] = ()
+
+    def initial_discrete_state(self) -> np.ndarray:
+        return np.zeros(1)
+
+    def next_event(self, q: np.ndarray) -> float:
+        return math.inf
+
+    def on_event(self, t: float, y: np.ndarray, q: np.ndarray, record: np.ndarray) -> None:
+        """No events by default."""
