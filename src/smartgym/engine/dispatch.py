@@ -8,7 +8,7 @@ when ``full``, its own columns). ``f_meas`` is the measured user force, for cont
 sensor. ``q`` is the controller's discrete state (a supervisor's mode, frozen snapshots): the law only
 reads it; it changes at the controller's events, between chunks of the loop (see
 :mod:`smartgym.engine.simulator`). The state is addressed by offset, not by slice, because a slice costs
-an array header on every call of the hot loop. Kind codes are unique. The law is inlined into the loops
+an array header on every call of the hot loop. :func:`control_update` is the per-period discrete update. Kind codes are unique. The law is inlined into the loops
 (``inline=True``): a call with this many array arguments costs as much as the law itself.
 """
 
@@ -30,3 +30,12 @@ def control_law(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
         velocity_field_control(cp, t, ang, xd, y, dy, o, out, full)
     else:
         out[0] = 0.0
+
+
+@kernel
+def control_update(cp, q, t, y, o):
+    """Once per control period, after the step: the controller's discrete update of its own state
+    (e.g. restoring the bounds of a projection that the integrator overshot). Part I has none."""
+    kind = int(cp[0])
+    if kind == PVFC or kind == DYNAMIC_DAMPING:
+        return
