@@ -14,9 +14,27 @@ in that mode, loudly, so the rule cannot be broken by accident.
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
 PURE_PYTHON = os.environ.get("SMARTGYM_PURE_PYTHON", "") not in ("", "0")
+
+
+def _cache_dir() -> str:
+    """A numba cache folder keyed by a hash of smartgym's own sources.
+
+    numba invalidates a cached function when *its* file changes, not when a kernel it calls (and inlines)
+    changes in another file: a stale loop would then run an old control law. Keying the whole cache by the
+    package's sources makes every change, an edit or an upgrade, start from a fresh cache."""
+    digest = hashlib.sha256()
+    root = Path(__file__).parent
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return str(base / "smartgym" / "numba" / digest.hexdigest()[:16])
+
 
 if PURE_PYTHON:
 
@@ -25,7 +43,10 @@ if PURE_PYTHON:
         return func if func is not None else (lambda f: f)
 
 else:
-    from numba import njit
+    from numba import config, njit
+
+    if not os.environ.get("NUMBA_CACHE_DIR"):
+        config.CACHE_DIR = _cache_dir()
 
     def kernel(func=None, *, inline: bool = False):
         """Compiled path: numba, cached on disk, without reference counting.

@@ -118,7 +118,7 @@ def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
             for i in range(N_PLANT, n):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
-        control_update(cp, q, t + dt, y, N_PLANT)
+        control_update(cp, q, t + dt, y, N_PLANT, out)
 
 
 @kernel
@@ -185,7 +185,7 @@ def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
         xd = y[1]
         force = user_force(up, t, ang, xd)
         _controller_sample(cp, q, t, dt, ang, xd, force, y, out, work)
-        control_update(cp, q, t + dt, y, N_PLANT)
+        control_update(cp, q, t + dt, y, N_PLANT, out)
         torque = saturate_torque(mp, out[0])
         _record(rec, k, t, y, force, torque, out, mp)
         y[4] += out[2] * dt

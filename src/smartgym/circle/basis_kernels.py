@@ -1,0 +1,681 @@
+"""Compiled periodic bases Psi(x) for the linear parameterization a(x) = Psi(x) theta_a, b(x) = Psi(x) theta_b.
+
+Li & Horowitz, Part II, Sec. II-B (eqs. 5-10) parameterize the Hill functions through a symmetric kernel
+with a finite eigen-expansion; Sec. III (eq. 21) keeps the estimates in a convex set by a projection. The
+Python side is :mod:`smartgym.circle.basis`; this module holds the kernels the hot loop calls.
+
+Packed layout ``bp`` at offset ``o`` (float64):
+
+- Fourier (kind 0): ``bp[o] = 0, bp[o+1] = N, bp[o+2] = G`` (projection grid points), ``bp[o+3] = h^2/8``
+  with ``h = 2 pi / G`` (the margin factor, see :func:`fourier_margin`), then ``cos(2 pi m / G)`` for
+  m = 0..G-1 and ``sin(2 pi m / G)`` for m = 0..G-1. Size ``4 + 2 G``. The basis is
+  ``[1/sqrt(2 pi), cos x/sqrt(pi), sin x/sqrt(pi), cos 2x/sqrt(pi), ...]`` truncated at N functions; the
+  grid values ``cos(k x_j) = cos(2 pi (k j mod G) / G)`` are table look-ups, exact and trig-free.
+- Periodic uniform cubic B-splines (kind 1): ``bp[o] = 1, bp[o+1] = N, bp[o+2] = N / (2 pi)`` (the
+  reciprocal knot spacing). Size 3. ``psi_i(x) = beta3((x - 2 pi i / N) / Delta)`` wrapped on the circle,
+  ``Delta = 2 pi / N``, with beta3 the centred cubic B-spline (support [-2, 2]). On the knot cell
+  ``[t_j, t_{j+1})`` with ``t = (x - t_j)/Delta`` the four non-zero functions are, for i = j-1, j, j+1, j+2
+  (mod N): ``(1-t)^3/6, (3t^3 - 6t^2 + 4)/6, (-3t^3 + 3t^2 + 3t + 1)/6, t^3/6``.
+
+Every kernel takes the point as ``ang = angle(x) = (x, cos x, sin x)`` (:mod:`smartgym.circle.packed`), reads
+``theta[to:to+N]`` and writes only into the arrays it is given: none allocates (``_nrt=False``).
+
+The projection set (what :func:`project_update` and :func:`restore_bounds` maintain) is convex and contained
+in ``{theta : lo <= Psi(x) theta <= hi for all x}``:
+
+- B-splines: the box ``lo <= theta_i <= hi``. Since psi_i >= 0 and sum_i psi_i = 1, ``Psi(x) theta`` is a
+  convex combination of the coefficients, so the box implies the bound everywhere. The projection onto
+  the box's tangent cone is exact (componentwise).
+- Fourier: ``min_j f(x_j) - m(theta) >= lo`` and ``max_j f(x_j) + m(theta) <= hi`` on the grid
+  ``x_j = 2 pi j / G`` with the margin ``m(theta)`` of :func:`fourier_margin`. Derivation: let x* be a global
+  minimizer of f = Psi theta and x_j the grid point nearest to it, ``|x_j - x*| <= h/2``. Since f'(x*) = 0,
+  Taylor gives ``f(x_j) = f(x*) + f''(xi) (x_j - x*)^2 / 2 <= f(x*) + (h^2/8) ||f''||_inf``, so
+  ``min_x f >= min_j f(x_j) - (h^2/8) ||f''||_inf``, and symmetrically for the maximum. Bernstein's
+  inequality for a trigonometric polynomial of degree K (``||g'||_inf <= K ||g||_inf``) applied twice to
+  ``g = f - mean`` (f'' does not see the constant) gives ``||f''||_inf <= K^2 ||f - mean||_inf <= K^2 sum_{i>=1}
+  |theta_i| / sqrt(pi)`` (basis scale 1/sqrt(pi)). We use the sharper, equally rigorous form obtained by
+  applying it harmonic by harmonic (where Bernstein is an equality) and the triangle inequality:
+  ``||f''||_inf <= sum_{i>=1} k_i^2 |theta_i| / sqrt(pi)``, k_i = ceil(i/2) the harmonic of function i. Hence
+  ``m(theta) = (h^2/8) sum_{i>=1} k_i^2 |theta_i| / sqrt(pi)``. m is a weighted l1 norm (convex) that ignores
+  theta_0, so each grid constraint is concave/convex in theta and the set is convex. The bound is tight to
+  leading order: ``f = cos(K (x - h/2))`` has grid minimum ``-cos(K h / 2) = -1 + K^2 h^2 / 8 + O(h^4)``.
+  Cost: ``m <= (h^2/8) K^2 r`` with ``r = sum_{i>=1} |theta_i| / sqrt(pi) >= ||f - mean||_inf``; with the
+  smallest allowed grid G = 4N and K = N/2, ``(h^2/8) K^2 = pi^2/128``, so at most 7.7 % of r, and 1.9 % with
+  the default G = 8N. The set is an inner approximation: the truth must satisfy the bounds with that slack.
+
+Geometrically the Fourier set is an intersection of 2G convex pieces ("facets", one per grid point and
+side); :func:`project_update` projects onto the tangent cone of all facets on the boundary (within a
+round-off layer) at once, and :func:`restore_bounds` puts a theta that a discrete step moved outside back
+*on* the boundary by the Euclidean projection onto the set, so that the next projection sees the facet as
+active and the discrete method keeps the fixed points of the continuous law.
+"""
+
+from __future__ import annotations
+
+import math
+
+from smartgym._jit import kernel
+from smartgym.circle.packed import angle
+
+FOURIER_BASIS = 0
+BSPLINE_BASIS = 1
+TWO_PI = 2.0 * math.pi
+SQRT_2PI = math.sqrt(TWO_PI)
+INV_SQRT_2PI = 1.0 / math.sqrt(TWO_PI)
+INV_SQRT_PI = 1.0 / math.sqrt(math.pi)
+FOURIER_HEADER = 4
+BSPLINE_HEADER = 3
+
+
+@kernel(inline=True)
+def basis_packed_size(bp, o):
+    """Number of slots of the basis packed at offset ``o``."""
+    if int(bp[o]) == FOURIER_BASIS:
+        return FOURIER_HEADER + 2 * int(bp[o + 2])
+    return BSPLINE_HEADER
+
+
+# -- evaluation ------------------------------------------------------------------------------------------
+@kernel(inline=True)
+def _bspline_cell(bp, o, x):
+    """Knot cell j in [0, N] (N only by round-off, equal to 0 mod N) and local coordinate t in [0, 1]."""
+    u = (x % TWO_PI) * bp[o + 2]
+    j = int(u)
+    return j, u - j
+
+
+@kernel(inline=True)
+def basis_values(bp, o, ang, out, oo):
+    """Psi(x) into ``out[oo:oo+N]``."""
+    n = int(bp[o + 1])
+    if int(bp[o]) == FOURIER_BASIS:
+        out[oo] = INV_SQRT_2PI
+        c1 = ang[1]
+        s1 = ang[2]
+        ck = 1.0
+        sk = 0.0
+        i = 1
+        while i < n:
+            ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
+            out[oo + i] = INV_SQRT_PI * ck
+            if i + 1 < n:
+                out[oo + i + 1] = INV_SQRT_PI * sk
+            i += 2
+        return
+    for i in range(n):
+        out[oo + i] = 0.0
+    j, t = _bspline_cell(bp, o, ang[0])
+    u = 1.0 - t
+    t2 = t * t
+    t3 = t2 * t
+    out[oo + (j + n - 1) % n] = u * u * u / 6.0
+    out[oo + j % n] = (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0
+    out[oo + (j + 1) % n] = (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0
+    out[oo + (j + 2) % n] = t3 / 6.0
+
+
+@kernel(inline=True)
+def basis_values_and_slopes(bp, o, ang, out, oo, dout, do):
+    """Psi(x) into ``out[oo:oo+N]`` and dPsi/dx into ``dout[do:do+N]``."""
+    n = int(bp[o + 1])
+    if int(bp[o]) == FOURIER_BASIS:
+        out[oo] = INV_SQRT_2PI
+        dout[do] = 0.0
+        c1 = ang[1]
+        s1 = ang[2]
+        ck = 1.0
+        sk = 0.0
+        i = 1
+        k = 1.0
+        while i < n:
+            ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
+            out[oo + i] = INV_SQRT_PI * ck
+            dout[do + i] = -INV_SQRT_PI * k * sk
+            if i + 1 < n:
+                out[oo + i + 1] = INV_SQRT_PI * sk
+                dout[do + i + 1] = INV_SQRT_PI * k * ck
+            i += 2
+            k += 1.0
+        return
+    for i in range(n):
+        out[oo + i] = 0.0
+        dout[do + i] = 0.0
+    j, t = _bspline_cell(bp, o, ang[0])
+    u = 1.0 - t
+    t2 = t * t
+    t3 = t2 * t
+    r = bp[o + 2]  # dt/dx
+    i0 = (j + n - 1) % n
+    i1 = j % n
+    i2 = (j + 1) % n
+    i3 = (j + 2) % n
+    out[oo + i0] = u * u * u / 6.0
+    out[oo + i1] = (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0
+    out[oo + i2] = (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0
+    out[oo + i3] = t3 / 6.0
+    dout[do + i0] = -0.5 * u * u * r
+    dout[do + i1] = (1.5 * t2 - 2.0 * t) * r
+    dout[do + i2] = (-1.5 * t2 + t + 0.5) * r
+    dout[do + i3] = 0.5 * t2 * r
+
+
+@kernel(inline=True)
+def basis_combination(bp, o, ang, theta, to):
+    """(value, d/dx) of ``Psi(x) theta[to:to+N]``, writing no array."""
+    n = int(bp[o + 1])
+    if int(bp[o]) == FOURIER_BASIS:
+        c1 = ang[1]
+        s1 = ang[2]
+        ck = 1.0
+        sk = 0.0
+        v = 0.0
+        dv = 0.0
+        i = 1
+        k = 1.0
+        while i < n:
+            ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
+            a = theta[to + i]
+            v += a * ck
+            dv -= k * a * sk
+            if i + 1 < n:
+                b = theta[to + i + 1]
+                v += b * sk
+                dv += k * b * ck
+            i += 2
+            k += 1.0
+        return theta[to] * INV_SQRT_2PI + INV_SQRT_PI * v, INV_SQRT_PI * dv
+    j, t = _bspline_cell(bp, o, ang[0])
+    u = 1.0 - t
+    t2 = t * t
+    t3 = t2 * t
+    p0 = theta[to + (j + n - 1) % n]
+    p1 = theta[to + j % n]
+    p2 = theta[to + (j + 1) % n]
+    p3 = theta[to + (j + 2) % n]
+    v = (
+        p0 * u * u * u + p1 * (3.0 * t3 - 6.0 * t2 + 4.0) + p2 * (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) + p3 * t3
+    ) / 6.0
+    dv = (-0.5 * p0 * u * u + p1 * (1.5 * t2 - 2.0 * t) + p2 * (-1.5 * t2 + t + 0.5) + 0.5 * p3 * t2) * bp[o + 2]
+    return v, dv
+
+
+# -- the Fourier projection grid -------------------------------------------------------------------------
+@kernel(inline=True)
+def fourier_margin(bp, o, theta, to):
+    """(m, r): the grid margin ``m = (h^2/8) sum_{i>=1} k_i^2 |theta_i| / sqrt(pi)`` (an upper bound of
+    ``(h^2/8) ||f''||_inf``) and ``r = sum_{i>=1} |theta_i| / sqrt(pi)`` (an upper bound of ``||f - mean||_inf``)."""
+    n = int(bp[o + 1])
+    m = 0.0
+    r = 0.0
+    for i in range(1, n):
+        k = (i + 1) // 2
+        a = abs(theta[to + i])
+        m += k * k * a
+        r += a
+    return bp[o + 3] * INV_SQRT_PI * m, INV_SQRT_PI * r
+
+
+@kernel(inline=True)
+def fourier_grid_extremes(bp, o, theta, to):
+    """(f_min, j_min, f_max, j_max) of ``f = Psi theta`` over the packed grid ``x_j = 2 pi j / G``."""
+    n = int(bp[o + 1])
+    g = int(bp[o + 2])
+    ct = o + FOURIER_HEADER
+    st = ct + g
+    c = theta[to] * INV_SQRT_2PI
+    fmin = math.inf
+    fmax = -math.inf
+    jmin = 0
+    jmax = 0
+    for j in range(g):
+        acc = 0.0
+        idx = 0
+        i = 1
+        while i < n:
+            idx += j  # idx = k j mod G for harmonic k = (i + 1) / 2
+            if idx >= g:
+                idx -= g
+            acc += theta[to + i] * bp[ct + idx]
+            if i + 1 < n:
+                acc += theta[to + i + 1] * bp[st + idx]
+            i += 2
+        f = c + INV_SQRT_PI * acc
+        if f < fmin:
+            fmin = f
+            jmin = j
+        if f > fmax:
+            fmax = f
+            jmax = j
+    return fmin, jmin, fmax, jmax
+
+
+@kernel(inline=True)
+def _grid_psi(bp, o, j, i):
+    """psi_i(x_j) at the grid point x_j = 2 pi j / G (table look-up)."""
+    if i == 0:
+        return INV_SQRT_2PI
+    g = int(bp[o + 2])
+    idx = (((i + 1) // 2) * j) % g
+    if i % 2 == 1:
+        return INV_SQRT_PI * bp[o + FOURIER_HEADER + idx]
+    return INV_SQRT_PI * bp[o + FOURIER_HEADER + g + idx]
+
+
+@kernel(inline=True)
+def _margin_gradient(bp, o, theta, to, i):
+    """d m / d theta_i (a subgradient: 0 where theta_i = 0)."""
+    if i == 0:
+        return 0.0
+    a = theta[to + i]
+    if a == 0.0:
+        return 0.0
+    k = (i + 1) // 2
+    w = bp[o + 3] * INV_SQRT_PI * k * k
+    return w if a > 0.0 else -w
+
+
+# -- constraint set ----------------------------------------------------------------------------------------
+@kernel
+def constraint_slack(bp, o, theta, to, lo, hi):
+    """Distance-like slack of ``theta[to:to+N]`` in the projection set: >= 0 inside, < 0 outside.
+
+    Fourier: ``min(min_j f(x_j) - m - lo, hi - max_j f(x_j) - m)``; B-splines: ``min(min_i theta_i - lo,
+    hi - max_i theta_i)``. A non-negative slack certifies ``lo <= Psi(x) theta <= hi`` for every x."""
+    n = int(bp[o + 1])
+    if int(bp[o]) == FOURIER_BASIS:
+        m, _r = fourier_margin(bp, o, theta, to)
+        fmin, _jmin, fmax, _jmax = fourier_grid_extremes(bp, o, theta, to)
+        return min(fmin - m - lo, hi - fmax - m)
+    tmin = math.inf
+    tmax = -math.inf
+    for i in range(n):
+        tmin = min(tmin, theta[to + i])
+        tmax = max(tmax, theta[to + i])
+    return min(tmin - lo, hi - tmax)
+
+
+@kernel(inline=True)
+def _boundary_layer(c, r):
+    """Round-off width of the Fourier boundary: a slack within +-layer counts as *on* the boundary."""
+    return 1e-12 * (abs(c) + r) + 1e-300
+
+
+@kernel(inline=True)
+def projection_work_size(bp, o):
+    """Length of the scratch array that :func:`project_update` and :func:`restore_bounds` need for the basis
+    at ``o`` (1 for B-splines, which need none).
+
+    Fourier: the 2 G facet slacks; the NNLS residual and right-hand side (2 R, R = N + 1 rows); for at most
+    R facets with a positive multiplier (linearly independent columns) their ids, b, u, z, y (5 R); the Gram
+    matrix and its Cholesky factor (2 R^2)."""
+    if int(bp[o]) != FOURIER_BASIS:
+        return 1
+    p = int(bp[o + 1]) + 1
+    return 2 * int(bp[o + 2]) + 7 * p + 2 * p * p
+
+
+@kernel(inline=True)
+def _fourier_slacks(bp, o, theta, to, lo, hi, work, slk):
+    """Facet slacks into ``work[slk:slk+2G]`` (lo facets ``f(x_j) - m - lo``, then hi facets ``hi - f(x_j) - m``);
+    returns the smallest. Grid values by table look-up, as in :func:`fourier_grid_extremes`."""
+    n = int(bp[o + 1])
+    g = int(bp[o + 2])
+    ct = o + FOURIER_HEADER
+    st = ct + g
+    c = theta[to] * INV_SQRT_2PI
+    m, _r = fourier_margin(bp, o, theta, to)
+    smin = math.inf
+    for j in range(g):
+        acc = 0.0
+        idx = 0
+        i = 1
+        while i < n:
+            idx += j
+            if idx >= g:
+                idx -= g
+            acc += theta[to + i] * bp[ct + idx]
+            if i + 1 < n:
+                acc += theta[to + i + 1] * bp[st + idx]
+            i += 2
+        f = c + INV_SQRT_PI * acc
+        work[slk + j] = f - m - lo
+        work[slk + g + j] = hi - f - m
+        smin = min(smin, work[slk + j], work[slk + g + j])
+    return smin
+
+
+@kernel(inline=True)
+def _facet_normal(bp, o, theta, to, a, i):
+    """Component i of the outward normal of facet a: a < G is ``g = lo - f(x_a) + m`` (normal
+    ``-Psi(x_a) + grad m``), a >= G is ``g = f(x_{a-G}) + m - hi`` (normal ``Psi(x_{a-G}) + grad m``)."""
+    g = int(bp[o + 2])
+    if a < g:
+        return _margin_gradient(bp, o, theta, to, i) - _grid_psi(bp, o, a, i)
+    return _margin_gradient(bp, o, theta, to, i) + _grid_psi(bp, o, a - g, i)
+
+
+@kernel(inline=True)
+def _column(bp, o, theta, to, work, slk, a, i, ldp):
+    """Entry i of the NNLS column of facet a: the outward normal n_a (tangent-cone projection), or for the
+    least-distance problem of :func:`restore_bounds` ``(-n_a, -slack_a)`` (Lawson & Hanson, Solving Least
+    Squares Problems, Ch. 23: LDP ``min |x|, G x >= h`` is NNLS on ``E = [G^T; h^T]``, ``f = e_{N+1}``)."""
+    if i == int(bp[o + 1]):
+        return -work[slk + a]
+    v = _facet_normal(bp, o, theta, to, a, i)
+    return -v if ldp else v
+
+
+@kernel(inline=True)
+def _column_dot(bp, o, theta, to, work, slk, a, vec, rows, ldp):
+    """``column_a . work[vec:vec+rows]``."""
+    acc = 0.0
+    for i in range(rows):
+        acc += _column(bp, o, theta, to, work, slk, a, i, ldp) * work[vec + i]
+    return acc
+
+
+@kernel(inline=True)
+def _column_gram(bp, o, theta, to, work, slk, a, b, rows, ldp):
+    """``column_a . column_b``."""
+    acc = 0.0
+    for i in range(rows):
+        acc += _column(bp, o, theta, to, work, slk, a, i, ldp) * _column(bp, o, theta, to, work, slk, b, i, ldp)
+    return acc
+
+
+@kernel(inline=True)
+def _cholesky_solve(work, q, mm, rhs, z, y, stride, p, reg):
+    """Solve ``(Q + reg I) z = rhs`` for the leading p x p block of Q (row stride ``stride``) by Cholesky."""
+    for u in range(p):
+        for v in range(u + 1):
+            acc = work[q + u * stride + v]
+            if u == v:
+                acc += reg
+            for e in range(v):
+                acc -= work[mm + u * stride + e] * work[mm + v * stride + e]
+            if u == v:
+                work[mm + u * stride + u] = math.sqrt(acc) if acc > reg else math.sqrt(reg)
+            else:
+                work[mm + u * stride + v] = acc / work[mm + v * stride + v]
+    for u in range(p):
+        acc = work[rhs + u]
+        for e in range(u):
+            acc -= work[mm + u * stride + e] * work[y + e]
+        work[y + u] = acc / work[mm + u * stride + u]
+    for u in range(p - 1, -1, -1):
+        acc = work[y + u]
+        for e in range(u + 1, p):
+            acc -= work[mm + e * stride + u] * work[z + e]
+        work[z + u] = acc / work[mm + u * stride + u]
+
+
+@kernel(inline=True)
+def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
+    """Lawson-Hanson NNLS ``min_{u >= 0} |f - sum_a u_a column_a|`` over the facet columns of :func:`_column`.
+
+    The caller has written the facet slacks (``work[wo:wo+2G]``) and ``f`` (``work[fv:fv+rows]``, rows = N, or
+    N + 1 for the LDP). Candidates: the facets on or beyond the boundary (slack <= layer) for the tangent cone,
+    every facet for the LDP. Leaves the residual ``f - E u`` in ``work[res:res+rows]`` and returns the number
+    of facets with u > 0. Finite in exact arithmetic; the iteration caps only guard round-off."""
+    n = int(bp[o + 1])
+    g = int(bp[o + 2])
+    rows = n + 1 if ldp else n
+    pmax = n + 1
+    slk = wo
+    res = slk + 2 * g
+    fv = res + pmax
+    pj = fv + pmax
+    bb = pj + pmax
+    al = bb + pmax
+    z = al + pmax
+    y = z + pmax
+    q = y + pmax
+    mm = q + pmax * pmax
+    fnorm = 0.0
+    for i in range(rows):
+        work[res + i] = work[fv + i]
+        fnorm += work[fv + i] * work[fv + i]
+    tol = 1e-13 * math.sqrt(fnorm) * (1.0 + math.sqrt(n))
+    # |n_a| <= |Psi(x_j)| + |grad m| <= sqrt(N / 2 pi) + (h^2/8) K^2 sqrt(N) / sqrt(pi): for the LDP, a facet
+    # with slack > |n_a| |Delta| cannot be reached by the current correction Delta and is skipped unscanned
+    k = n // 2
+    nmax = math.sqrt(n / TWO_PI) + bp[o + 3] * k * k * math.sqrt(n) * INV_SQRT_PI
+    npas = 0
+    for _outer in range(4 * pmax):
+        reach = math.inf
+        if ldp and work[res + n] > 0.0:
+            dnorm = 0.0
+            for i in range(n):
+                dnorm += work[res + i] * work[res + i]
+            reach = nmax * math.sqrt(dnorm) / work[res + n] * (1.0 + 1e-9) + layer
+        # the candidate with the largest dual gradient column_a . residual
+        best = -1
+        wbest = tol
+        for a in range(2 * g):
+            if (not ldp and work[slk + a] > layer) or work[slk + a] > reach:
+                continue
+            passive = False
+            for k in range(npas):
+                if int(work[pj + k]) == a:
+                    passive = True
+            if passive:
+                continue
+            w = _column_dot(bp, o, theta, to, work, slk, a, res, rows, ldp)
+            if w > wbest:
+                wbest = w
+                best = a
+        if best < 0 or npas == pmax:
+            break
+        k = npas
+        work[pj + k] = best
+        work[bb + k] = _column_dot(bp, o, theta, to, work, slk, best, fv, rows, ldp)
+        work[al + k] = 0.0
+        for k2 in range(k + 1):
+            v = _column_gram(bp, o, theta, to, work, slk, best, int(work[pj + k2]), rows, ldp)
+            work[q + k * pmax + k2] = v
+            work[q + k2 * pmax + k] = v
+        npas += 1
+        added_kept = True
+        for _inner in range(4 * pmax):
+            reg = 0.0
+            for k2 in range(npas):
+                reg = max(reg, work[q + k2 * pmax + k2])
+            _cholesky_solve(work, q, mm, bb, z, y, pmax, npas, 1e-14 * reg)
+            positive = True
+            for k2 in range(npas):
+                if work[z + k2] <= 0.0:
+                    positive = False
+            if positive:
+                for k2 in range(npas):
+                    work[al + k2] = work[z + k2]
+                break
+            # step from u towards z until a multiplier reaches 0; drop those, rebuild the Gram block
+            beta = 1.0
+            for k2 in range(npas):
+                if work[z + k2] <= 0.0:
+                    den = work[al + k2] - work[z + k2]
+                    beta = min(beta, work[al + k2] / den if den > 0.0 else 0.0)
+            keep = 0
+            for k2 in range(npas):
+                u = work[al + k2] + beta * (work[z + k2] - work[al + k2])
+                if u > 0.0:
+                    work[pj + keep] = work[pj + k2]
+                    work[bb + keep] = work[bb + k2]
+                    work[al + keep] = u
+                    keep += 1
+                elif int(work[pj + k2]) == best:
+                    added_kept = False
+            npas = keep
+            for k2 in range(npas):
+                for k3 in range(k2 + 1):
+                    v = _column_gram(bp, o, theta, to, work, slk, int(work[pj + k2]), int(work[pj + k3]), rows, ldp)
+                    work[q + k2 * pmax + k3] = v
+                    work[q + k3 * pmax + k2] = v
+            if npas == 0:
+                break
+        for i in range(rows):
+            acc = work[fv + i]
+            for k2 in range(npas):
+                acc -= work[al + k2] * _column(bp, o, theta, to, work, slk, int(work[pj + k2]), i, ldp)
+            work[res + i] = acc
+        if not added_kept:
+            break  # round-off: the most outward facet cannot enter; what is left is below tolerance
+    return npas
+
+
+@kernel
+def project_update(bp, o, theta, to, s, so, lo, hi, work, wo):
+    """Projection operator of Part II eq. 21 for one parameter block, in place on ``s[so:so+N]``.
+
+    Standard projection (Ioannou & Sun, Robust Adaptive Control, Sec. 4.6, unit gain): where theta is on
+    (or beyond) the boundary of a constraint ``g(theta) <= 0`` and s points out of it (``grad g . s > 0``),
+    remove the outward component, ``s - grad g grad g^T s / |grad g|^2``; in the interior s is untouched.
+    With several active constraints, s is projected onto the tangent cone ``{d : grad g_a . d <= 0}`` of all
+    of them: ``s_new = s - sum_a u_a grad g_a`` with the multipliers ``u >= 0`` of the least-distance
+    problem, solved exactly by Lawson-Hanson NNLS; for one active constraint this is the formula above.
+    Returns True if s changed. ``hi`` may be +inf, ``lo`` -inf.
+
+    - B-splines (box): constraints ``lo - theta_i`` and ``theta_i - hi``, gradients ``-e_i``, ``e_i``: zero
+      s_i where ``theta_i <= lo, s_i < 0`` or ``theta_i >= hi, s_i > 0``. Exact; ``work`` is not used.
+    - Fourier: one constraint (facet) per grid point and side, ``g = lo - f(x_j) + m(theta)`` (normal
+      ``-Psi(x_j) + grad m``) and ``g = f(x_j) + m(theta) - hi`` (normal ``Psi(x_j) + grad m``), see the
+      module docstring. Near an extremum of f several neighbouring facets are active together; projecting
+      out only the worst one lets the others drift outwards step after step (measured: the violation then
+      grows linearly in time), so every facet whose slack is within the round-off layer ``1e-12 (|c| + r)``
+      of the boundary, or beyond it, is a candidate. ``work[wo:wo + projection_work_size(bp, o)]`` is
+      scratch. A cheap test (``|f - mean| <= r``) skips the O(G N) grid scan when theta is well inside.
+
+    The removed part is orthogonal to the result (KKT), so ``s_new . s = |s_new|^2``: the inner product with
+    s is kept or reduced, never reversed. Every removed normal points out of a convex set containing the
+    truth, so ``(theta_hat - theta) . (s_new - s) <= 0``: the Lyapunov argument of Appendix I goes through.
+    """
+    n = int(bp[o + 1])
+    if int(bp[o]) != FOURIER_BASIS:
+        changed = False
+        for i in range(n):
+            th = theta[to + i]
+            si = s[so + i]
+            if (th <= lo and si < 0.0) or (th >= hi and si > 0.0):
+                s[so + i] = 0.0
+                changed = True
+        return changed
+    c = theta[to] * INV_SQRT_2PI
+    m, r = fourier_margin(bp, o, theta, to)
+    layer = _boundary_layer(c, r)
+    if c - r - m > lo + layer and c + r + m < hi - layer:
+        return False
+    if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) > layer:
+        return False
+    g = int(bp[o + 2])
+    res = wo + 2 * g
+    fv = res + n + 1
+    for i in range(n):
+        work[fv + i] = s[so + i]
+    if _facet_nnls(bp, o, theta, to, work, wo, False, layer) == 0:
+        return False
+    for i in range(n):
+        s[so + i] = work[res + i]
+    return True
+
+
+@kernel
+def restore_bounds(bp, o, theta, to, lo, hi, work, wo):
+    """Move ``theta[to:to+N]`` back into the projection set after a discrete step; True if it changed.
+
+    The continuous projection keeps theta in the set; a discrete step (Euler, RK4) can leave it slightly
+    (RK4's inner stages, a facet of the Fourier set that becomes active within a step). This is the
+    discrete correction, applied after the step: the Euclidean projection onto the set, so that the
+    integrator is a projected method whose fixed points are exactly those of the continuous law.
+
+    - B-splines: clip every coefficient to [lo, hi] (the Euclidean projection onto the box).
+    - Fourier: the least-distance problem ``min |Delta|`` subject to every facet linearized at theta,
+      ``g_a(theta) + grad g_a . Delta <= 0``, solved exactly by NNLS (Lawson & Hanson Ch. 23, see
+      :func:`_column`); the facets are linear in theta except for the kinks of m where a coefficient changes
+      sign, so the correction is repeated (at most 4 times) until no facet is violated beyond round-off.
+      The linearization contains the set (g convex), so the step never moves theta away from any point of
+      the set, the truth included. For what is left below the NNLS tolerance (violations of ~1e-13, or
+      round-off after theta changed scale), the fallback is the smallest uniform change of f: with
+      ``f = c + u`` (c = theta_0 / sqrt(2 pi)), ``u_min = min_j u(x_j) - m``, ``u_max = max_j u(x_j) + m``,
+      move c to the nearest point of ``[lo - u_min, hi - u_max]``, or if that interval is empty (band
+      narrower than f's shape) also scale the harmonics by ``(hi - lo) / (u_max - u_min)``. (Restoring by
+      the constant alone, the simpler choice, is an oblique projection: at an edge of the set, where two
+      facets meet, the projected Euler step then zig-zags and settles measurably away from the continuous
+      equilibrium, by an amount that does not shrink with dt; test_basis measures it.)
+      theta is put *on* the boundary, not inside, so that the next :func:`project_update` sees the facet
+      as active. ``work`` is the scratch of :func:`projection_work_size`.
+    """
+    n = int(bp[o + 1])
+    if int(bp[o]) != FOURIER_BASIS:
+        changed = False
+        for i in range(n):
+            th = theta[to + i]
+            if th < lo:
+                theta[to + i] = lo
+                changed = True
+            elif th > hi:
+                theta[to + i] = hi
+                changed = True
+        return changed
+    g = int(bp[o + 2])
+    res = wo + 2 * g
+    fv = res + n + 1
+    changed = False
+    for attempt in range(6):
+        c = theta[to] * INV_SQRT_2PI
+        m, r = fourier_margin(bp, o, theta, to)
+        layer = _boundary_layer(c, r)
+        if c - r - m >= lo - layer and c + r + m <= hi + layer:
+            return changed
+        if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) >= -layer:
+            return changed
+        changed = True
+        if attempt < 4:
+            for i in range(n):
+                work[fv + i] = 0.0
+            work[fv + n] = 1.0
+            npas = _facet_nnls(bp, o, theta, to, work, wo, True, layer)
+            rn = work[res + n]
+            if npas > 0 and rn > 1e-14:
+                for i in range(n):
+                    theta[to + i] -= work[res + i] / rn
+                continue
+        # fallback (violations below the NNLS tolerance, round-off after a change of scale): the smallest
+        # uniform change of f, from the facet slacks s_lo = c + u_min - lo and s_hi = hi - c - u_max
+        s_lo = math.inf
+        s_hi = math.inf
+        for j in range(g):
+            s_lo = min(s_lo, work[wo + j])
+            s_hi = min(s_hi, work[wo + g + j])
+        if s_lo + s_hi >= 0.0:
+            shift = -s_lo if s_lo < 0.0 else s_hi
+            theta[to] += shift * SQRT_2PI
+        else:
+            umin = s_lo + lo - c
+            umax = hi - s_hi - c
+            lam = (hi - lo) / (umax - umin) if hi > lo else 0.0
+            for i in range(1, n):
+                theta[to + i] *= lam
+            theta[to] = (lo - lam * umin) * SQRT_2PI
+    return changed
+
+
+# -- many points (Python-side helpers, one compiled call) -------------------------------------------------
+@kernel
+def basis_values_many(bp, o, xs, out, dout):
+    """Psi and dPsi/dx at every angle of ``xs`` into the flat arrays ``out``, ``dout`` (row i at i N)."""
+    n = int(bp[o + 1])
+    for i in range(xs.shape[0]):
+        basis_values_and_slopes(bp, o, angle(xs[i]), out, i * n, dout, i * n)
+
+
+@kernel
+def basis_combination_many(bp, o, xs, theta, to, v, dv):
+    """:func:`basis_combination` at every angle of ``xs`` into ``v``, ``dv``."""
+    for i in range(xs.shape[0]):
+        v[i], dv[i] = basis_combination(bp, o, angle(xs[i]), theta, to)
+
+
+@kernel
+def basis_values_at(bp, o, x, out, oo):
+    """:func:`basis_values` at a bare angle (tests, callers outside the hot loop)."""
+    basis_values(bp, o, angle(x), out, oo)

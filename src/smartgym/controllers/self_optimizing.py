@@ -1,0 +1,315 @@
+"""Self-optimizing control (Li & Horowitz 1997, Part II): identify the user, find the optimal exercise,
+make it happen, stay passive.
+
+:class:`SelfOptimizingController` is the design: the adaptive dynamic damping controller of Sec. III
+(force observer eqs. 11-12, certainty equivalence eq. 20, PAA eqs. 21-23 with projection) and the reference
+generator of Sec. IV (training field eqs. 28-30, excitation supervisor with the optimality error eqs.
+32-34 and the deterministic (eq. 35) or stochastic (eq. 36) rule). The continuous part is the compiled
+law of :mod:`smartgym.controllers.self_optimizing_kernels`; the supervisor's transitions at the times
+T_k are this module's :meth:`SelfOptimizingController.on_event`, which the engine calls between chunks
+of the compiled loop. It never reads the simulated user.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from smartgym.circle.basis import PeriodicBasis
+from smartgym.controllers import self_optimizing_kernels as k
+from smartgym.controllers.base import Controller
+from smartgym.controllers.velocity_field import DesignError
+from smartgym.machines import RotaryMachine
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Assumption 1 of Part II: ``a(x) >= a_min`` (N m), ``b_min <= b(x) <= b_max`` (N m s/rad)."""
+
+    a_min: float
+    b_min: float
+    b_max: float
+
+
+@dataclass(frozen=True)
+class Adaptation:
+    """Observer rate lambda (1/s, eq. 11), forgetting factor lambda_f (1/s, eqs. 22-23), gain mu (eq. 21)."""
+
+    observer_rate: float = 20.0
+    forgetting: float = 0.05
+    gain: float = 1.0
+
+
+@dataclass(frozen=True)
+class Training:
+    """The training field of eqs. 28-30: V_high > V_low > 0 (rad/s), n turns per level, filter rate
+    lambda_L (1/s, eq. 29, 'lambda_L >> 0')."""
+
+    v_high: float = 6.0
+    v_low: float = 2.5
+    turns: float = 3.0
+    filter_rate: float = 5.0
+
+    @property
+    def t1(self) -> float:
+        """T1 > 2 n pi / V_high (eq. 30), with 5% to spare."""
+        return 1.05 * TWO_PI * self.turns / self.v_high
+
+    @property
+    def t2(self) -> float:
+        return 1.05 * TWO_PI * self.turns / self.v_low
+
+    @property
+    def t_max(self) -> float:
+        """T_max = T1 + T2 of Proposition 1."""
+        return self.t1 + self.t2
+
+
+@dataclass(frozen=True)
+class Supervisor:
+    """The excitation supervisor of Sec. IV-B/C.
+
+    ``rule``: "deterministic" (eq. 35: control iff e_opt <= threshold) or "stochastic" (eq. 36: control
+    iff zeta_k > w(e_opt), zeta_k uniform on [0, 1] from ``seed``, with w(e) = 1 - exp(-e / threshold));
+    ``gamma1`` weighs g1 in e_opt (eq. 32); ``spline_time`` is T_sp (s), the blend between fields;
+    ``dwell_turns`` sets T_dwell, the time of that many turns at the commanded optimal field."""
+
+    rule: str = "stochastic"
+    threshold: float = 1.0
+    gamma1: float = 0.5
+    seed: int = 0
+    spline_time: float = 1.0
+    dwell_turns: float = 3.0
+
+    def w(self, e: float) -> float:
+        return 1.0 - math.exp(-e / self.threshold)
+
+
+@dataclass(frozen=True)
+class SelfOptimizingController(Controller):
+    """The self-optimizing controller of Part II. Build with :meth:`design` (checks Theorem 1's band)."""
+
+    machine: RotaryMachine
+    basis: PeriodicBasis
+    bounds: Bounds
+    adaptation: Adaptation
+    training: Training
+    supervisor: Supervisor
+    rho: float
+    flywheel_inertia: float
+    energy: float
+    gamma: float
+    f_min: float
+    theta0: np.ndarray = field(compare=False)
+
+    kind = "self_optimizing"
+
+    # -- design ------------------------------------------------------------------------------------
+    @classmethod
+    def design(
+        cls,
+        machine: RotaryMachine,
+        basis: PeriodicBasis,
+        bounds: Bounds,
+        adaptation: Adaptation = Adaptation(),
+        training: Training = Training(),
+        supervisor: Supervisor = Supervisor(),
+        rho: float = 1.0,
+        flywheel_inertia: float = 1.0,
+        energy: float | None = None,
+        gamma: float = 1.0,
+        energy_margin: float = 0.25,
+        f_min: float | None = None,
+    ) -> SelfOptimizingController:
+        """Check Theorem 1's condition ``V_min < V_d < (a_min - F_min)/b_max`` for every field the reference
+        generator can command (the training levels, and the optimal-field estimates, whose gain is lowered
+        at a transition if they would leave the band), and choose Ebar above ``max 1/2 M V_d^2``."""
+        if not training.v_high > training.v_low > 0:
+            raise DesignError("controller.training.v_low", "need v_high > v_low > 0 (eq. 28)")
+        if f_min is None:
+            f_min = 0.05 * bounds.a_min
+        v_band = (bounds.a_min - f_min) / bounds.b_max
+        if not training.v_high < v_band:
+            raise DesignError(
+                "controller.training.v_high",
+                f"Theorem 1 needs V_d < (a_min - F_min)/b_max = {v_band:.4g} rad/s (F_min = {f_min:.3g} N m), "
+                f"but v_high = {training.v_high:g}; lower v_high, lower b_max or raise a_min",
+            )
+        x = np.linspace(0.0, TWO_PI, 512, endpoint=False)
+        kinetic_max = float(np.max(0.5 * machine.inertia(x) * v_band**2))
+        if energy is None:
+            energy = (1.0 + energy_margin) * kinetic_max
+        elif energy <= kinetic_max:
+            raise DesignError(
+                "controller.energy",
+                f"Ebar = {energy:.4g} J must exceed max 1/2 M V^2 = {kinetic_max:.4g} J over Theorem 1's velocity "
+                "band (Part I eqs. 13-14); omit it to choose it automatically",
+            )
+        # Start in the middle of the bounds: a_hat = 1.5 a_min, b_hat = (b_min + b_max)/2, uniform in x.
+        theta_a = basis.fit(x, np.full_like(x, 1.5 * bounds.a_min))
+        theta_b = basis.fit(x, np.full_like(x, 0.5 * (bounds.b_min + bounds.b_max)))
+        theta0 = np.concatenate([theta_a, theta_b])
+        return cls(
+            machine,
+            basis,
+            bounds,
+            adaptation,
+            training,
+            supervisor,
+            float(rho),
+            float(flywheel_inertia),
+            float(energy),
+            float(gamma),
+            float(f_min),
+            theta0,
+        )
+
+    # -- what the engine needs ---------------------------------------------------------------------
+    @property
+    def n_params(self) -> int:
+        return 2 * self.basis.size
+
+    @property
+    def output_columns(self) -> tuple[str, ...]:
+        own = ("flywheel_velocity", "error_norm", "e1", "observed_force", "a_hat_here", "b_hat_here", "mode")
+        own += ("g1", "g2", "e_opt")  # the supervisor's last optimality error (eqs. 32-34), held between T_k
+        return own + tuple(f"theta_{i}" for i in range(self.n_params))
+
+    @property
+    def scratch_size(self) -> int:
+        return int(self.basis.projection_work_size)
+
+    @property
+    def v_band(self) -> float:
+        return (self.bounds.a_min - self.f_min) / self.bounds.b_max
+
+    def pack(self) -> np.ndarray:
+        basis = self.basis.pack()
+        mach = self.machine.pack()
+        bo = k.HEADER
+        mo = bo + len(basis)
+        t, a, b = self.training, self.adaptation, self.bounds
+        hdr = np.zeros(k.HEADER)
+        hdr[[k.KIND, k.M2_, k.EBAR, k.GAMMA, k.NB]] = [k.SELF_OPTIMIZING, self.flywheel_inertia, self.energy,
+                                                       self.gamma, self.basis.size]  # fmt: skip
+        hdr[[k.LAM_OBS, k.LAM_F, k.MU, k.A_MIN, k.B_MIN, k.B_MAX, k.RHO]] = [
+            a.observer_rate, a.forgetting, a.gain, b.a_min, b.b_min, b.b_max, self.rho
+        ]  # fmt: skip
+        hdr[[k.BASIS_O, k.MACH_O, k.INV2E, k.INVM2]] = [bo, mo, 0.5 / self.energy, 1.0 / self.flywheel_inertia]
+        hdr[[k.LAM_L, k.V_HIGH, k.V_LOW, k.T1, k.T2]] = [t.filter_rate, t.v_high, t.v_low, t.t1, t.t2]
+        return np.concatenate([hdr, basis, mach])
+
+    def initial_state(self, x0: float, xdot0: float) -> np.ndarray:
+        n = self.n_params
+        z = np.zeros(int(k.state_size(n)))
+        rho, p, d, th, lw = k.state_offsets(n)
+        m0 = float(self.machine.inertia(x0))
+        V0 = self.training.v_high
+        z[k.S_V2] = math.sqrt(max(2.0 * self.energy - m0 * V0 * V0, 0.0) / self.flywheel_inertia)
+        z[k.S_W] = self.adaptation.observer_rate * m0 * xdot0  # F_f(0) = 0: the observer filter at rest
+        z[th : th + n] = self.theta0
+        z[lw] = 1.0  # the training field starts at V_high
+        return z
+
+    def initial_discrete_state(self) -> np.ndarray:
+        """q_0 = train at T_0 = 0 (Sec. IV-B); the first transition at T_1 = T_max."""
+        q = np.zeros(k.Q_HEADER + 2 * self.n_params)
+        q[k.Q_MODE] = q[k.Q_PREV] = k.TRAIN
+        q[k.Q_NEXT] = self.training.t_max
+        q[k.Q_NTRAIN] = 1
+        return q
+
+    def next_event(self, q: np.ndarray) -> float:
+        return float(q[k.Q_NEXT])
+
+    def on_event(self, t: float, y: np.ndarray, q: np.ndarray, record: np.ndarray) -> None:
+        """The transition at T_k (Sec. IV-B items 1-5 and IV-C)."""
+        from smartgym.engine.closed_loop import N_PLANT
+
+        n, sup = self.n_params, self.supervisor
+        rho, p, d, th, _ = (N_PLANT + i for i in k.state_offsets(n))
+        theta = y[th : th + n].copy()
+        prev_mode = q[k.Q_MODE]
+        if prev_mode == k.TRAIN:
+            P = y[p : p + n * n].reshape(n, n)
+            dd = y[d : d + n]
+            g2 = float(np.sum((theta - np.linalg.lstsq(P, dd, rcond=1e-12)[0]) ** 2))  # eq. 33, = |Theta_tilde|^2
+        else:
+            g2 = float(q[k.Q_G2])
+        # Eq. 34 as printed sets g1 = 0 after a control phase; but g1 is there to detect a change of the
+        # user ("whether Theta_hat(t) and the field being specified are consistent", Sec. IV-C), and the
+        # field is specified during control. So g1 is evaluated over the phase just ended, in either
+        # state (docs/errata.md).
+        g1 = self._g1(q, record) if q[k.Q_K] > 0 else 0.0
+        e_opt = sup.gamma1 * g1 + g2
+        if sup.rule == "deterministic":
+            go_control = e_opt <= sup.threshold
+        else:
+            zeta = np.random.default_rng([sup.seed, int(q[k.Q_K])]).random()
+            go_control = zeta > sup.w(e_opt)
+        new_mode = k.CONTROL if go_control else k.TRAIN
+        # Item 2: the optimal-field estimate is refreshed only after a training phase.
+        q[k.Q_HEADER + n : k.Q_HEADER + 2 * n] = q[k.Q_HEADER : k.Q_HEADER + n]
+        q[k.Q_GAIN_PREV] = q[k.Q_GAIN]
+        if prev_mode == k.TRAIN:
+            q[k.Q_HEADER : k.Q_HEADER + n] = theta
+            q[k.Q_GAIN] = self._gain(theta)
+        tsp = sup.spline_time if new_mode != prev_mode else 0.0
+        q[k.Q_PREV], q[k.Q_MODE], q[k.Q_TK], q[k.Q_TSP] = prev_mode, new_mode, t, tsp
+        q[k.Q_G1], q[k.Q_G2], q[k.Q_EOPT] = g1, g2, e_opt
+        q[k.Q_K] += 1
+        if new_mode == k.TRAIN:
+            if prev_mode != k.TRAIN:
+                q[k.Q_TRAIN0] = t + tsp
+                q[k.Q_NTRAIN] += 1
+            q[k.Q_NEXT] = t + self.training.t_max + tsp
+        else:
+            v_mean = float(np.mean(self.optimal_field(q[k.Q_HEADER : k.Q_HEADER + n], q[k.Q_GAIN])(self._grid)))
+            q[k.Q_DWELL] = TWO_PI * sup.dwell_turns / v_mean
+            q[k.Q_NEXT] = t + q[k.Q_DWELL] + tsp
+
+    # -- estimates ---------------------------------------------------------------------------------
+    _grid = np.linspace(0.0, TWO_PI, 64, endpoint=False)
+
+    def hill_estimate(self, theta: np.ndarray):
+        """(a_hat, b_hat) as callables of x, from a parameter vector Theta_hat (eq. 9)."""
+        nb = self.basis.size
+        return self.basis.function(theta[:nb]), self.basis.function(theta[nb:])
+
+    def optimal_field(self, theta: np.ndarray, gain: float | None = None):
+        """V_hat*(x) = rho/(rho+1) a_hat/b_hat (eq. 26), or with the given gain."""
+        a, b = self.hill_estimate(theta)
+        g = self.rho / (self.rho + 1.0) if gain is None else gain
+        return lambda x: g * a(x) / b(x)
+
+    def _gain(self, theta: np.ndarray) -> float:
+        """rho/(rho+1), lowered so that the commanded field stays below 98% of Theorem 1's band."""
+        g = self.rho / (self.rho + 1.0)
+        peak = float(np.max(self.optimal_field(theta, g)(np.linspace(0, TWO_PI, 256, endpoint=False))))
+        return g if peak < 0.98 * self.v_band else g * 0.98 * self.v_band / peak
+
+    def _g1(self, q: np.ndarray, record: np.ndarray) -> float:
+        """Eq. 34: max over the last training phase and over x of |J*(x, Theta(t)) - J(x, V*_{k-1}(x), Theta(t))|."""
+        from smartgym.engine.closed_loop import N_BASE
+
+        n = self.n_params
+        first = N_BASE + k.N_OWN_COLUMNS  # the recorded estimates theta_0 .. follow the law's own columns
+        rows = record[record[:, 0] >= q[k.Q_TK]][::20, first : first + n]
+        if len(rows) == 0:
+            return 0.0
+        v_prev = self.optimal_field(q[k.Q_HEADER : k.Q_HEADER + n], q[k.Q_GAIN])(self._grid)
+        worst = 0.0
+        r = self.rho
+        for theta in rows:
+            a, b = self.hill_estimate(theta)
+            av, bv = a(self._grid), b(self._grid)
+            # J* of the field the supervisor would command now: eq. 26, kept inside Theorem 1's band
+            v_best = self._gain(theta) * av / bv
+            j_star = v_best**r * (av - bv * v_best)
+            j_prev = v_prev**r * (av - bv * v_prev)
+            worst = max(worst, float(np.max(np.abs(j_star - j_prev))))
+        return worst

@@ -1,0 +1,244 @@
+"""Compiled adaptive dynamic damping with force observer and reference generator (Li & Horowitz Part II).
+
+The reference generator of Sec. IV is split in two: the *fields* are evaluated here, from the discrete
+state ``q`` (which field is commanded, the frozen parameter snapshots of the optimal-field estimates, the
+spline blend between the previous and the new field); the *supervisor* that decides the transitions at
+the times T_k is :class:`smartgym.controllers.self_optimizing.ExcitationSupervisor`, an event handler
+the engine calls between chunks of the compiled loop.
+
+Discrete state ``q`` (see :data:`Q_HEADER`): ``[mode, previous mode, T_k, T_sp, training origin,
+gain of the current snapshot, gain of the previous snapshot, next event time, k, training phases,
+g1, g2, e_opt, dwell, -, -]``, then the current snapshot theta*_k (2N) and the previous one (2N). A
+control field is ``V_k*(x) = gain * a*(x) / b*(x)`` (eq. 26 with the snapshot taken at T_k, eq. after
+Lemma 1); the gain is rho/(rho+1), lowered when the estimate would leave Theorem 1's velocity band.
+
+Parameter layout ``cp`` (header, then the packed basis and the packed machine model the controller
+assumes): see :data:`HEADER`. The controller never reads the simulated user.
+
+Continuous state ``y[o:]`` (offsets from ``o``), all integrated by the engine:
+
+- ``v2``: the fictitious flywheel (Part I eq. 8);
+- ``w``: the observer filter of eq. 12 with its erratum (NOTES.md): from ``F = d/dt(M xd) - C xd^2 - T``,
+  ``F_f = lambda/(s+lambda) F = lambda M xd - w`` with ``w = lambda/(s+lambda) [T + C xd^2 + lambda M xd]``;
+  ``w(0) = lambda M(x0) xd(0)`` makes ``F_f(0) = 0``, the filter at rest;
+- ``rho`` (2N): the filtered regressor of eq. 14, ``rho = lambda/(s+lambda) phi``, ``phi = [1, -xd] (x) Psi(x)``
+  (eq. 8 with the orthonormal kernel of eq. 5, Z = I);
+- ``P`` (2N x 2N, row-major) and ``d`` (2N): eqs. 22-23, ``Pdot = -lambda_f P + rho rho^T``,
+  ``ddot = -lambda_f d + rho F_f``, both from zero, so that ``d = P Theta`` (eq. 24) for a Hill user;
+- ``theta`` (2N): eq. 21, ``thetadot = mu Proj[-P theta + d + phi_d e1]`` with ``phi_d = [1, -V_d] (x) Psi(x)``
+  (eq. 18); the projection keeps ``a_hat >= a_min`` and ``b_min <= b_hat <= b_max`` everywhere on the circle;
+- ``L1, L2``: the training weights of eqs. 29-30.
+"""
+
+from __future__ import annotations
+
+import math
+
+from smartgym._jit import kernel
+from smartgym.circle.basis_kernels import basis_combination, basis_values, project_update, restore_bounds
+from smartgym.circle.packed import periodic_eval
+from smartgym.controllers.velocity_field_kernels import flywheel_field
+from smartgym.machines.kernels import INERTIA_OFFSET
+
+SELF_OPTIMIZING = 2
+
+# header slots of cp
+KIND, M2_, EBAR, GAMMA, NB, LAM_OBS, LAM_F, MU, A_MIN, B_MIN, B_MAX, RHO, BASIS_O, MACH_O = range(14)
+INV2E, INVM2, LAM_L, V_HIGH, V_LOW, T1, T2 = range(14, 21)
+HEADER = 21
+
+# state offsets relative to o
+S_V2, S_W, RHO0 = 0, 1, 2
+
+# discrete state
+TRAIN, CONTROL = 0.0, 1.0
+Q_MODE, Q_PREV, Q_TK, Q_TSP, Q_TRAIN0, Q_GAIN, Q_GAIN_PREV, Q_NEXT, Q_K, Q_NTRAIN, Q_G1, Q_G2, Q_EOPT, Q_DWELL = range(
+    14
+)
+Q_HEADER = 16
+#: columns the law records besides the standard four (then the 2N estimates theta_0 ..)
+N_OWN_COLUMNS = 10
+
+
+@kernel(inline=True)
+def state_offsets(n):
+    """Offsets (relative to the controller's o) of rho, P, d, theta and L for 2N = n parameters."""
+    rho = RHO0
+    p = rho + n
+    d = p + n * n
+    th = d + n
+    lw = th + n
+    return rho, p, d, th, lw
+
+
+@kernel
+def state_size(n):
+    """Number of continuous states for 2N = n parameters."""
+    return state_offsets(n)[4] + 2
+
+
+@kernel(inline=True)
+def training_square_wave(cp, t):
+    """p(t) of eq. 30: (1, 0) for the first T1 of every T1 + T2, then (0, 1); t from the training origin."""
+    period = cp[T1] + cp[T2]
+    if t < 0.0 or (t % period) < cp[T1]:
+        return 1.0, 0.0
+    return 0.0, 1.0
+
+
+@kernel(inline=True)
+def smoothstep(tau):
+    """Quintic spline from 0 to 1 on [0, 1] with zero first and second derivatives at both ends: the
+    'polynomial spline of sufficiently high order' of Sec. IV-B item 4 (V_d stays C2 in t)."""
+    if tau <= 0.0:
+        return 0.0, 0.0
+    if tau >= 1.0:
+        return 1.0, 0.0
+    t2 = tau * tau
+    return t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), 30.0 * t2 * (1.0 - 2.0 * tau + t2)
+
+
+@kernel(inline=True)
+def commanded_field(cp, q, mode, snap, gain, ang, L1, L2, dL1, dL2):
+    """V_k^com of Sec. IV-B item 3 and its partials: the training field (eq. 28) or a frozen V_k*(x)."""
+    if mode == TRAIN:
+        return L1 * cp[V_HIGH] + L2 * cp[V_LOW], 0.0, dL1 * cp[V_HIGH] + dL2 * cp[V_LOW]
+    nb = int(cp[NB])
+    bo = int(cp[BASIS_O])
+    a, da = basis_combination(cp, bo, ang, q, snap)
+    b, db = basis_combination(cp, bo, ang, q, snap + nb)
+    ib = 1.0 / b
+    return gain * a * ib, gain * (da * b - a * db) * ib * ib, 0.0
+
+
+@kernel(inline=True)
+def reference_field(cp, q, t, ang, L1, L2, dL1, dL2):
+    """V_d(x, t) of Sec. IV-B item 4: the new commanded field, blended from the previous one over T_sp."""
+    n = 2 * int(cp[NB])
+    V, Vx, Vt = commanded_field(cp, q, q[Q_MODE], Q_HEADER, q[Q_GAIN], ang, L1, L2, dL1, dL2)
+    tsp = q[Q_TSP]
+    if tsp > 0.0 and t < q[Q_TK] + tsp:
+        s, ds = smoothstep((t - q[Q_TK]) / tsp)
+        P, Px, Pt = commanded_field(cp, q, q[Q_PREV], Q_HEADER + n, q[Q_GAIN_PREV], ang, L1, L2, dL1, dL2)
+        return P + s * (V - P), Px + s * (Vx - Px), Pt + s * (Vt - Pt) + (V - P) * ds / tsp
+    return V, Vx, Vt
+
+
+@kernel
+def self_optimizing_control(cp, q, t, ang, xd, y, dy, o, out, full):
+    """The adaptive dynamic damping controller of Part II eqs. 15-25 with the reference of Sec. IV.
+
+    ``out`` holds the outputs, then this law's scratch (for the projection) after
+    ``4 + N_OWN_COLUMNS + 2N`` entries."""
+    n_basis = int(cp[NB])
+    n = 2 * n_basis
+    bo = int(cp[BASIS_O])
+    mo = int(cp[MACH_O])
+    M2 = cp[M2_]
+    Ebar = cp[EBAR]
+    lam = cp[LAM_OBS]
+    lam_f = cp[LAM_F]
+    ro, po, do_, tho, lo = state_offsets(n)
+    ro += o
+    po += o
+    do_ += o
+    tho += o
+    lo += o
+    v2 = y[o + S_V2]
+
+    # Reference (Sec. IV): training weights L of eqs. 29-30, then the commanded and blended field.
+    L1 = y[lo]
+    L2 = y[lo + 1]
+    p1, p2 = training_square_wave(cp, t - q[Q_TRAIN0])
+    lamL = cp[LAM_L]
+    dL1 = -lamL * L1 + lamL * p1
+    dL2 = -lamL * L2 + lamL * p2
+    V, Vx, Vt = reference_field(cp, q, t, ang, L1, L2, dL1, dL2)
+
+    # Certainty equivalence (eq. 20): F_d_hat = a_hat(x) - b_hat(x) V_d.
+    a_hat, _ = basis_combination(cp, bo, ang, y, tho)
+    b_hat, _ = basis_combination(cp, bo, ang, y, tho + n_basis)
+    Fd = a_hat - b_hat * V
+
+    # Dynamic damping (Part I eqs. 30-35 with B of eq. 32 built on F_d_hat: Part II eq. 16).
+    M, dM = periodic_eval(cp, mo + INERTIA_OFFSET, ang)
+    V2, V2x, V2t = flywheel_field(M, dM, V, Vx, Vt, M2, Ebar)
+    P1 = M * V
+    P2 = M2 * V2
+    w1 = (M * Vx + 0.5 * dM * V) * xd + M * Vt
+    w2 = M2 * (V2x * xd + V2t)
+    G12 = (w1 * P2 - P1 * w2) * cp[INV2E]
+    R12 = P1 * (M2 * v2) - (M * xd) * P2
+    c = Fd * cp[INV2E]
+    D11 = c * M * V
+    D22 = c * M2 * V
+    D12 = -(G12 + cp[GAMMA] * R12) + c * M2 * V2
+    torque = -(D11 * xd + D12 * v2)
+    dy[o + S_V2] = (D12 * xd - D22 * v2) * cp[INVM2]
+
+    # Force observer (eq. 12, corrected): F_f = lambda M xd - w, w' = -lambda w + lambda r.
+    r = torque + 0.5 * dM * xd * xd + lam * M * xd
+    dy[o + S_W] = -lam * y[o + S_W] + lam * r
+    Ff = lam * M * xd - y[o + S_W]
+
+    # PAA (eqs. 21-23). Psi(x) is written into the rho-derivative slots, then consumed in place.
+    e1 = xd - V
+    basis_values(cp, bo, ang, dy, ro)
+    for i in range(n_basis):
+        psi = dy[ro + i]
+        # s = -P theta + d + phi_d e1, with phi_d = (Psi, -V Psi)
+        for half in range(2):
+            row = i + half * n_basis
+            acc = 0.0
+            base = po + row * n
+            for j in range(n):
+                acc += y[base + j] * y[tho + j]
+            phid = psi if half == 0 else -V * psi
+            dy[tho + row] = -acc + y[do_ + row] + phid * e1
+        dy[ro + i] = -lam * y[ro + i] + lam * psi
+        dy[ro + n_basis + i] = -lam * y[ro + n_basis + i] - lam * xd * psi
+    for i in range(n):
+        ri = y[ro + i]
+        base = po + i * n
+        for j in range(n):
+            dy[base + j] = -lam_f * y[base + j] + ri * y[ro + j]
+        dy[do_ + i] = -lam_f * y[do_ + i] + ri * Ff
+    wo = 4 + N_OWN_COLUMNS + n
+    project_update(cp, bo, y, tho, dy, tho, cp[A_MIN], math.inf, out, wo)
+    project_update(cp, bo, y, tho + n_basis, dy, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo)
+    mu = cp[MU]
+    for i in range(n):
+        dy[tho + i] *= mu
+    dy[lo] = dL1
+    dy[lo + 1] = dL2
+
+    out[0] = torque
+    out[1] = V
+    out[2] = D11 * xd * xd + D22 * v2 * v2
+    out[3] = 0.5 * M2 * v2 * v2
+    if not full:
+        return
+    e2 = v2 - V2
+    out[4] = v2
+    out[5] = math.sqrt(M * e1 * e1 + M2 * e2 * e2)
+    out[6] = e1
+    out[7] = Ff
+    out[8] = a_hat
+    out[9] = b_hat
+    out[10] = q[Q_MODE]
+    out[11] = q[Q_G1]
+    out[12] = q[Q_G2]
+    out[13] = q[Q_EOPT]
+    for i in range(n):
+        out[4 + N_OWN_COLUMNS + i] = y[tho + i]
+
+
+@kernel
+def self_optimizing_update(cp, y, o, out):
+    """After each step: bring theta back into the bounds if the integrator overshot the projection."""
+    n_basis = int(cp[NB])
+    tho = o + state_offsets(2 * n_basis)[3]
+    bo = int(cp[BASIS_O])
+    wo = 4 + N_OWN_COLUMNS + 2 * n_basis
+    restore_bounds(cp, bo, y, tho, cp[A_MIN], math.inf, out, wo)
+    restore_bounds(cp, bo, y, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo)
