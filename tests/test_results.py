@@ -131,7 +131,7 @@ def test_all_files_written(saved):
     for name in ("summary.json", "timeseries.parquet", "scenario.toml", "report.html"):
         assert (outdir / name).is_file(), name
     pngs = sorted(p.stem for p in (outdir / FIGURES_DIR).glob("*.png"))
-    assert pngs == sorted(figures.REGISTRY)
+    assert pngs == sorted(figures.render_figures(result))  # every figure whose data the run has
     assert is_output_folder(outdir)
     # Nothing hidden left next to the output.
     assert [p.name for p in outdir.parent.iterdir()] == ["run1"]
@@ -219,7 +219,7 @@ def test_failure_keeps_previous_output(tmp_path, monkeypatch):
 
 def test_overwrite_replaces_previous_output(tmp_path):
     outdir = save_result(make_result(), tmp_path / "out")
-    assert len(list((outdir / FIGURES_DIR).glob("*.png"))) == len(figures.REGISTRY)
+    assert len(list((outdir / FIGURES_DIR).glob("*.png"))) == len(figures.render_figures(make_result()))
     # A second run with fewer figures: the folder is replaced, not merged.
     save_result(make_result(figures=["torques"], summary_marker="second"), outdir)
     assert [p.name for p in (outdir / FIGURES_DIR).iterdir()] == ["torques.png"]

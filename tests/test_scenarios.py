@@ -129,7 +129,7 @@ def test_load_scenario_file_and_builtins(tmp_path):
     crank = load_scenario(builtin_path("crank-part1"))
     assert crank.get("simulation.duration") == 150.0 and crank.get("machine.xdot0") == 1.0
     with pytest.raises(ScenarioError, match="crank-part1") as err:
-        builtin_path("crank-part")
+        builtin_path("crank-prat1")
     assert "did you mean 'crank-part1'" in str(err.value)
     with pytest.raises(ScenarioError) as err:
         load_scenario(tmp_path / "missing.toml")

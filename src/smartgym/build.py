@@ -12,7 +12,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from smartgym.circle import PeriodicFunction
+from smartgym.circle.basis import PeriodicBasis
 from smartgym.controllers import DesignError, VelocityFieldController
+from smartgym.controllers.self_optimizing import (
+    Adaptation,
+    Bounds,
+    SelfOptimizingController,
+    Supervisor,
+    Training,
+)
 from smartgym.engine import ClosedLoop
 from smartgym.machines import ConstantInertiaMachine, RotaryMachine
 from smartgym.objectives import ModifiedPower
@@ -99,6 +107,38 @@ def build_reference(d: dict, objective: ModifiedPower, hill: HillUser) -> Veloci
     return objective.optimal_field(hill)
 
 
+def build_self_optimizing(scenario: Scenario, machine: RotaryMachine, rho: float) -> SelfOptimizingController:
+    """Part II: the design from [controller] and its sub-tables; the user's table is never read here."""
+    c = scenario.data["controller"]
+    if scenario.get("reference.kind", "optimal") != "optimal":
+        raise ScenarioError(
+            "reference.kind",
+            "the self-optimizing controller generates its own reference (Part II Sec. IV)",
+            "use kind = 'optimal' or remove the [reference] table",
+        )
+    try:
+        basis = PeriodicBasis(c["basis"]["kind"], int(c["basis"]["size"]))
+    except ValueError as err:
+        raise ScenarioError("controller.basis.size", str(err)) from None
+    b = c["bounds"]
+    if not b["b_min"] < b["b_max"]:
+        raise ScenarioError("controller.bounds.b_max", f"must exceed b_min = {b['b_min']:g}", "give b_min < b_max")
+    return SelfOptimizingController.design(
+        machine,  # M(x) is known to the controller (Part II Sec. II-A)
+        basis,
+        Bounds(b["a_min"], b["b_min"], b["b_max"]),
+        Adaptation(**c["adaptation"]),
+        Training(**c["training"]),
+        Supervisor(**c["supervisor"]),
+        rho=rho,
+        flywheel_inertia=float(c["flywheel_inertia"]),
+        energy=c.get("energy"),
+        gamma=float(c["gamma"]),
+        energy_margin=float(c["energy_margin"]),
+        f_min=b.get("f_min"),
+    )
+
+
 def build(scenario: Scenario) -> Plan:
     """Build the closed loop of a scenario, checking the assumptions of the controller's paper."""
     sim = scenario.data["simulation"]
@@ -106,20 +146,23 @@ def build(scenario: Scenario) -> Plan:
     user = build_user(scenario.data["user"], int(sim.get("seed", 0)), scenario.base_dir)
     objective = ModifiedPower(float(scenario.get("objective.rho", 1.0)))
     c = scenario.data["controller"]
-    hill = assumed_hill(scenario, user) if c["kind"] == "dynamic_damping" or _needs_hill(scenario) else None
-    field = build_reference(scenario.data.get("reference", {}), objective, hill)
     try:
-        controller = VelocityFieldController.design(
-            c["kind"],
-            machine,  # Part I Sec. II-A: M(x) is known to the controller
-            field,
-            hill,
-            flywheel_inertia=float(c["flywheel_inertia"]),
-            energy=c.get("energy"),
-            gamma=float(c["gamma"]),
-            energy_margin=float(c["energy_margin"]),
-            flywheel_v0=c.get("flywheel_v0"),
-        )
+        if c["kind"] == "self_optimizing":
+            controller = build_self_optimizing(scenario, machine, objective.rho)
+        else:
+            hill = assumed_hill(scenario, user) if c["kind"] == "dynamic_damping" or _needs_hill(scenario) else None
+            field = build_reference(scenario.data.get("reference", {}), objective, hill)
+            controller = VelocityFieldController.design(
+                c["kind"],
+                machine,  # Part I Sec. II-A: M(x) is known to the controller
+                field,
+                hill,
+                flywheel_inertia=float(c["flywheel_inertia"]),
+                energy=c.get("energy"),
+                gamma=float(c["gamma"]),
+                energy_margin=float(c["energy_margin"]),
+                flywheel_v0=c.get("flywheel_v0"),
+            )
     except DesignError as err:
         raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
     _check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"])
@@ -141,7 +184,7 @@ def build(scenario: Scenario) -> Plan:
 MAX_RATE_STEP = 0.5
 
 
-def _check_step(controller: VelocityFieldController, rate: float, substeps: int, mode: str) -> None:
+def _check_step(controller, rate: float, substeps: int, mode: str) -> None:
     """The PVFC coupling converges at up to ``4 gamma Ebar`` 1/s (Part I eq. 29); the step must resolve it."""
     fastest = 4.0 * controller.gamma * controller.energy
     step = 1.0 / (rate * (substeps if mode == "continuous" else 1))

@@ -12,6 +12,7 @@ from smartgym.build import Plan, build
 from smartgym.engine import run
 from smartgym.results import Result
 from smartgym.results import summary as S
+from smartgym.results import summary_part2 as P2
 from smartgym.scenarios import Scenario, load_scenario
 from smartgym.users import HillUser
 
@@ -34,11 +35,16 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
         progress=progress,
     )
     df = pd.DataFrame(traj.data, columns=list(traj.columns), copy=False)
-    return Result(scenario, df, summarize(scenario, plan, df), fields(plan))
+    if plan.loop.controller.kind == "self_optimizing":
+        df["mode"] = np.where(df["mode"].to_numpy() == 1.0, "control", "train")
+        summary = summarize_part2(scenario, plan, df, traj.final_state)
+    else:
+        summary = summarize(scenario, plan, df)
+    return Result(scenario, df, summary, fields(plan))
 
 
-def summarize(scenario: Scenario, plan: Plan, df: pd.DataFrame) -> dict:
-    """The summary.json of a Part I run: passivity, ledger, tracking, design, and the theorem it shows."""
+def _common(scenario: Scenario, plan: Plan, df: pd.DataFrame) -> dict:
+    """What every run reports: passivity (Part I eq. 7), the energy ledger and the tracking error."""
     c = plan.loop.controller
     t = df["t"].to_numpy()
     col = {k: df[k].to_numpy() for k in ("supplied_energy", "stored_energy", "dissipated_energy", "motor_work")}
@@ -51,18 +57,64 @@ def summarize(scenario: Scenario, plan: Plan, df: pd.DataFrame) -> dict:
         "passivity": S.passivity(t, col["supplied_energy"], col["stored_energy"]),
         "ledger": S.ledger(col["supplied_energy"], col["stored_energy"], col["dissipated_energy"], col["motor_work"]),
         "tracking": S.tracking(t, df["e1"].to_numpy()),
-        "design": {
-            "flywheel_inertia": c.flywheel_inertia,
-            "Ebar": c.energy,
-            "gamma": c.gamma,
-            "v_desired_min": c.assumption1.v_min,
-            "v_desired_max": c.assumption1.v_max,
-            "P_min": c.assumption1.p_min,
-        },
     }
     limit = plan.loop.machine.torque_limit
     if math.isfinite(limit):
         out["saturated_samples"] = int(np.sum(np.abs(df["motor_torque"].to_numpy()) >= limit * (1 - 1e-12)))
+    return out
+
+
+def summarize_part2(scenario: Scenario, plan: Plan, df: pd.DataFrame, final_state: np.ndarray) -> dict:
+    """The summary.json of a self-optimizing run (Part II): estimates, supervisor, optimality, headline."""
+    from smartgym.controllers.self_optimizing_kernels import state_offsets
+    from smartgym.engine.closed_loop import N_PLANT
+
+    c = plan.loop.controller
+    out = _common(scenario, plan, df)
+    th = N_PLANT + state_offsets(c.n_params)[3]
+    est = P2.estimates(c, df, final_state[th : th + c.n_params], plan.loop.user)
+    sup = {"rule": c.supervisor.rule} | P2.phases(df["t"].to_numpy(), df["mode"].to_numpy())
+    out |= {
+        "design": {
+            "flywheel_inertia": c.flywheel_inertia,
+            "Ebar": c.energy,
+            "gamma": c.gamma,
+            "basis": {"kind": c.basis.kind, "size": c.basis.size},
+            "theorem1_velocity_band": c.v_band,
+            "T_max": c.training.t_max,
+        },
+        "estimates": est,
+        "snapshots": P2.snapshots(c, df, sup["control_starts"]),
+        "supervisor": sup,
+        "optimality": P2.optimality(df, est, settle=c.supervisor.spline_time + 2.0),
+    }
+    if "a_true" in est:
+        out["estimate_errors"] = {
+            "a": P2.relative_error(est["a_hat"], est["a_true"]),
+            "b": P2.relative_error(est["b_hat"], est["b_true"]),
+            "v_star": P2.relative_error(est["v_star_hat"], est["v_star_true"]),
+        }
+    out["headline"] = P2.headline(out)
+    out["figures"] = [
+        "reference_modes", "velocity_tracking", "hill_parameters", "force_velocity", "hill_surfaces",
+        "optimal_velocity", "supervisor", "energy_ledger", "tracking_error", "torques",
+    ]  # fmt: skip
+    return out
+
+
+def summarize(scenario: Scenario, plan: Plan, df: pd.DataFrame) -> dict:
+    """The summary.json of a Part I run: passivity, ledger, tracking, design, and the theorem it shows."""
+    c = plan.loop.controller
+    t = df["t"].to_numpy()
+    out = _common(scenario, plan, df)
+    out["design"] = {
+        "flywheel_inertia": c.flywheel_inertia,
+        "Ebar": c.energy,
+        "gamma": c.gamma,
+        "v_desired_min": c.assumption1.v_min,
+        "v_desired_max": c.assumption1.v_max,
+        "P_min": c.assumption1.p_min,
+    }
     if c.kind == "dynamic_damping":
         out["theorem2"] = {"P_min": c.assumption1.p_min, "Ebar": c.energy} | S.decay(
             t, df["error_norm"].to_numpy(), c.zeta
@@ -90,7 +142,8 @@ def theorem1(df: pd.DataFrame, c) -> dict:
 def fields(plan: Plan) -> dict[str, np.ndarray]:
     """Static curves for the figures: V_d, the user's true V* and Hill surface (when it has one)."""
     x = np.linspace(0.0, 2 * math.pi, GRID, endpoint=False)
-    out = {"x_grid": x, "v_desired": plan.loop.controller.field(x)}
+    field = getattr(plan.loop.controller, "field", None)  # Part II has no fixed field
+    out = {"x_grid": x} | ({"v_desired": field(x)} if field is not None else {})
     user = plan.loop.user
     if isinstance(user, HillUser):
         truth = user.without_effort()

@@ -200,7 +200,7 @@ def basis_combination(bp, o, ang, theta, to):
 
 
 # -- the Fourier projection grid -------------------------------------------------------------------------
-@kernel(inline=True)
+@kernel
 def fourier_margin(bp, o, theta, to):
     """(m, r): the grid margin ``m = (h^2/8) sum_{i>=1} k_i^2 |theta_i| / sqrt(pi)`` (an upper bound of
     ``(h^2/8) ||f''||_inf``) and ``r = sum_{i>=1} |theta_i| / sqrt(pi)`` (an upper bound of ``||f - mean||_inf``)."""
@@ -215,7 +215,7 @@ def fourier_margin(bp, o, theta, to):
     return bp[o + 3] * INV_SQRT_PI * m, INV_SQRT_PI * r
 
 
-@kernel(inline=True)
+@kernel
 def fourier_grid_extremes(bp, o, theta, to):
     """(f_min, j_min, f_max, j_max) of ``f = Psi theta`` over the packed grid ``x_j = 2 pi j / G``."""
     n = int(bp[o + 1])
@@ -249,7 +249,7 @@ def fourier_grid_extremes(bp, o, theta, to):
     return fmin, jmin, fmax, jmax
 
 
-@kernel(inline=True)
+@kernel
 def _grid_psi(bp, o, j, i):
     """psi_i(x_j) at the grid point x_j = 2 pi j / G (table look-up)."""
     if i == 0:
@@ -261,7 +261,7 @@ def _grid_psi(bp, o, j, i):
     return INV_SQRT_PI * bp[o + FOURIER_HEADER + g + idx]
 
 
-@kernel(inline=True)
+@kernel
 def _margin_gradient(bp, o, theta, to, i):
     """d m / d theta_i (a subgradient: 0 where theta_i = 0)."""
     if i == 0:
@@ -294,13 +294,13 @@ def constraint_slack(bp, o, theta, to, lo, hi):
     return min(tmin - lo, hi - tmax)
 
 
-@kernel(inline=True)
+@kernel
 def _boundary_layer(c, r):
     """Round-off width of the Fourier boundary: a slack within +-layer counts as *on* the boundary."""
     return 1e-12 * (abs(c) + r) + 1e-300
 
 
-@kernel(inline=True)
+@kernel
 def projection_work_size(bp, o):
     """Length of the scratch array that :func:`project_update` and :func:`restore_bounds` need for the basis
     at ``o`` (1 for B-splines, which need none).
@@ -314,7 +314,7 @@ def projection_work_size(bp, o):
     return 2 * int(bp[o + 2]) + 7 * p + 2 * p * p
 
 
-@kernel(inline=True)
+@kernel
 def _fourier_slacks(bp, o, theta, to, lo, hi, work, slk):
     """Facet slacks into ``work[slk:slk+2G]`` (lo facets ``f(x_j) - m - lo``, then hi facets ``hi - f(x_j) - m``);
     returns the smallest. Grid values by table look-up, as in :func:`fourier_grid_extremes`."""
@@ -344,7 +344,7 @@ def _fourier_slacks(bp, o, theta, to, lo, hi, work, slk):
     return smin
 
 
-@kernel(inline=True)
+@kernel
 def _facet_normal(bp, o, theta, to, a, i):
     """Component i of the outward normal of facet a: a < G is ``g = lo - f(x_a) + m`` (normal
     ``-Psi(x_a) + grad m``), a >= G is ``g = f(x_{a-G}) + m - hi`` (normal ``Psi(x_{a-G}) + grad m``)."""
@@ -354,7 +354,7 @@ def _facet_normal(bp, o, theta, to, a, i):
     return _margin_gradient(bp, o, theta, to, i) + _grid_psi(bp, o, a - g, i)
 
 
-@kernel(inline=True)
+@kernel
 def _column(bp, o, theta, to, work, slk, a, i, ldp):
     """Entry i of the NNLS column of facet a: the outward normal n_a (tangent-cone projection), or for the
     least-distance problem of :func:`restore_bounds` ``(-n_a, -slack_a)`` (Lawson & Hanson, Solving Least
@@ -365,7 +365,7 @@ def _column(bp, o, theta, to, work, slk, a, i, ldp):
     return -v if ldp else v
 
 
-@kernel(inline=True)
+@kernel
 def _column_dot(bp, o, theta, to, work, slk, a, vec, rows, ldp):
     """``column_a . work[vec:vec+rows]``."""
     acc = 0.0
@@ -374,7 +374,7 @@ def _column_dot(bp, o, theta, to, work, slk, a, vec, rows, ldp):
     return acc
 
 
-@kernel(inline=True)
+@kernel
 def _column_gram(bp, o, theta, to, work, slk, a, b, rows, ldp):
     """``column_a . column_b``."""
     acc = 0.0
@@ -383,7 +383,7 @@ def _column_gram(bp, o, theta, to, work, slk, a, b, rows, ldp):
     return acc
 
 
-@kernel(inline=True)
+@kernel
 def _cholesky_solve(work, q, mm, rhs, z, y, stride, p, reg):
     """Solve ``(Q + reg I) z = rhs`` for the leading p x p block of Q (row stride ``stride``) by Cholesky."""
     for u in range(p):
@@ -409,7 +409,7 @@ def _cholesky_solve(work, q, mm, rhs, z, y, stride, p, reg):
         work[z + u] = acc / work[mm + u * stride + u]
 
 
-@kernel(inline=True)
+@kernel
 def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
     """Lawson-Hanson NNLS ``min_{u >= 0} |f - sum_a u_a column_a|`` over the facet columns of :func:`_column`.
 

@@ -10,7 +10,8 @@ import numpy as np
 class Controller:
     """What the Simulator asks of a controller design (a protocol; the controllers implement it).
 
-    ``pack()`` its parameters for the compiled law, ``initial_state(x0, xdot0)`` its continuous state
+    ``rhs``, ``law`` and ``update`` its compiled kernels, ``pack()`` its parameters for them,
+    ``initial_state(x0, xdot0)`` its continuous state
     z(0), ``output_columns`` the names of its own recorded signals, ``initial_discrete_state()`` its
     discrete state q(0), and, for controllers with events (a supervisor), ``next_event(q)``: the time of
     the next event (``inf`` when none), and ``on_event(t, y, q, record)``: the transition at that time,
@@ -18,6 +19,11 @@ class Controller:
     """
 
     output_columns: tuple[str, ...] = ()
+    #: compiled kernels: the closed-loop right-hand side, the law, the per-period update
+    #: (see :mod:`smartgym.engine.closed_loop`)
+    rhs = None
+    law = None
+    update = None
 
     def initial_discrete_state(self) -> np.ndarray:
         return np.zeros(1)

@@ -107,6 +107,9 @@ class SelfOptimizingController(Controller):
     theta0: np.ndarray = field(compare=False)
 
     kind = "self_optimizing"
+    rhs = staticmethod(k.self_optimizing_rhs)
+    law = staticmethod(k.self_optimizing_control)
+    update = staticmethod(k.self_optimizing_update)
 
     # -- design ------------------------------------------------------------------------------------
     @classmethod

@@ -36,9 +36,11 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.circle.basis_kernels import basis_combination, basis_values, project_update, restore_bounds
-from smartgym.circle.packed import periodic_eval
+from smartgym.circle.packed import angle, periodic_eval
 from smartgym.controllers.velocity_field_kernels import flywheel_field
+from smartgym.engine.plant import N_PLANT, plant_derivatives
 from smartgym.machines.kernels import INERTIA_OFFSET
+from smartgym.users.kernels import user_force
 
 SELF_OPTIMIZING = 2
 
@@ -125,7 +127,7 @@ def reference_field(cp, q, t, ang, L1, L2, dL1, dL2):
 
 
 @kernel
-def self_optimizing_control(cp, q, t, ang, xd, y, dy, o, out, full):
+def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     """The adaptive dynamic damping controller of Part II eqs. 15-25 with the reference of Sec. IV.
 
     ``out`` holds the outputs, then this law's scratch (for the projection) after
@@ -234,7 +236,17 @@ def self_optimizing_control(cp, q, t, ang, xd, y, dy, o, out, full):
 
 
 @kernel
-def self_optimizing_update(cp, y, o, out):
+def self_optimizing_rhs(t, y, dy, mp, up, cp, q, out, full):
+    """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
+    ang = angle(y[0])
+    xd = y[1]
+    force = user_force(up, t, ang, xd)
+    self_optimizing_control(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
+    return force, plant_derivatives(mp, ang, xd, force, out, dy)
+
+
+@kernel
+def self_optimizing_update(cp, q, t, y, o, out):
     """After each step: bring theta back into the bounds if the integrator overshot the projection."""
     n_basis = int(cp[NB])
     tho = o + state_offsets(2 * n_basis)[3]

@@ -82,6 +82,9 @@ class VelocityFieldController(Controller):
 
     state_size = 1
     output_columns = OUTPUT_COLUMNS
+    rhs = staticmethod(k.velocity_field_rhs)
+    law = staticmethod(k.velocity_field_control)
+    update = staticmethod(k.no_update)
 
     @classmethod
     def design(

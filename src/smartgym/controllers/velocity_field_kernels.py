@@ -28,14 +28,30 @@ from __future__ import annotations
 import math
 
 from smartgym._jit import kernel
-from smartgym.circle.packed import periodic_eval
+from smartgym.circle.packed import angle, periodic_eval
+from smartgym.engine.plant import N_PLANT, plant_derivatives
 from smartgym.machines.kernels import INERTIA_OFFSET
 from smartgym.references.kernels import reference_eval
-from smartgym.users.kernels import hill_force
+from smartgym.users.kernels import hill_force, user_force
 
 PVFC = 0
 DYNAMIC_DAMPING = 1
 N_OUT = 11
+
+
+@kernel
+def velocity_field_rhs(t, y, dy, mp, up, cp, q, out, full):
+    """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
+    ang = angle(y[0])
+    xd = y[1]
+    force = user_force(up, t, ang, xd)
+    velocity_field_control(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
+    return force, plant_derivatives(mp, ang, xd, force, out, dy)
+
+
+@kernel
+def no_update(cp, q, t, y, o, out):
+    """The engine's per-period ``update`` for controllers that have none."""
 
 
 @kernel
@@ -54,11 +70,12 @@ def flywheel_field(M, dM, V, Vx, Vt, M2, Ebar):
 
 
 @kernel(inline=True)
-def velocity_field_control(cp, t, ang, xd, y, dy, o, out, full):
-    """PVFC (eq. 19) or the dynamic damping controller (eq. 35).
+def velocity_field_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
+    """PVFC (eq. 19) or the dynamic damping controller (eq. 35): the engine's ``law``.
 
     The controller's state is ``y[o:]``; it writes ``dy[o] = d(v2)/dt`` and the outputs (only the first
-    four unless ``full``: RK4's inner stages need the torque, not the diagnostics)."""
+    four unless ``full``: RK4's inner stages need the torque, not the diagnostics). It uses neither a
+    discrete state q nor a force measurement."""
     kind = int(cp[0])
     M2 = cp[1]
     Ebar = cp[2]

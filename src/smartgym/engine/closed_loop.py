@@ -13,17 +13,33 @@ Two modes (see :mod:`smartgym.engine.simulator`):
   is advanced by one RK4 step with its inputs held, exactly as the same law would run on hardware.
 
 All loops work in place on arrays passed in, so they can run in chunks (for a progress bar) and resume.
+
+A controller family enters as compiled functions passed as arguments; numba specializes each loop per
+family and caches the specialization, so a family's loops compile only what that family uses:
+
+- ``rhs(t, y, dy, mp, up, cp, q, out, full) -> (force, torque)``: the whole continuous closed loop with
+  the family's law inlined (written in the family's kernel module from :func:`smartgym.engine.plant.
+  plant_derivatives`, so that the law is inlined: measured 15% faster than calling it through an
+  argument);
+- ``law(cp, q, t, ang, xd, f_meas, y, dy, o, out, full)``: the control law alone, for the sampled loop.
+  It reads the controller's state from ``y[o:]``, writes its derivative into ``dy[o:]`` and its outputs
+  into ``out`` (``out[0]`` torque, ``out[1]`` desired velocity, ``out[2]`` the power it dissipates,
+  ``out[3]`` the energy it stores, then, when ``full``, its own columns, then its scratch); ``ang =
+  angle(x)``; ``f_meas`` is the measured user force; ``q`` its discrete state, which the law only reads;
+- ``update(cp, q, t, y, o, out)``: once per control period, a discrete update of the controller's state
+  (e.g. restoring a projection's bounds after the integrator's overshoot).
+
+The state is addressed by offset, not by slice: a slice costs an array header on every call.
 """
 
 from __future__ import annotations
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle
-from smartgym.engine.dispatch import control_law, control_update
+from smartgym.engine.plant import N_PLANT
 from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy, saturate_torque
 from smartgym.users.kernels import user_force
 
-N_PLANT = 5  # x, xd, W_user, W_motor, E_diss
 BASE_COLUMNS = (
     "t",
     "x",
@@ -47,22 +63,6 @@ def make_work(n_state: int, n_out: int):
     return np.zeros((WORK_ROWS, max(n_state, n_out)))
 
 
-@kernel(inline=True)
-def closed_loop_rhs(t, y, dy, mp, up, cp, q, out, full):
-    """dy/dt of the continuous closed loop; returns (F, T) and leaves the controller outputs in out."""
-    ang = angle(y[0])
-    xd = y[1]
-    force = user_force(up, t, ang, xd)
-    control_law(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
-    torque = saturate_torque(mp, out[0])
-    dy[0] = xd
-    dy[1] = machine_acceleration(mp, ang, xd, force, torque)
-    dy[2] = force * xd
-    dy[3] = torque * xd
-    dy[4] = out[2]
-    return force, torque
-
-
 @kernel
 def _record(rec, k, t, y, force, torque, out, mp):
     rec[k, 0] = t
@@ -80,7 +80,7 @@ def _record(rec, k, t, y, force, torque, out, mp):
 
 
 @kernel
-def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
+def run_continuous(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
     """Advance samples k0 -> k1 (rows k0 .. k1-1 recorded, state left at sample k1).
 
     ``work`` is the scratch array of :func:`make_work`: rows 0-3 hold the RK4 stages, row 4 the stage
@@ -106,7 +106,7 @@ def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
                     for i in range(N_PLANT, n):
                         ys[i] = y[i] + c * h * prev[i]
                 record = st == 0 and sub == 0
-                force, torque = closed_loop_rhs(ts + c * h, ys, work[st], mp, up, cp, q, out, record)
+                force, torque = rhs(ts + c * h, ys, work[st], mp, up, cp, q, out, record)
                 if record:
                     # The first stage is the closed loop at the sample itself: record it for free.
                     _record(rec, k, t, y, force, torque, out, mp)
@@ -118,13 +118,13 @@ def run_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
             for i in range(N_PLANT, n):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
-        control_update(cp, q, t + dt, y, N_PLANT, out)
+        update(cp, q, t + dt, y, N_PLANT, out)
 
 
 @kernel
-def record_final(k, t, y, rec, mp, up, cp, q, out, work):
+def record_final(rhs, k, t, y, rec, mp, up, cp, q, out, work):
     """Record the last sample (the state the loop ended on)."""
-    force, torque = closed_loop_rhs(t, y, work[0], mp, up, cp, q, out, True)
+    force, torque = rhs(t, y, work[0], mp, up, cp, q, out, True)
     _record(rec, k, t, y, force, torque, out, mp)
 
 
@@ -141,7 +141,7 @@ def _plant_rhs(t, y, dy, mp, up, torque):
 
 
 @kernel
-def _controller_sample(cp, q, t, dt, ang, xd, f_meas, y, out, work):
+def _controller_sample(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
     """One RK4 step of the controller's state ``y[N_PLANT:]`` with its measured inputs held; ``out``
     keeps the outputs at the sample itself (the first stage)."""
     n = y.shape[0]
@@ -152,22 +152,22 @@ def _controller_sample(cp, q, t, dt, ang, xd, f_meas, y, out, work):
     ys = work[4]
     tmp = work[5]
     o = N_PLANT
-    control_law(cp, q, t, ang, xd, f_meas, y, s1, o, out, True)
+    law(cp, q, t, ang, xd, f_meas, y, s1, o, out, True)
     for i in range(o, n):
         ys[i] = y[i] + 0.5 * dt * s1[i]
-    control_law(cp, q, t + 0.5 * dt, ang, xd, f_meas, ys, s2, o, tmp, False)
+    law(cp, q, t + 0.5 * dt, ang, xd, f_meas, ys, s2, o, tmp, False)
     for i in range(o, n):
         ys[i] = y[i] + 0.5 * dt * s2[i]
-    control_law(cp, q, t + 0.5 * dt, ang, xd, f_meas, ys, s3, o, tmp, False)
+    law(cp, q, t + 0.5 * dt, ang, xd, f_meas, ys, s3, o, tmp, False)
     for i in range(o, n):
         ys[i] = y[i] + dt * s3[i]
-    control_law(cp, q, t + dt, ang, xd, f_meas, ys, s4, o, tmp, False)
+    law(cp, q, t + dt, ang, xd, f_meas, ys, s4, o, tmp, False)
     for i in range(o, n):
         y[i] += dt / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
 
 @kernel
-def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
+def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
     """Sampled-data loop: measure, compute and hold the torque, step the controller, integrate the plant.
 
     ``work`` is the scratch array of :func:`make_work`. The controller's dissipation is booked at the
@@ -184,8 +184,8 @@ def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
         ang = angle(y[0])
         xd = y[1]
         force = user_force(up, t, ang, xd)
-        _controller_sample(cp, q, t, dt, ang, xd, force, y, out, work)
-        control_update(cp, q, t + dt, y, N_PLANT, out)
+        _controller_sample(law, cp, q, t, dt, ang, xd, force, y, out, work)
+        update(cp, q, t + dt, y, N_PLANT, out)
         torque = saturate_torque(mp, out[0])
         _record(rec, k, t, y, force, torque, out, mp)
         y[4] += out[2] * dt
@@ -206,10 +206,10 @@ def run_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
 
 
 @kernel
-def record_final_sampled(k, t, y, rec, mp, up, cp, q, out, work):
+def record_final_sampled(law, k, t, y, rec, mp, up, cp, q, out, work):
     """Record the last sample of a sampled run (measure, compute the torque, no update)."""
     ang = angle(y[0])
     force = user_force(up, t, ang, y[1])
-    control_law(cp, q, t, ang, y[1], force, y, work[0], N_PLANT, out, True)
+    law(cp, q, t, ang, y[1], force, y, work[0], N_PLANT, out, True)
     torque = saturate_torque(mp, out[0])
     _record(rec, k, t, y, force, torque, out, mp)

@@ -1,6 +1,6 @@
 """A tight-tolerance adaptive integration of the same continuous closed loop, for tests.
 
-scipy's DOP853 with ``rtol = atol = 1e-11`` integrates :func:`closed_loop_rhs`, the very right-hand side
+scipy's DOP853 with ``rtol = atol = 1e-11`` integrates the controller family's ``rhs``, the very right-hand side
 the fixed-step engine uses, so a comparison measures the fixed-step integrator and nothing else.
 """
 
@@ -9,7 +9,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from smartgym.engine import closed_loop as cl
 from smartgym.engine.simulator import ClosedLoop, initial_state
 
 
@@ -19,10 +18,11 @@ def oracle(loop: ClosedLoop, t_eval: np.ndarray, x0: float, xdot0: float, rtol: 
     y0 = initial_state(loop, x0, xdot0)
     out = np.zeros(4 + len(loop.controller.output_columns) + getattr(loop.controller, "scratch_size", 0))
     q = loop.controller.initial_discrete_state()
+    rhs = loop.controller.rhs
 
     def f(t, y):
         dy = np.empty_like(y)
-        cl.closed_loop_rhs(t, y, dy, mp, up, cp, q, out, False)
+        rhs(t, y, dy, mp, up, cp, q, out, False)
         return dy
 
     sol = solve_ivp(f, (t_eval[0], t_eval[-1]), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=rtol)

@@ -83,6 +83,7 @@ def run(
     step, final = (
         (cl.run_continuous, cl.record_final) if mode == "continuous" else (cl.run_sampled, cl.record_final_sampled)
     )
+    kernels = (ctrl.rhs,) if mode == "continuous" else (ctrl.law,)
     chunk = n_steps if progress is None else max(1, n_steps // 100)
     k = 0
     while k < n_steps:
@@ -90,11 +91,11 @@ def run(
         t_event = ctrl.next_event(q)
         k_event = n_steps if not t_event < n_steps * dt else max(k + 1, math.ceil(t_event / dt - 1e-9))
         k1 = min(n_steps, k + chunk, k_event)
-        step(k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work)
+        step(kernels[0], ctrl.update, k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work)
         k = k1
         if k == k_event and k < n_steps:
             ctrl.on_event(k * dt, y, q, rec[:k])
         if progress is not None:
             progress(k / n_steps)
-    final(n_steps, n_steps * dt, y, rec, mp, up, cp, q, out, work)
+    final(kernels[0], n_steps, n_steps * dt, y, rec, mp, up, cp, q, out, work)
     return Trajectory(columns, rec, y.copy(), q.copy())

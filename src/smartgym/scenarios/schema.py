@@ -672,10 +672,80 @@ CONTROLLER_HILL = KindTable(
     default="hill",
 )
 
+_PART1_FIELDS = (
+    Field("flywheel_v0", ANY, "rad/s", "Initial flywheel velocity (absent: chosen by the design).", OPTIONAL),
+    Field("hill", CONTROLLER_HILL, "", "The Hill surface the controller assumes (absent: the user's).", OPTIONAL),
+)
+
+BASIS = Table(
+    (
+        Field(
+            "kind",
+            Choice(("fourier", "bspline")),
+            "",
+            "Basis of a(x), b(x): orthonormal Fourier or periodic B-splines (Part II Sec. II-B).",
+            "fourier",
+        ),
+        Field("size", Integer(ge=1), "1", "Number of basis functions per Hill parameter (N; >= 4 for bspline).", 5),
+    )
+)
+BOUNDS = Table(
+    (
+        Field("a_min", POSITIVE, "N m", "Lower bound of a(x) kept by the projection (Part II Assumption 1).", REQUIRED),
+        Field("b_min", POSITIVE, "N m s/rad", "Lower bound of b(x).", REQUIRED),
+        Field("b_max", POSITIVE, "N m s/rad", "Upper bound of b(x).", REQUIRED),
+        Field(
+            "f_min", POSITIVE, "N m", "F_min of Theorem 1: the least F_d_hat allowed (absent: 5% of a_min).", OPTIONAL
+        ),
+    )
+)
+ADAPTATION = Table(
+    (
+        Field("observer_rate", POSITIVE, "1/s", "Force observer bandwidth lambda (eq. 11).", 20.0),
+        Field("forgetting", POSITIVE, "1/s", "Forgetting factor of P and d (eqs. 22-23).", 0.05),
+        Field("gain", POSITIVE, "1", "Adaptation gain mu (eq. 21).", 1.0),
+    )
+)
+TRAINING = Table(
+    (
+        Field("v_high", POSITIVE, "rad/s", "Upper training velocity V_high (eq. 28).", 6.0),
+        Field("v_low", POSITIVE, "rad/s", "Lower training velocity V_low (eq. 28).", 2.5),
+        Field("turns", POSITIVE, "1", "Turns n at each training level before switching (eq. 30; paper: 3).", 3.0),
+        Field("filter_rate", POSITIVE, "1/s", "Rate lambda_L of the training weights' filter (eq. 29).", 5.0),
+    )
+)
+SUPERVISOR = Table(
+    (
+        Field("rule", Choice(("stochastic", "deterministic")), "", "Transition rule: eq. 36 or eq. 35.", "stochastic"),
+        Field(
+            "threshold",
+            POSITIVE,
+            "1",
+            "Delta^2 of eq. 35, or the scale of w(e) = 1 - exp(-e/threshold) in eq. 36.",
+            0.02,
+        ),
+        Field("gamma1", POSITIVE, "1/W", "Weight gamma1 of g1 in e_opt = gamma1 g1 + g2 (eq. 32).", 0.5),
+        Field("seed", SEED, "1", "Seed of the stochastic rule's uniform draws zeta_k.", Ref("simulation.seed")),
+        Field("spline_time", NONNEGATIVE, "s", "T_sp: the smooth blend between two commanded fields.", 1.0),
+        Field("dwell_turns", POSITIVE, "1", "T_dwell in turns of the optimal field (paper: 3).", 3.0),
+    )
+)
+
 CONTROLLER = KindTable(
     {
-        "pvfc": Kind("Passive velocity field control with a virtual flywheel (Li & Horowitz)."),
-        "dynamic_damping": Kind("Passive velocity field control by dynamic damping (Part I)."),
+        "pvfc": Kind("Passive velocity field control with a virtual flywheel (Li & Horowitz Part I).", _PART1_FIELDS),
+        "dynamic_damping": Kind("Passive velocity field control by dynamic damping (Part I).", _PART1_FIELDS),
+        "self_optimizing": Kind(
+            "Self-optimizing control: adaptive dynamic damping, force observer, training and optimal fields "
+            "switched by an excitation supervisor (Li & Horowitz Part II). Never reads the user's true surface.",
+            (
+                Field("basis", BASIS, "", "The basis of the Hill estimates.", {}),
+                Field("bounds", BOUNDS, "", "The bounds the projection keeps.", REQUIRED),
+                Field("adaptation", ADAPTATION, "", "Observer and parameter adaptation.", {}),
+                Field("training", TRAINING, "", "The training field.", {}),
+                Field("supervisor", SUPERVISOR, "", "The excitation supervisor.", {}),
+            ),
+        ),
     },
     common=(
         Field("flywheel_inertia", POSITIVE, "kg m^2", "Inertia M2 of the virtual flywheel.", 1.0),
@@ -688,8 +758,6 @@ CONTROLLER = KindTable(
         ),
         Field("energy_margin", POSITIVE, "1", "Relative margin of the automatic Ebar over its lower bound.", 0.25),
         Field("gamma", NONNEGATIVE, "1", "Convergence gain gamma of the velocity field controller.", 1.0),
-        Field("flywheel_v0", ANY, "rad/s", "Initial flywheel velocity (absent: chosen by the design).", OPTIONAL),
-        Field("hill", CONTROLLER_HILL, "", "The Hill surface the controller assumes (absent: the user's).", OPTIONAL),
     ),
 )
 

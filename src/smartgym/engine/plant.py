@@ -1,0 +1,26 @@
+"""The plant side of every closed-loop right-hand side: the machine under the user's force and the
+actuator's torque, and the energy ledger (machine kinetic energy, user's and motor's work, controller's
+dissipation), all integrated with the state.
+
+State ``y = [x, xd, W_user, W_motor, E_diss, z...]``; the controller owns ``z = y[N_PLANT:]``.
+"""
+
+from __future__ import annotations
+
+from smartgym._jit import kernel
+from smartgym.machines.kernels import machine_acceleration, saturate_torque
+
+N_PLANT = 5  # x, xd, W_user, W_motor, E_diss
+
+
+@kernel(inline=True)
+def plant_derivatives(mp, ang, xd, force, out, dy):
+    """d/dt of the plant and ledger states given the user's force and the law's outputs ``out``
+    (``out[0]`` commanded torque, ``out[2]`` dissipated power); returns the applied (saturated) torque."""
+    torque = saturate_torque(mp, out[0])
+    dy[0] = xd
+    dy[1] = machine_acceleration(mp, ang, xd, force, torque)
+    dy[2] = force * xd
+    dy[3] = torque * xd
+    dy[4] = out[2]
+    return torque

@@ -1,0 +1,144 @@
+"""The summary of a self-optimizing run (Li & Horowitz Part II): what was identified, what optimum was
+found, how close the user came to it, how much training it took.
+
+Everything is computed from the recorded trajectory and the controller's design, never from the
+simulated user, except the ``*_true`` entries, which are there to judge the run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+GRID = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
+#: the observer's transient excluded from the off-line fit (s)
+SETTLE = 2.0
+
+
+def phases(t: np.ndarray, mode: np.ndarray) -> dict:
+    """Start times of the training and control phases, from the recorded mode."""
+    train = mode == "train"
+    starts_train = [float(t[0])] if train[0] else []
+    starts_train += [float(v) for v in t[1:][train[1:] & ~train[:-1]]]
+    starts_control = [float(v) for v in t[1:][~train[1:] & train[:-1]]]
+    half = 0.5 * (t[0] + t[-1])
+    return {
+        "training_phases": len(starts_train),
+        "training_starts": starts_train,
+        "control_starts": starts_control,
+        "training_phases_first_half": int(sum(s < half for s in starts_train)),
+        "training_phases_second_half": int(sum(s >= half for s in starts_train)),
+        "time_in_training": float(np.sum(train[:-1] * np.diff(t))),
+    }
+
+
+def offline_fit(df: pd.DataFrame, bins: int = 64, min_spread: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Sec. V: a least-squares line F = a - b v through the observed (velocity, force) samples at each of
+    ``bins`` positions, as the paper's off-line fit; nan where the velocities do not spread enough."""
+    keep = df["t"].to_numpy() >= SETTLE
+    x = np.mod(df["x"].to_numpy()[keep], 2 * math.pi)
+    v = df["xdot"].to_numpy()[keep]
+    f = df["observed_force"].to_numpy()[keep]
+    idx = np.minimum((x / (2 * math.pi) * bins).astype(int), bins - 1)
+    a, b = np.full(bins, np.nan), np.full(bins, np.nan)
+    for i in range(bins):
+        sel = idx == i
+        if sel.sum() < 10 or np.ptp(v[sel]) < min_spread:
+            continue
+        slope, intercept = np.polyfit(v[sel], f[sel], 1)
+        a[i], b[i] = intercept, -slope
+    return a, b
+
+
+def estimates(c, df: pd.DataFrame, theta_final: np.ndarray, user) -> dict:
+    """The on-line estimates at the end, the off-line fit, and the truth, on a 64-angle grid."""
+    a_hat, b_hat = c.hill_estimate(theta_final)
+    r = c.rho / (c.rho + 1.0)
+    out = {"x": GRID, "a_hat": a_hat(GRID), "b_hat": b_hat(GRID)}
+    out["v_star_hat"] = r * out["a_hat"] / out["b_hat"]
+    a_off, b_off = offline_fit(df)
+    out |= {"a_offline": a_off, "b_offline": b_off, "v_star_offline": r * a_off / b_off}
+    truth = getattr(user, "without_effort", None)
+    if truth is not None and hasattr(user, "a"):
+        # the truth at the end of the run: the Hill surface times the effort factor then
+        from smartgym.users.kernels import effort_factor
+
+        e = float(effort_factor(user.pack(), float(df["t"].iloc[-1])))
+        out["a_true"], out["b_true"] = e * user.a(GRID), e * user.b(GRID)
+        out["v_star_true"] = r * out["a_true"] / out["b_true"]
+    return out
+
+
+def snapshots(c, df: pd.DataFrame, starts: list[float]) -> list[dict]:
+    """The on-line estimates at the start of each control phase (Fig. 5 draws them)."""
+    cols = [f"theta_{i}" for i in range(c.n_params)]
+    t = df["t"].to_numpy()
+    out = []
+    for s in starts[:8]:
+        i = min(int(np.searchsorted(t, s)), len(t) - 1)
+        a, b = c.hill_estimate(df[cols].iloc[i].to_numpy())
+        out.append({"t": float(t[i]), "a_hat": a(GRID), "b_hat": b(GRID)})
+    return out
+
+
+def optimality(df: pd.DataFrame, est: dict, settle: float) -> dict:
+    """How close the user came to the optimum: velocity against V* in the last control phase, after the
+    blend into it and the tracking transient (``settle`` seconds)."""
+    mode = df["mode"].to_numpy()
+    if mode[-1] != "control":
+        return {"last_phase_is_control": False}
+    start = len(mode) - int(np.argmax(mode[::-1] != "control"))
+    if np.all(mode == "control"):
+        start = 0
+    t = df["t"].to_numpy()
+    start = min(int(np.searchsorted(t, t[start] + settle)), len(t) - 1)
+    tail = df.iloc[start:]
+    x = np.mod(tail["x"].to_numpy(), 2 * math.pi)
+    out = {"last_phase_is_control": True, "last_control_start": float(tail["t"].iloc[0])}
+    for name in ("v_star_true", "v_star_hat"):
+        if name in est:
+            ref = np.interp(x, np.append(GRID, 2 * math.pi), np.append(est[name], est[name][0]))
+            rel = np.abs(tail["xdot"].to_numpy() - ref) / ref
+            out[f"velocity_error_vs_{name}_max"] = float(rel.max())
+            out[f"velocity_error_vs_{name}_rms"] = float(np.sqrt(np.mean(rel**2)))
+    return out
+
+
+def relative_error(a, b) -> float:
+    """max |a - b| / |b| over the grid."""
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)) / np.abs(np.asarray(b))))
+
+
+def _item(label: str, value: str, unit: str = "") -> dict:
+    return {"label": label, "value": value, "unit": unit}
+
+
+def _range(v) -> str:
+    return f"{np.mean(v):.2f} ({np.min(v):.2f}..{np.max(v):.2f})"
+
+
+def headline(summary: dict) -> list[dict]:
+    """What a person wants to know first (issue 3): strength, optimum, closeness, training, passivity."""
+    est, sup, opt = summary["estimates"], summary["supervisor"], summary["optimality"]
+    items = [
+        _item("identified strength a(x), mean (min..max)", _range(est["a_hat"]), "N m"),
+        _item("identified velocity slope b(x), mean (min..max)", _range(est["b_hat"]), "N m s/rad"),
+        _item("optimal velocity found V*(x), mean (min..max)", _range(est["v_star_hat"]), "rad/s"),
+    ]
+    if "estimate_errors" in summary:
+        err = summary["estimate_errors"]
+        value = f"{100 * err['a']:.2f}, {100 * err['b']:.2f}"
+        items.append(_item("a, b estimate error vs truth (max over x)", value, "%"))
+    if opt.get("last_phase_is_control") and "velocity_error_vs_v_star_true_max" in opt:
+        value = f"{100 * opt['velocity_error_vs_v_star_true_max']:.2f}"
+        items.append(_item("velocity vs true optimum, last control phase (max)", value, "%"))
+    training = (
+        f"{sup['training_phases']} ({sup['training_phases_first_half']} / {sup['training_phases_second_half']}), "
+        f"{sup['time_in_training']:.0f} s in training"
+    )
+    items.append(_item("training phases (first half / second half of the run)", training))
+    p = summary["passivity"]
+    items.append(_item("passive (margin >= 0)", f"{'yes' if p['passive'] else 'NO'} (margin {p['margin']:.3g})", "J"))
+    return items
