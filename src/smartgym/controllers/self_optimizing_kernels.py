@@ -37,7 +37,7 @@ import math
 from smartgym._jit import kernel
 from smartgym.circle.basis_kernels import basis_combination, basis_values, project_update, restore_bounds
 from smartgym.circle.packed import angle, periodic_eval
-from smartgym.controllers.velocity_field_kernels import flywheel_field
+from smartgym.controllers.velocity_field_kernels import dynamic_damping
 from smartgym.engine.plant import N_PLANT, plant_derivatives
 from smartgym.machines.kernels import INERTIA_OFFSET
 from smartgym.users.kernels import user_force
@@ -164,19 +164,8 @@ def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
 
     # Dynamic damping (Part I eqs. 30-35 with B of eq. 32 built on F_d_hat: Part II eq. 16).
     M, dM = periodic_eval(cp, mo + INERTIA_OFFSET, ang)
-    V2, V2x, V2t = flywheel_field(M, dM, V, Vx, Vt, M2, Ebar)
-    P1 = M * V
-    P2 = M2 * V2
-    w1 = (M * Vx + 0.5 * dM * V) * xd + M * Vt
-    w2 = M2 * (V2x * xd + V2t)
-    G12 = (w1 * P2 - P1 * w2) * cp[INV2E]
-    R12 = P1 * (M2 * v2) - (M * xd) * P2
-    c = Fd * cp[INV2E]
-    D11 = c * M * V
-    D22 = c * M2 * V
-    D12 = -(G12 + cp[GAMMA] * R12) + c * M2 * V2
-    torque = -(D11 * xd + D12 * v2)
-    dy[o + S_V2] = (D12 * xd - D22 * v2) * cp[INVM2]
+    torque, dv2, V2, D11, _, D22 = dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, cp[INV2E], cp[GAMMA])
+    dy[o + S_V2] = dv2
 
     # Force observer (eq. 12, corrected): F_f = lambda M xd - w, w' = -lambda w + lambda r.
     r = torque + 0.5 * dM * xd * xd + lam * M * xd

@@ -39,6 +39,26 @@ DYNAMIC_DAMPING = 1
 N_OUT = 11
 
 
+@kernel(inline=True)
+def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma):
+    """The dynamic damping law of eq. 35 in scalars (module docstring): returns the torque T, the
+    flywheel's dv2/dt, V_d2 and the entries D11, D12 (= -D21), D22 of D = -G - gamma R + B (eq. 34).
+    Part II's adaptive controller calls it with its estimate F_d_hat in place of F_d (Part II eq. 16)."""
+    V2, V2x, V2t = flywheel_field(M, dM, V, Vx, Vt, M2, Ebar)
+    P1 = M * V
+    P2 = M2 * V2
+    w1 = (M * Vx + 0.5 * dM * V) * xd + M * Vt
+    w2 = M2 * (V2x * xd + V2t)
+    G12 = (w1 * P2 - P1 * w2) * inv2E
+    R12 = P1 * (M2 * v2) - (M * xd) * P2
+    c = Fd * inv2E
+    D11 = c * M * V
+    D22 = c * M2 * V
+    D12 = -(G12 + gamma * R12) + c * M2 * V2
+    torque = -(D11 * xd + D12 * v2)
+    return torque, (D12 * xd - D22 * v2) / M2, V2, D11, D12, D22
+
+
 @kernel
 def velocity_field_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
@@ -85,31 +105,12 @@ def velocity_field_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     mo = int(cp[6])
     v2 = y[o]
 
-    inv2E = cp[7]
     M, dM = periodic_eval(cp, mo + INERTIA_OFFSET, ang)
     V, Vx, Vt = reference_eval(cp, ro, t, ang)
-    V2, V2x, V2t = flywheel_field(M, dM, V, Vx, Vt, M2, Ebar)
-
-    P1 = M * V
-    P2 = M2 * V2
-    w1 = (M * Vx + 0.5 * dM * V) * xd + M * Vt
-    w2 = M2 * (V2x * xd + V2t)
-    G12 = (w1 * P2 - P1 * w2) * inv2E
-    R12 = P1 * (M2 * v2) - (M * xd) * P2
-    K12 = G12 + gamma * R12
-
-    D11 = 0.0
-    D22 = 0.0
-    B12 = 0.0
-    if kind == DYNAMIC_DAMPING:
-        c = hill_force(cp, ho, ang, V) * inv2E
-        D11 = c * M * V
-        D22 = c * M2 * V
-        B12 = c * M2 * V2
-    D12 = -K12 + B12
-
-    torque = -(D11 * xd + D12 * v2)
-    dy[o] = (D12 * xd - D22 * v2) * cp[8]
+    # PVFC alone (eq. 19) is the dynamic damping law without its damping B, i.e. with F_d = 0.
+    Fd = hill_force(cp, ho, ang, V) if kind == DYNAMIC_DAMPING else 0.0
+    torque, dv2, V2, D11, D12, D22 = dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, cp[7], gamma)
+    dy[o] = dv2
 
     out[0] = torque
     out[1] = V
