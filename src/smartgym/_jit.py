@@ -38,7 +38,7 @@ def _cache_dir() -> str:
 
 if PURE_PYTHON:
 
-    def kernel(func=None, *, inline: bool = False):
+    def kernel(func=None, *, inline: bool = False, cache: bool = True):
         """Pure-Python path: the function itself."""
         return func if func is not None else (lambda f: f)
 
@@ -48,16 +48,19 @@ else:
     if not os.environ.get("NUMBA_CACHE_DIR"):
         config.CACHE_DIR = _cache_dir()
 
-    def kernel(func=None, *, inline: bool = False):
+    def kernel(func=None, *, inline: bool = False, cache: bool = True):
         """Compiled path: numba, cached on disk, without reference counting.
 
         ``inline=True`` inlines the function into its callers at numba's IR level: for the small
         functions every right-hand side calls many times (periodic functions), where a call costs more
-        than the body."""
+        than the body. ``cache=False`` for functions that take compiled functions as arguments: numba
+        keys such a specialization by the identity of the function object, which differs in every
+        process, so a cached copy is never found again and a stale index entry cannot be re-saved
+        ("underlying object has vanished"); they are small and compile in about a second."""
         # fastmath stays off: the energy ledger and the passivity margin depend on exact IEEE order.
         # error_model="numpy": a division by zero gives inf/nan (then caught by the checks) instead of
         # raising inside the hot loop.
-        options = {"cache": True, "nogil": True, "error_model": "numpy", "_nrt": False}
+        options = {"cache": cache, "nogil": True, "error_model": "numpy", "_nrt": False}
         if inline:
             options["inline"] = "always"
         decorate = njit(**options)

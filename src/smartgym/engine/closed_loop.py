@@ -79,7 +79,7 @@ def _record(rec, k, t, y, force, torque, out, mp):
         rec[k, N_BASE + j] = out[4 + j]
 
 
-@kernel
+@kernel(cache=False)
 def run_continuous(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
     """Advance samples k0 -> k1 (rows k0 .. k1-1 recorded, state left at sample k1).
 
@@ -121,7 +121,7 @@ def run_continuous(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out
         update(cp, q, t + dt, y, N_PLANT, out)
 
 
-@kernel
+@kernel(cache=False)
 def record_final(rhs, k, t, y, rec, mp, up, cp, q, out, work):
     """Record the last sample (the state the loop ended on)."""
     force, torque = rhs(t, y, work[0], mp, up, cp, q, out, True)
@@ -140,7 +140,7 @@ def _plant_rhs(t, y, dy, mp, up, torque):
     dy[3] = torque * xd
 
 
-@kernel
+@kernel(cache=False)
 def _controller_sample(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
     """One RK4 step of the controller's state ``y[N_PLANT:]`` with its measured inputs held; ``out``
     keeps the outputs at the sample itself (the first stage)."""
@@ -166,7 +166,7 @@ def _controller_sample(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
         y[i] += dt / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
 
-@kernel
+@kernel(cache=False)
 def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
     """Sampled-data loop: measure, compute and hold the torque, step the controller, integrate the plant.
 
@@ -205,7 +205,7 @@ def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, w
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
 
-@kernel
+@kernel(cache=False)
 def record_final_sampled(law, k, t, y, rec, mp, up, cp, q, out, work):
     """Record the last sample of a sampled run (measure, compute the torque, no update)."""
     ang = angle(y[0])
