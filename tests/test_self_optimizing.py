@@ -191,3 +191,52 @@ def test_passive_for_any_user_force(u, xdot0):
     tr = run(ClosedLoop(crank(), u, c), 6.0, x0=0.0, xdot0=xdot0)
     supplied, stored = tr.column("supplied_energy"), tr.column("stored_energy")
     assert supplied.min() + stored[0] >= -1e-8 * max(1.0, stored[0], np.abs(supplied).max())
+
+
+SCENARIO = """
+name = "so"
+[simulation]
+duration = 2.0
+[machine]
+kind = "rotary"
+inertia = 0.5
+[user]
+kind = "hill"
+a = 36.0
+b = 4.0
+[controller]
+kind = "self_optimizing"
+[controller.bounds]
+a_min = 28.0
+b_min = 3.0
+b_max = 4.4
+"""
+
+
+@pytest.mark.parametrize(
+    "extra, key, fragment",
+    [
+        # Theorem 1: V_d < (a_min - F_min)/b_max = (28 - 1.4)/4.4 = 6.05 rad/s; V_high = 7 is outside
+        ("[controller.training]\nv_high = 7.0", "controller.training.v_high", "Theorem 1"),
+        ("[controller.training]\nv_high = 2.0", "controller.training.v_low", "v_high > v_low"),
+        ('[controller.basis]\nkind = "bspline"\nsize = 3', "controller.basis.size", ">= 4"),
+        ('[reference]\nkind = "constant"\nvalue = 3.0', "reference.kind", "own reference"),
+    ],
+)
+def test_bad_self_optimizing_scenarios_name_the_key(extra, key, fragment):
+    """Parameters are validated at the edge: each error names the scenario key and what is wrong."""
+    from smartgym import ScenarioError, parse_scenario
+    from smartgym.build import build
+
+    with pytest.raises(ScenarioError) as err:
+        build(parse_scenario(SCENARIO + extra))
+    assert err.value.key == key and fragment in str(err.value)
+
+
+def test_b_bounds_must_be_ordered():
+    from smartgym import ScenarioError, parse_scenario
+    from smartgym.build import build
+
+    with pytest.raises(ScenarioError) as err:
+        build(parse_scenario(SCENARIO.replace("b_max = 4.4", "b_max = 2.0")))
+    assert err.value.key == "controller.bounds.b_max"
