@@ -37,7 +37,7 @@ import math
 from smartgym._jit import kernel
 from smartgym.circle.basis_kernels import basis_combination, basis_values, project_update, restore_bounds
 from smartgym.circle.packed import angle, periodic_eval
-from smartgym.controllers.velocity_field_kernels import dynamic_damping
+from smartgym.controllers.velocity_field_kernels import damping_outputs, dynamic_damping
 from smartgym.engine.plant import N_PLANT, plant_derivatives
 from smartgym.machines.kernels import INERTIA_OFFSET
 from smartgym.users.kernels import user_force
@@ -203,16 +203,8 @@ def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     dy[lo] = dL1
     dy[lo + 1] = dL2
 
-    out[0] = torque
-    out[1] = V
-    out[2] = D11 * xd * xd + D22 * v2 * v2
-    out[3] = 0.5 * M2 * v2 * v2
-    if not full:
+    if not damping_outputs(out, full, torque, V, V2, D11, D22, xd, v2, M, M2):
         return
-    e2 = v2 - V2
-    out[4] = v2
-    out[5] = math.sqrt(M * e1 * e1 + M2 * e2 * e2)
-    out[6] = e1
     out[7] = Ff
     out[8] = a_hat
     out[9] = b_hat

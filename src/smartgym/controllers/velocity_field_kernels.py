@@ -40,6 +40,24 @@ N_OUT = 11
 
 
 @kernel(inline=True)
+def damping_outputs(out, full, torque, V, V2, D11, D22, xd, v2, M, M2):
+    """The outputs every dynamic damping law records: ``out[0:4]`` = torque, V_d, dissipated power
+    ``v_a^T B v_a = D11 xd^2 + D22 v2^2``, flywheel energy; and, when ``full``, ``out[4:7]`` = v2,
+    ``||e||_Ma = sqrt(2W)`` (eq. 37) and e1. Returns ``full``."""
+    out[0] = torque
+    out[1] = V
+    out[2] = D11 * xd * xd + D22 * v2 * v2
+    out[3] = 0.5 * M2 * v2 * v2
+    if full:
+        e1 = xd - V
+        e2 = v2 - V2
+        out[4] = v2
+        out[5] = math.sqrt(M * e1 * e1 + M2 * e2 * e2)
+        out[6] = e1
+    return full
+
+
+@kernel(inline=True)
 def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma):
     """The dynamic damping law of eq. 35 in scalars (module docstring): returns the torque T, the
     flywheel's dv2/dt, V_d2 and the entries D11, D12 (= -D21), D22 of D = -G - gamma R + B (eq. 34).
@@ -112,17 +130,8 @@ def velocity_field_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     torque, dv2, V2, D11, D12, D22 = dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, cp[7], gamma)
     dy[o] = dv2
 
-    out[0] = torque
-    out[1] = V
-    out[2] = D11 * xd * xd + D22 * v2 * v2
-    out[3] = 0.5 * M2 * v2 * v2
-    if not full:
+    if not damping_outputs(out, full, torque, V, V2, D11, D22, xd, v2, M, M2):
         return
-    e1 = xd - V
-    e2 = v2 - V2
-    out[4] = v2
-    out[5] = math.sqrt(M * e1 * e1 + M2 * e2 * e2)
-    out[6] = e1
     out[7] = V2
     out[8] = D11
     out[9] = D12
