@@ -54,7 +54,9 @@ def _usage_error(exc: click.UsageError) -> InputError:
     return InputError(f"{message}{where}")
 
 
-class _Command(click.Command):
+class _OneLineUsageErrors:
+    """Turns click's usage errors, raised while parsing, into one ``error:`` line (exit 2)."""
+
     def make_context(self, info_name, args, parent=None, **extra):
         try:
             return super().make_context(info_name, args, parent=parent, **extra)
@@ -64,16 +66,12 @@ class _Command(click.Command):
             raise _usage_error(exc) from None
 
 
-class _Group(click.Group):
+class _Command(_OneLineUsageErrors, click.Command):
+    pass
+
+
+class _Group(_OneLineUsageErrors, click.Group):
     command_class = _Command
-
-    def make_context(self, info_name, args, parent=None, **extra):
-        try:
-            return super().make_context(info_name, args, parent=parent, **extra)
-        except click.exceptions.NoArgsIsHelpError:
-            raise
-        except click.UsageError as exc:
-            raise _usage_error(exc) from None
 
     def resolve_command(self, ctx, args):
         try:

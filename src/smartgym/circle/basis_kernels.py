@@ -673,9 +673,3 @@ def basis_combination_many(bp, o, xs, theta, to, v, dv):
     """:func:`basis_combination` at every angle of ``xs`` into ``v``, ``dv``."""
     for i in range(xs.shape[0]):
         v[i], dv[i] = basis_combination(bp, o, angle(xs[i]), theta, to)
-
-
-@kernel
-def basis_values_at(bp, o, x, out, oo):
-    """:func:`basis_values` at a bare angle (tests, callers outside the hot loop)."""
-    basis_values(bp, o, angle(x), out, oo)

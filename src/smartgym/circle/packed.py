@@ -82,12 +82,6 @@ def periodic_eval(p, o, ang):
 
 
 @kernel
-def periodic_eval_at(p, o, x):
-    """:func:`periodic_eval` at a bare angle x (rad), for callers outside the hot loop."""
-    return periodic_eval(p, o, angle(x))
-
-
-@kernel
 def periodic_eval_many(p, o, xs, v, dv):
     """:func:`periodic_eval` at every angle of ``xs``, into ``v`` and ``dv`` (one compiled call)."""
     for i in range(xs.shape[0]):

@@ -9,7 +9,6 @@ itself into the flat array the compiled kernels read (:mod:`smartgym.circle.pack
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -128,9 +127,3 @@ class PeriodicFunction:
 
     def __repr__(self) -> str:
         return f"PeriodicFunction({self.spec!r})"
-
-
-def sample(fn: PeriodicFunction, n: int = 64) -> tuple[np.ndarray, np.ndarray]:
-    """n equally spaced angles on [0, 2 pi) and the values there."""
-    x = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
-    return x, fn(x)

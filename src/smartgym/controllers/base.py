@@ -24,6 +24,8 @@ class Controller:
     rhs = None
     law = None
     update = None
+    #: scratch the law needs after its outputs in ``out`` (a law may not allocate)
+    scratch_size = 0
 
     def initial_discrete_state(self) -> np.ndarray:
         return np.zeros(1)

@@ -202,7 +202,7 @@ class SelfOptimizingController(Controller):
         hdr[[k.LAM_OBS, k.LAM_F, k.MU, k.A_MIN, k.B_MIN, k.B_MAX, k.RHO]] = [
             a.observer_rate, a.forgetting, a.gain, b.a_min, b.b_min, b.b_max, self.rho
         ]  # fmt: skip
-        hdr[[k.BASIS_O, k.MACH_O, k.INV2E, k.INVM2]] = [bo, mo, 0.5 / self.energy, 1.0 / self.flywheel_inertia]
+        hdr[[k.BASIS_O, k.MACH_O, k.INV2E]] = [bo, mo, 0.5 / self.energy]
         hdr[[k.LAM_L, k.V_HIGH, k.V_LOW, k.T1, k.T2]] = [t.filter_rate, t.v_high, t.v_low, t.t1, t.t2]
         return np.concatenate([hdr, basis, mach])
 
@@ -231,7 +231,7 @@ class SelfOptimizingController(Controller):
 
     def on_event(self, t: float, y: np.ndarray, q: np.ndarray, record: np.ndarray) -> None:
         """The transition at T_k (Sec. IV-B items 1-5 and IV-C)."""
-        from smartgym.engine.closed_loop import N_PLANT
+        from smartgym.engine.plant import N_PLANT
 
         n, sup = self.n_params, self.supervisor
         rho, p, d, th, _ = (N_PLANT + i for i in k.state_offsets(n))

@@ -46,8 +46,8 @@ SELF_OPTIMIZING = 2
 
 # header slots of cp
 KIND, M2_, EBAR, GAMMA, NB, LAM_OBS, LAM_F, MU, A_MIN, B_MIN, B_MAX, RHO, BASIS_O, MACH_O = range(14)
-INV2E, INVM2, LAM_L, V_HIGH, V_LOW, T1, T2 = range(14, 21)
-HEADER = 21
+INV2E, LAM_L, V_HIGH, V_LOW, T1, T2 = range(14, 20)
+HEADER = 20
 
 # state offsets relative to o
 S_V2, S_W, RHO0 = 0, 1, 2

@@ -80,7 +80,6 @@ class VelocityFieldController(Controller):
     flywheel_v0: float | None = None
     assumption1: Assumption1 | None = field(default=None, compare=False)
 
-    state_size = 1
     output_columns = OUTPUT_COLUMNS
     rhs = staticmethod(k.velocity_field_rhs)
     law = staticmethod(k.velocity_field_control)
@@ -150,12 +149,12 @@ class VelocityFieldController(Controller):
         ref = self.field.pack()
         hill = self.hill.without_effort().pack() if self.hill is not None else np.zeros(0)
         mach = self.machine.pack()
-        head = 9
+        head = 8
         ro, ho = head, head + len(ref)
         mo = ho + len(hill)
         kind = k.PVFC if self.kind == "pvfc" else k.DYNAMIC_DAMPING
         M2, E = self.flywheel_inertia, self.energy
-        hdr = [kind, M2, E, self.gamma, ro, ho if len(hill) else -1, mo, 0.5 / E, 1.0 / M2]
+        hdr = [kind, M2, E, self.gamma, ro, ho if len(hill) else -1, mo, 0.5 / E]
         return np.concatenate([hdr, ref, hill, mach])
 
     def initial_state(self, x0: float, xdot0: float) -> np.ndarray:

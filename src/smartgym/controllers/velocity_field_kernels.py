@@ -1,7 +1,7 @@
 """Compiled PVFC and dynamic damping control laws (Li & Horowitz Part I, eqs. 8-35).
 
-Parameter layout ``cp``: ``[kind, M2, Ebar, gamma, ref_offset, hill_offset, machine_offset, 1/(2 Ebar),
-1/M2]`` (the reciprocals packed once: a division costs several multiplications in the hot loop) followed by
+Parameter layout ``cp``: ``[kind, M2, Ebar, gamma, ref_offset, hill_offset, machine_offset, 1/(2 Ebar)]``
+(the reciprocal packed once: it multiplies three terms of every evaluation) followed by
 the packed reference field, the packed Hill surface the controller *assumes* (dynamic damping only) and
 the packed machine model the controller *assumes*. The controller never reads the simulated truth.
 

@@ -16,7 +16,7 @@ def oracle(loop: ClosedLoop, t_eval: np.ndarray, x0: float, xdot0: float, rtol: 
     """State ``y = [x, xd, W_user, W_motor, E_diss, z...]`` at the times ``t_eval`` (rows)."""
     mp, up, cp = loop.machine.pack(), loop.user.pack(), loop.controller.pack()
     y0 = initial_state(loop, x0, xdot0)
-    out = np.zeros(4 + len(loop.controller.output_columns) + getattr(loop.controller, "scratch_size", 0))
+    out = np.zeros(4 + len(loop.controller.output_columns) + loop.controller.scratch_size)
     q = loop.controller.initial_discrete_state()
     rhs = loop.controller.rhs
 

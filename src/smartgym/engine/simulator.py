@@ -73,7 +73,7 @@ def run(
     y = initial_state(loop, x0, xdot0)
     q = ctrl.initial_discrete_state()
     # the controller's outputs, then its scratch (a law may not allocate)
-    n_out = 4 + len(ctrl.output_columns) + getattr(ctrl, "scratch_size", 0)
+    n_out = 4 + len(ctrl.output_columns) + ctrl.scratch_size
     out = np.zeros(n_out)
     work = cl.make_work(len(y), n_out)
     columns = cl.BASE_COLUMNS + tuple(loop.controller.output_columns)

@@ -15,12 +15,6 @@ INERTIA_OFFSET = 2
 
 
 @kernel
-def machine_inertia(mp, ang):
-    """M(x) and M'(x) (kg m^2, kg m^2/rad) at ``ang = angle(x)``."""
-    return periodic_eval(mp, INERTIA_OFFSET, ang)
-
-
-@kernel
 def machine_acceleration(mp, ang, xd, force, torque):
     """xdd from Part I eq. 1, M xdd + C xd^2 = F + T, with C = M'/2 (the paper's dM/dx = 2C)."""
     m, dm = periodic_eval(mp, INERTIA_OFFSET, ang)

@@ -46,9 +46,6 @@ class RotaryMachine:
     def kinetic_energy(self, x: float, xd: float) -> float:
         return float(k.machine_kinetic_energy(self.pack(), angle(x), xd))
 
-    def inertia_bounds(self) -> tuple[float, float]:
-        return self.inertia.extrema()
-
 
 @dataclass(frozen=True)
 class ConstantInertiaMachine(RotaryMachine):
