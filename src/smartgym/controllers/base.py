@@ -14,8 +14,8 @@ class Controller:
     ``initial_state(x0, xdot0)`` its continuous state
     z(0), ``output_columns`` the names of its own recorded signals, ``initial_discrete_state()`` its
     discrete state q(0), and, for controllers with events (a supervisor), ``next_event(q)``: the time of
-    the next event (``inf`` when none), and ``on_event(t, y, q, record)``: the transition at that time,
-    which may change q and the controller's part of y; ``record`` holds the rows recorded so far.
+    the next event (``inf`` when none), and ``on_event(t, y, q)``: the transition at that time, which
+    may change q and the controller's part of y. It sees only the controller's own state, as on a machine.
     """
 
     output_columns: tuple[str, ...] = ()
@@ -33,5 +33,5 @@ class Controller:
     def next_event(self, q: np.ndarray) -> float:
         return math.inf
 
-    def on_event(self, t: float, y: np.ndarray, q: np.ndarray, record: np.ndarray) -> None:
+    def on_event(self, t: float, y: np.ndarray, q: np.ndarray) -> None:
         """No events by default."""

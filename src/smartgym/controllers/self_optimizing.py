@@ -203,7 +203,14 @@ class SelfOptimizingController(Controller):
             a.observer_rate, a.forgetting, a.gain, b.a_min, b.b_min, b.b_max, self.rho
         ]  # fmt: skip
         hdr[[k.BASIS_O, k.MACH_O, k.INV2E]] = [bo, mo, 0.5 / self.energy]
-        hdr[[k.LAM_L, k.V_HIGH, k.V_LOW, k.T1, k.T2]] = [t.filter_rate, t.v_high, t.v_low, t.t1, t.t2]
+        hdr[[k.LAM_L, k.V_HIGH, k.V_LOW, k.T1, k.T2, k.V_BAND]] = [
+            t.filter_rate,
+            t.v_high,
+            t.v_low,
+            t.t1,
+            t.t2,
+            self.v_band,
+        ]
         return np.concatenate([hdr, basis, mach])
 
     def initial_state(self, x0: float, xdot0: float) -> np.ndarray:
@@ -229,7 +236,7 @@ class SelfOptimizingController(Controller):
     def next_event(self, q: np.ndarray) -> float:
         return float(q[k.Q_NEXT])
 
-    def on_event(self, t: float, y: np.ndarray, q: np.ndarray, record: np.ndarray) -> None:
+    def on_event(self, t: float, y: np.ndarray, q: np.ndarray) -> None:
         """The transition at T_k (Sec. IV-B items 1-5 and IV-C)."""
         from smartgym.engine.plant import N_PLANT
 
@@ -247,7 +254,7 @@ class SelfOptimizingController(Controller):
         # user ("whether Theta_hat(t) and the field being specified are consistent", Sec. IV-C), and the
         # field is specified during control. So g1 is evaluated over the phase just ended, in either
         # state (docs/errata.md).
-        g1 = self._g1(q, record) if q[k.Q_K] > 0 else 0.0
+        g1 = float(q[k.Q_G1_RUN])  # sampled by the compiled update since T_{k-1}
         e_opt = sup.gamma1 * g1 + g2
         if sup.rule == "deterministic":
             go_control = e_opt <= sup.threshold
@@ -260,11 +267,12 @@ class SelfOptimizingController(Controller):
         q[k.Q_GAIN_PREV] = q[k.Q_GAIN]
         if prev_mode == k.TRAIN:
             q[k.Q_HEADER : k.Q_HEADER + n] = theta
-            q[k.Q_GAIN] = self._gain(theta)
+            q[k.Q_GAIN] = float(k.commanded_gain(self.pack(), theta, 0))
         tsp = sup.spline_time if new_mode != prev_mode else 0.0
         q[k.Q_PREV], q[k.Q_MODE], q[k.Q_TK], q[k.Q_TSP] = prev_mode, new_mode, t, tsp
         q[k.Q_G1], q[k.Q_G2], q[k.Q_EOPT] = g1, g2, e_opt
         q[k.Q_K] += 1
+        q[k.Q_G1_RUN] = q[k.Q_PERIODS] = 0.0
         if new_mode == k.TRAIN:
             if prev_mode != k.TRAIN:
                 q[k.Q_TRAIN0] = t + tsp
@@ -288,31 +296,3 @@ class SelfOptimizingController(Controller):
         a, b = self.hill_estimate(theta)
         g = self.rho / (self.rho + 1.0) if gain is None else gain
         return lambda x: g * a(x) / b(x)
-
-    def _gain(self, theta: np.ndarray) -> float:
-        """rho/(rho+1), lowered so that the commanded field stays below 98% of Theorem 1's band."""
-        g = self.rho / (self.rho + 1.0)
-        peak = float(np.max(self.optimal_field(theta, g)(np.linspace(0, TWO_PI, 256, endpoint=False))))
-        return g if peak < 0.98 * self.v_band else g * 0.98 * self.v_band / peak
-
-    def _g1(self, q: np.ndarray, record: np.ndarray) -> float:
-        """Eq. 34: max over the last training phase and over x of |J*(x, Theta(t)) - J(x, V*_{k-1}(x), Theta(t))|."""
-        from smartgym.engine.closed_loop import N_BASE
-
-        n = self.n_params
-        first = N_BASE + k.N_OWN_COLUMNS  # the recorded estimates theta_0 .. follow the law's own columns
-        rows = record[record[:, 0] >= q[k.Q_TK]][::20, first : first + n]
-        if len(rows) == 0:
-            return 0.0
-        v_prev = self.optimal_field(q[k.Q_HEADER : k.Q_HEADER + n], q[k.Q_GAIN])(self._grid)
-        worst = 0.0
-        r = self.rho
-        for theta in rows:
-            a, b = self.hill_estimate(theta)
-            av, bv = a(self._grid), b(self._grid)
-            # J* of the field the supervisor would command now: eq. 26, kept inside Theorem 1's band
-            v_best = self._gain(theta) * av / bv
-            j_star = v_best**r * (av - bv * v_best)
-            j_prev = v_prev**r * (av - bv * v_prev)
-            worst = max(worst, float(np.max(np.abs(j_star - j_prev))))
-        return worst

@@ -8,9 +8,11 @@ the engine calls between chunks of the compiled loop.
 
 Discrete state ``q`` (see :data:`Q_HEADER`): ``[mode, previous mode, T_k, T_sp, training origin,
 gain of the current snapshot, gain of the previous snapshot, next event time, k, training phases,
-g1, g2, e_opt, dwell, -, -]``, then the current snapshot theta*_k (2N) and the previous one (2N). A
-control field is ``V_k*(x) = gain * a*(x) / b*(x)`` (eq. 26 with the snapshot taken at T_k, eq. after
-Lemma 1); the gain is rho/(rho+1), lowered when the estimate would leave Theorem 1's velocity band.
+g1, g2, e_opt, dwell, running g1, periods since T_k]``, then the current snapshot theta*_k (2N) and the
+previous one (2N). The compiled per-period ``update`` samples g1 (eq. 34) into q, so that the supervisor
+needs nothing but the controller's own state, as on a machine. A control field is
+``V_k*(x) = gain * a*(x) / b*(x)`` (eq. 26 with the snapshot taken at T_k, eq. after Lemma 1); the gain
+is rho/(rho+1), lowered when the estimate would leave Theorem 1's velocity band.
 
 Parameter layout ``cp`` (header, then the packed basis and the packed machine model the controller
 assumes): see :data:`HEADER`. The controller never reads the simulated user.
@@ -46,8 +48,8 @@ SELF_OPTIMIZING = 2
 
 # header slots of cp
 KIND, M2_, EBAR, GAMMA, NB, LAM_OBS, LAM_F, MU, A_MIN, B_MIN, B_MAX, RHO, BASIS_O, MACH_O = range(14)
-INV2E, LAM_L, V_HIGH, V_LOW, T1, T2 = range(14, 20)
-HEADER = 20
+INV2E, LAM_L, V_HIGH, V_LOW, T1, T2, V_BAND = range(14, 21)
+HEADER = 21
 
 # state offsets relative to o
 S_V2, S_W, RHO0 = 0, 1, 2
@@ -57,7 +59,10 @@ TRAIN, CONTROL = 0.0, 1.0
 Q_MODE, Q_PREV, Q_TK, Q_TSP, Q_TRAIN0, Q_GAIN, Q_GAIN_PREV, Q_NEXT, Q_K, Q_NTRAIN, Q_G1, Q_G2, Q_EOPT, Q_DWELL = range(
     14
 )
+Q_G1_RUN, Q_PERIODS = 14, 15  # the running max of eq. 34 since T_k, and the periods counted since T_k
 Q_HEADER = 16
+#: g1 is sampled every this many control periods on this many angles (eq. 34's max over t and x)
+G1_EVERY, G1_GRID = 20, 64
 #: columns the law records besides the standard four (then the 2N estimates theta_0 ..)
 N_OWN_COLUMNS = 10
 
@@ -227,11 +232,54 @@ def self_optimizing_rhs(t, y, dy, mp, up, cp, q, out, full):
 
 
 @kernel
+def commanded_gain(cp, theta, to):
+    """rho/(rho+1), lowered so that gain a/b stays below 98% of Theorem 1's band V_d < (a_min - F_min)/b_max
+    (the field the supervisor would command for this estimate)."""
+    nb = int(cp[NB])
+    bo = int(cp[BASIS_O])
+    g = cp[RHO] / (cp[RHO] + 1.0)
+    peak = 0.0
+    for j in range(G1_GRID):
+        ang = angle(2.0 * math.pi * j / G1_GRID)
+        a, _ = basis_combination(cp, bo, ang, theta, to)
+        b, _ = basis_combination(cp, bo, ang, theta, to + nb)
+        peak = max(peak, g * a / b)
+    limit = 0.98 * cp[V_BAND]
+    return g if peak < limit else g * limit / peak
+
+
+@kernel
+def optimality_gap(cp, q, y, tho):
+    """The quantity of eq. 34 at this instant: max over x of |J*(x, Theta_hat) - J(x, V*_{k-1}(x), Theta_hat)|,
+    J* at the field the supervisor would command now (Theorem 1's band respected), V*_{k-1} the field
+    commanded last (the snapshot in q)."""
+    nb = int(cp[NB])
+    bo = int(cp[BASIS_O])
+    r = cp[RHO]
+    g_now = commanded_gain(cp, y, tho)
+    worst = 0.0
+    for j in range(G1_GRID):
+        ang = angle(2.0 * math.pi * j / G1_GRID)
+        a, _ = basis_combination(cp, bo, ang, y, tho)
+        b, _ = basis_combination(cp, bo, ang, y, tho + nb)
+        sa, _ = basis_combination(cp, bo, ang, q, Q_HEADER)
+        sb, _ = basis_combination(cp, bo, ang, q, Q_HEADER + nb)
+        v_best = g_now * a / b
+        v_prev = q[Q_GAIN] * sa / sb
+        worst = max(worst, abs(v_best**r * (a - b * v_best) - v_prev**r * (a - b * v_prev)))
+    return worst
+
+
+@kernel
 def self_optimizing_update(cp, q, t, y, o, out):
-    """After each step: bring theta back into the bounds if the integrator overshot the projection."""
+    """Once per control period: bring theta back into the bounds if the integrator overshot the
+    projection, and sample g1 (eq. 34) for the supervisor's next transition."""
     n_basis = int(cp[NB])
     tho = o + state_offsets(2 * n_basis)[3]
     bo = int(cp[BASIS_O])
     wo = 4 + N_OWN_COLUMNS + 2 * n_basis
     restore_bounds(cp, bo, y, tho, cp[A_MIN], math.inf, out, wo)
     restore_bounds(cp, bo, y, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo)
+    q[Q_PERIODS] += 1.0
+    if q[Q_K] > 0.0 and q[Q_PERIODS] % G1_EVERY == 0.0:
+        q[Q_G1_RUN] = max(q[Q_G1_RUN], optimality_gap(cp, q, y, tho))

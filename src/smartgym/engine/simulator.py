@@ -94,7 +94,7 @@ def run(
         step(kernels[0], ctrl.update, k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work)
         k = k1
         if k == k_event and k < n_steps:
-            ctrl.on_event(k * dt, y, q, rec[:k])
+            ctrl.on_event(k * dt, y, q)
         if progress is not None:
             progress(k / n_steps)
     final(kernels[0], n_steps, n_steps * dt, y, rec, mp, up, cp, q, out, work)
