@@ -53,9 +53,13 @@ def periodic_eval(p, o, ang):
             # cos(kx), sin(kx) by the angle-addition recurrence from cos x, sin x: no further trig calls.
             c1 = ang[1]
             s1 = ang[2]
-            ck = 1.0
-            sk = 0.0
-            for k in range(1, n + 1):
+            a = p[o + 3]
+            b = p[o + 3 + n]
+            v += a * c1 + b * s1
+            dv += b * c1 - a * s1
+            ck = c1
+            sk = s1
+            for k in range(2, n + 1):
                 ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
                 a = p[o + 2 + k]
                 b = p[o + 2 + n + k]

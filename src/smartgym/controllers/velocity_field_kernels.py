@@ -74,7 +74,8 @@ def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma):
     D22 = c * M2 * V
     D12 = -(G12 + gamma * R12) + c * M2 * V2
     torque = -(D11 * xd + D12 * v2)
-    return torque, (D12 * xd - D22 * v2) / M2, V2, D11, D12, D22
+    inv_M2 = 1.0 / M2  # a constant: the division leaves the chain through the velocities
+    return torque, (D12 * xd - D22 * v2) * inv_M2, V2, D11, D12, D22
 
 
 @kernel
@@ -136,3 +137,4 @@ def velocity_field_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     out[8] = D11
     out[9] = D12
     out[10] = D22
+

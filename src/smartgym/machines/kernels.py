@@ -14,11 +14,13 @@ CONSTANT_INERTIA = 1
 INERTIA_OFFSET = 2
 
 
-@kernel
+@kernel(inline=True)
 def machine_acceleration(mp, ang, xd, force, torque):
     """xdd from Part I eq. 1, M xdd + C xd^2 = F + T, with C = M'/2 (the paper's dM/dx = 2C)."""
     m, dm = periodic_eval(mp, INERTIA_OFFSET, ang)
-    return (force + torque - 0.5 * dm * xd * xd) / m
+    # The reciprocal depends on x alone: computed apart, the division leaves the chain through xd.
+    inv_m = 1.0 / m
+    return (force + torque - 0.5 * dm * xd * xd) * inv_m
 
 
 @kernel

@@ -60,7 +60,7 @@ def hill_force_many(up, o, xs, vs, out):
         out[i] = hill_force(up, o, angle(xs[i]), vs[i])
 
 
-@kernel
+@kernel(inline=True)
 def effort_factor(up, t):
     """The user's effort multiplier at time t: a step, or an exponential decay to a floor (fatigue)."""
     kind = int(up[1])
