@@ -586,7 +586,9 @@ def test_other_errors_are_explicit():
     with pytest.raises(ValueError, match="lo <= hi"):
         basis.restore(np.zeros(5), 2.0, 1.0)
     assert PeriodicBasis("fourier", 10).grid_points == 80 and PeriodicBasis("fourier", 10, 44).grid_points == 44
-    assert len(PeriodicBasis("fourier", 10).pack()) == PeriodicBasis("fourier", 10).packed_size == 4 + 160
+    assert (
+        len(PeriodicBasis("fourier", 10).pack()) == PeriodicBasis("fourier", 10).packed_size == 4 + 10 * 80
+    )  # header + the G x N table
     assert len(PeriodicBasis("bspline", 10).pack()) == PeriodicBasis("bspline", 10).packed_size == 3
 
 

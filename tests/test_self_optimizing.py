@@ -42,7 +42,7 @@ def state(c, y):
     """(rho, P, d, theta) views of the controller's part of the final state."""
     n = c.n_params
     rho, p, d, th, _ = (N_PLANT + i for i in k.state_offsets(n))
-    return y[rho : rho + n], y[p : p + n * n].reshape(n, n), y[d : d + n], y[th : th + n]
+    return y[rho : rho + n], c.p_matrix(y), y[d : d + n], y[th : th + n]
 
 
 def true_theta(c):

@@ -38,7 +38,7 @@ def _cache_dir() -> str:
 
 if PURE_PYTHON:
 
-    def kernel(func=None, *, inline: bool = False, cache: bool = True):
+    def kernel(func=None, *, inline: bool = False, cache: bool = True, reassociate: bool = False):
         """Pure-Python path: the function itself."""
         return func if func is not None else (lambda f: f)
 
@@ -48,7 +48,7 @@ else:
     if not os.environ.get("NUMBA_CACHE_DIR"):
         config.CACHE_DIR = _cache_dir()
 
-    def kernel(func=None, *, inline: bool = False, cache: bool = True):
+    def kernel(func=None, *, inline: bool = False, cache: bool = True, reassociate: bool = False):
         """Compiled path: numba, cached on disk, without reference counting.
 
         ``inline=True`` inlines the function into its callers at numba's IR level: for the small
@@ -58,10 +58,18 @@ else:
         process, so a cached copy is never found again and a stale index entry cannot be re-saved
         ("underlying object has vanished"); they are small and compile in about a second."""
         # fastmath stays off: the energy ledger and the passivity margin depend on exact IEEE order.
+        # ``reassociate=True`` lets the compiler reorder sums (and fuse multiply-adds) in that one function,
+        # which is what lets a dot product vectorize: for linear algebra off the ledger (the PAA's
+        # information filter), never for the plant, the ledger or a control law's torque. Its callers must
+        # not inline it (inlining would drop the flags), so it is never combined with ``inline``.
         # error_model="numpy": a division by zero gives inf/nan (then caught by the checks) instead of
         # raising inside the hot loop.
         options = {"cache": cache, "nogil": True, "error_model": "numpy", "_nrt": False}
         if inline:
             options["inline"] = "always"
+        if reassociate:
+            if inline:
+                raise ValueError("a reassociating kernel keeps its flags only as a call: it cannot be inlined")
+            options["fastmath"] = {"reassoc", "contract"}
         decorate = njit(**options)
         return decorate(func) if func is not None else decorate

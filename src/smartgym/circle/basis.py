@@ -114,7 +114,7 @@ class PeriodicBasis:
 
     @property
     def packed_size(self) -> int:
-        return bk.FOURIER_HEADER + 2 * self.grid_points if self.kind == "fourier" else bk.BSPLINE_HEADER
+        return bk.FOURIER_HEADER + self.size * self.grid_points if self.kind == "fourier" else bk.BSPLINE_HEADER
 
     def grid_angles(self) -> np.ndarray:
         """The Fourier projection grid ``x_j = 2 pi j / G``."""
@@ -132,8 +132,13 @@ class PeriodicBasis:
             return np.array([BSPLINE_BASIS, n, n / TWO_PI])
         g = self.grid_points
         h = TWO_PI / g
-        xj = self.grid_angles()
-        return np.concatenate([[FOURIER_BASIS, n, g, h * h / 8.0], np.cos(xj), np.sin(xj)])
+        # Psi(x_j), row by row: 1/sqrt(2 pi), then cos(k x_j)/sqrt(pi), sin(k x_j)/sqrt(pi) for k = 1, 2, ..,
+        # at the reduced angle 2 pi (k j mod G) / G, so that equal angles give bit-equal values
+        k = (np.arange(1, n) + 1) // 2
+        angles = TWO_PI * (np.outer(np.arange(g), k) % g) / g
+        trig = np.where(np.arange(1, n) % 2 == 1, np.cos(angles), np.sin(angles))
+        table = np.hstack([np.full((g, 1), 1.0 / math.sqrt(TWO_PI)), trig / math.sqrt(math.pi)])
+        return np.concatenate([[FOURIER_BASIS, n, g, h * h / 8.0], table.ravel()])
 
     @staticmethod
     def _bounds(lo, hi) -> tuple[float, float]:

@@ -7,10 +7,11 @@ Python side is :mod:`smartgym.circle.basis`; this module holds the kernels the h
 Packed layout ``bp`` at offset ``o`` (float64):
 
 - Fourier (kind 0): ``bp[o] = 0, bp[o+1] = N, bp[o+2] = G`` (projection grid points), ``bp[o+3] = h^2/8``
-  with ``h = 2 pi / G`` (the margin factor, see :func:`fourier_margin`), then ``cos(2 pi m / G)`` for
-  m = 0..G-1 and ``sin(2 pi m / G)`` for m = 0..G-1. Size ``4 + 2 G``. The basis is
-  ``[1/sqrt(2 pi), cos x/sqrt(pi), sin x/sqrt(pi), cos 2x/sqrt(pi), ...]`` truncated at N functions; the
-  grid values ``cos(k x_j) = cos(2 pi (k j mod G) / G)`` are table look-ups, exact and trig-free.
+  with ``h = 2 pi / G`` (the margin factor, see :func:`fourier_margin`), then the table ``Psi(x_j)`` of the
+  basis on the grid ``x_j = 2 pi j / G``, row j at ``o + 4 + j N``. Size ``4 + G N``. The basis is
+  ``[1/sqrt(2 pi), cos x/sqrt(pi), sin x/sqrt(pi), cos 2x/sqrt(pi), ...]`` truncated at N functions; on the
+  grid it is a table look-up, trig-free, and a grid value of ``Psi theta`` is one contiguous dot product
+  (the projection evaluates all 2 G facets at every step where a bound is near).
 - Periodic uniform cubic B-splines (kind 1): ``bp[o] = 1, bp[o+1] = N, bp[o+2] = N / (2 pi)`` (the
   reciprocal knot spacing). Size 3. ``psi_i(x) = beta3((x - 2 pi i / N) / Delta)`` wrapped on the circle,
   ``Delta = 2 pi / N``, with beta3 the centred cubic B-spline (support [-2, 2]). On the knot cell
@@ -71,7 +72,7 @@ BSPLINE_HEADER = 3
 def basis_packed_size(bp, o):
     """Number of slots of the basis packed at offset ``o``."""
     if int(bp[o]) == FOURIER_BASIS:
-        return FOURIER_HEADER + 2 * int(bp[o + 2])
+        return FOURIER_HEADER + int(bp[o + 1]) * int(bp[o + 2])
     return BSPLINE_HEADER
 
 
@@ -216,30 +217,30 @@ def fourier_margin(bp, o, theta, to):
 
 
 @kernel
+def fourier_amplitude(bp, o, theta, to):
+    """``sum_k sqrt(theta_{2k-1}^2 + theta_{2k}^2) / sqrt(pi)``: the sum of the harmonics' amplitudes, the exact
+    bound of ``||f - mean||_inf`` when one harmonic dominates and never above the ``r`` of :func:`fourier_margin`."""
+    n = int(bp[o + 1])
+    r = 0.0
+    i = 1
+    while i < n:
+        a = theta[to + i]
+        b = theta[to + i + 1] if i + 1 < n else 0.0
+        r += math.hypot(a, b)  # not sqrt(a a + b b): that underflows to 0 for |a| < 1e-154
+        i += 2
+    return INV_SQRT_PI * r
+
+
+@kernel
 def fourier_grid_extremes(bp, o, theta, to):
     """(f_min, j_min, f_max, j_max) of ``f = Psi theta`` over the packed grid ``x_j = 2 pi j / G``."""
-    n = int(bp[o + 1])
     g = int(bp[o + 2])
-    ct = o + FOURIER_HEADER
-    st = ct + g
-    c = theta[to] * INV_SQRT_2PI
     fmin = math.inf
     fmax = -math.inf
     jmin = 0
     jmax = 0
     for j in range(g):
-        acc = 0.0
-        idx = 0
-        i = 1
-        while i < n:
-            idx += j  # idx = k j mod G for harmonic k = (i + 1) / 2
-            if idx >= g:
-                idx -= g
-            acc += theta[to + i] * bp[ct + idx]
-            if i + 1 < n:
-                acc += theta[to + i + 1] * bp[st + idx]
-            i += 2
-        f = c + INV_SQRT_PI * acc
+        f = _grid_value(bp, o, theta, to, j)
         if f < fmin:
             fmin = f
             jmin = j
@@ -249,16 +250,22 @@ def fourier_grid_extremes(bp, o, theta, to):
     return fmin, jmin, fmax, jmax
 
 
-@kernel
+@kernel(inline=True)
 def _grid_psi(bp, o, j, i):
     """psi_i(x_j) at the grid point x_j = 2 pi j / G (table look-up)."""
-    if i == 0:
-        return INV_SQRT_2PI
-    g = int(bp[o + 2])
-    idx = (((i + 1) // 2) * j) % g
-    if i % 2 == 1:
-        return INV_SQRT_PI * bp[o + FOURIER_HEADER + idx]
-    return INV_SQRT_PI * bp[o + FOURIER_HEADER + g + idx]
+    return bp[o + FOURIER_HEADER + j * int(bp[o + 1]) + i]
+
+
+@kernel(inline=True)
+def _grid_value(bp, o, theta, to, j):
+    """``(Psi theta)(x_j)`` at the grid point x_j = 2 pi j / G."""
+    n = int(bp[o + 1])
+    row = bp[o + FOURIER_HEADER + j * n : o + FOURIER_HEADER + (j + 1) * n]
+    th = theta[to : to + n]
+    acc = 0.0
+    for i in range(n):
+        acc += row[i] * th[i]
+    return acc
 
 
 @kernel
@@ -318,26 +325,11 @@ def projection_work_size(bp, o):
 def _fourier_slacks(bp, o, theta, to, lo, hi, work, slk):
     """Facet slacks into ``work[slk:slk+2G]`` (lo facets ``f(x_j) - m - lo``, then hi facets ``hi - f(x_j) - m``);
     returns the smallest. Grid values by table look-up, as in :func:`fourier_grid_extremes`."""
-    n = int(bp[o + 1])
     g = int(bp[o + 2])
-    ct = o + FOURIER_HEADER
-    st = ct + g
-    c = theta[to] * INV_SQRT_2PI
     m, _r = fourier_margin(bp, o, theta, to)
     smin = math.inf
     for j in range(g):
-        acc = 0.0
-        idx = 0
-        i = 1
-        while i < n:
-            idx += j
-            if idx >= g:
-                idx -= g
-            acc += theta[to + i] * bp[ct + idx]
-            if i + 1 < n:
-                acc += theta[to + i + 1] * bp[st + idx]
-            i += 2
-        f = c + INV_SQRT_PI * acc
+        f = _grid_value(bp, o, theta, to, j)
         work[slk + j] = f - m - lo
         work[slk + g + j] = hi - f - m
         smin = min(smin, work[slk + j], work[slk + g + j])
@@ -562,7 +554,10 @@ def project_update(bp, o, theta, to, s, so, lo, hi, work, wo):
     c = theta[to] * INV_SQRT_2PI
     m, r = fourier_margin(bp, o, theta, to)
     layer = _boundary_layer(c, r)
-    if c - r - m > lo + layer and c + r + m < hi - layer:
+    # well inside: f stays within the harmonics' amplitudes of its mean, so no facet is near (the common
+    # case, which skips the O(G N) scan)
+    amp = fourier_amplitude(bp, o, theta, to)
+    if c - amp - m > lo + layer and c + amp + m < hi - layer:
         return False
     if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) > layer:
         return False
@@ -624,7 +619,8 @@ def restore_bounds(bp, o, theta, to, lo, hi, work, wo):
         c = theta[to] * INV_SQRT_2PI
         m, r = fourier_margin(bp, o, theta, to)
         layer = _boundary_layer(c, r)
-        if c - r - m >= lo - layer and c + r + m <= hi + layer:
+        amp = fourier_amplitude(bp, o, theta, to)
+        if c - amp - m >= lo - layer and c + amp + m <= hi + layer:
             return changed
         if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) >= -layer:
             return changed

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -202,7 +203,10 @@ class SelfOptimizingController(Controller):
         hdr[[k.LAM_OBS, k.LAM_F, k.MU, k.A_MIN, k.B_MIN, k.B_MAX, k.RHO]] = [
             a.observer_rate, a.forgetting, a.gain, b.a_min, b.b_min, b.b_max, self.rho
         ]  # fmt: skip
-        hdr[[k.BASIS_O, k.MACH_O, k.INV2E]] = [bo, mo, 0.5 / self.energy]
+        go = mo + len(mach)
+        xg = TWO_PI * np.arange(k.G1_GRID) / k.G1_GRID
+        grid = np.column_stack([xg, np.cos(xg), np.sin(xg)]).ravel()  # angle(x_j) of the g1 grid
+        hdr[[k.BASIS_O, k.MACH_O, k.INV2E, k.GRID_O]] = [bo, mo, 0.5 / self.energy, go]
         hdr[[k.LAM_L, k.V_HIGH, k.V_LOW, k.T1, k.T2, k.V_BAND]] = [
             t.filter_rate,
             t.v_high,
@@ -211,7 +215,7 @@ class SelfOptimizingController(Controller):
             t.t2,
             self.v_band,
         ]
-        return np.concatenate([hdr, basis, mach])
+        return np.concatenate([hdr, basis, mach, grid])
 
     def initial_state(self, x0: float, xdot0: float) -> np.ndarray:
         n = self.n_params
@@ -227,7 +231,7 @@ class SelfOptimizingController(Controller):
 
     def initial_discrete_state(self) -> np.ndarray:
         """q_0 = train at T_0 = 0 (Sec. IV-B); the first transition at T_1 = T_max."""
-        q = np.zeros(k.Q_HEADER + 2 * self.n_params)
+        q = np.zeros(k.Q_HEADER + 2 * self.n_params + k.G1_GRID)
         q[k.Q_MODE] = q[k.Q_PREV] = k.TRAIN
         q[k.Q_NEXT] = self.training.t_max
         q[k.Q_NTRAIN] = 1
@@ -245,7 +249,7 @@ class SelfOptimizingController(Controller):
         theta = y[th : th + n].copy()
         prev_mode = q[k.Q_MODE]
         if prev_mode == k.TRAIN:
-            P = y[p : p + n * n].reshape(n, n)
+            P = self.p_matrix(y)
             dd = y[d : d + n]
             g2 = float(np.sum((theta - np.linalg.lstsq(P, dd, rcond=1e-12)[0]) ** 2))  # eq. 33, = |Theta_tilde|^2
         else:
@@ -267,7 +271,8 @@ class SelfOptimizingController(Controller):
         q[k.Q_GAIN_PREV] = q[k.Q_GAIN]
         if prev_mode == k.TRAIN:
             q[k.Q_HEADER : k.Q_HEADER + n] = theta
-            q[k.Q_GAIN] = float(k.commanded_gain(self.pack(), theta, 0))
+            q[k.Q_GAIN] = float(k.commanded_gain(self._packed, theta, 0))
+        k.cache_commanded_grid(self._packed, q)
         tsp = sup.spline_time if new_mode != prev_mode else 0.0
         q[k.Q_PREV], q[k.Q_MODE], q[k.Q_TK], q[k.Q_TSP] = prev_mode, new_mode, t, tsp
         q[k.Q_G1], q[k.Q_G2], q[k.Q_EOPT] = g1, g2, e_opt
@@ -282,6 +287,21 @@ class SelfOptimizingController(Controller):
             v_mean = float(np.mean(self.optimal_field(q[k.Q_HEADER : k.Q_HEADER + n], q[k.Q_GAIN])(self._grid)))
             q[k.Q_DWELL] = TWO_PI * sup.dwell_turns / v_mean
             q[k.Q_NEXT] = t + q[k.Q_DWELL] + tsp
+
+    @cached_property
+    def _packed(self) -> np.ndarray:
+        return self.pack()
+
+    def p_matrix(self, y: np.ndarray) -> np.ndarray:
+        """The PAA's information matrix P (eq. 22) as a full 2N x 2N array, from a closed-loop state y
+        (the controller stores its upper triangle)."""
+        from smartgym.engine.plant import N_PLANT
+
+        n = self.n_params
+        p = N_PLANT + k.state_offsets(n)[1]
+        P = np.zeros((n, n))
+        P[np.triu_indices(n)] = y[p : p + n * (n + 1) // 2]
+        return P + np.triu(P, 1).T
 
     # -- estimates ---------------------------------------------------------------------------------
     _grid = np.linspace(0.0, TWO_PI, 64, endpoint=False)

@@ -25,8 +25,10 @@ Continuous state ``y[o:]`` (offsets from ``o``), all integrated by the engine:
   ``w(0) = lambda M(x0) xd(0)`` makes ``F_f(0) = 0``, the filter at rest;
 - ``rho`` (2N): the filtered regressor of eq. 14, ``rho = lambda/(s+lambda) phi``, ``phi = [1, -xd] (x) Psi(x)``
   (eq. 8 with the orthonormal kernel of eq. 5, Z = I);
-- ``P`` (2N x 2N, row-major) and ``d`` (2N): eqs. 22-23, ``Pdot = -lambda_f P + rho rho^T``,
-  ``ddot = -lambda_f d + rho F_f``, both from zero, so that ``d = P Theta`` (eq. 24) for a Hill user;
+- ``P`` (2N x 2N, symmetric: its upper triangle, row by row, 2N(2N+1)/2 entries, see :func:`p_index`)
+  and ``d`` (2N): eqs. 22-23, ``Pdot = -lambda_f P + rho rho^T``, ``ddot = -lambda_f d + rho F_f``, both
+  from zero, so that ``d = P Theta`` (eq. 24) for a Hill user. P is symmetric by construction; storing
+  half of it halves the work of the PAA's largest part;
 - ``theta`` (2N): eq. 21, ``thetadot = mu Proj[-P theta + d + phi_d e1]`` with ``phi_d = [1, -V_d] (x) Psi(x)``
   (eq. 18); the projection keeps ``a_hat >= a_min`` and ``b_min <= b_hat <= b_max`` everywhere on the circle;
 - ``L1, L2``: the training weights of eqs. 29-30.
@@ -48,8 +50,8 @@ SELF_OPTIMIZING = 2
 
 # header slots of cp
 KIND, M2_, EBAR, GAMMA, NB, LAM_OBS, LAM_F, MU, A_MIN, B_MIN, B_MAX, RHO, BASIS_O, MACH_O = range(14)
-INV2E, LAM_L, V_HIGH, V_LOW, T1, T2, V_BAND = range(14, 21)
-HEADER = 21
+INV2E, LAM_L, V_HIGH, V_LOW, T1, T2, V_BAND, GRID_O = range(14, 22)
+HEADER = 22
 
 # state offsets relative to o
 S_V2, S_W, RHO0 = 0, 1, 2
@@ -72,10 +74,16 @@ def state_offsets(n):
     """Offsets (relative to the controller's o) of rho, P, d, theta and L for 2N = n parameters."""
     rho = RHO0
     p = rho + n
-    d = p + n * n
+    d = p + n * (n + 1) // 2
     th = d + n
     lw = th + n
     return rho, p, d, th, lw
+
+
+@kernel(inline=True)
+def p_index(n, i, j):
+    """Position of P[i, j], i <= j, in the packed upper triangle (row by row) of an n x n symmetric P."""
+    return i * n - (i * (i - 1)) // 2 + (j - i)
 
 
 @kernel
@@ -131,6 +139,38 @@ def reference_field(cp, q, t, ang, L1, L2, dL1, dL2):
     return V, Vx, Vt
 
 
+@kernel(reassociate=True)
+def information_filter(y, dy, n, ro, po, do_, tho, lam_f, Ff):
+    """The PAA's information filter (eqs. 22-23) and ``-P theta + d`` (eq. 21) in one pass over P's packed
+    triangle: ``dP = -lambda_f P + rho rho^T``, ``dd = -lambda_f d + rho F_f`` into dy, and ``d - P theta``
+    into dy's theta slots. The largest part of the law (2N(2N+1)/2 entries); its sums may be reordered
+    (``reassociate``) so that they vectorize: they feed the estimates, not the torque's energy balance."""
+    for i in range(n):
+        dy[tho + i] = y[do_ + i]
+    k = po
+    for i in range(n):
+        # row i of P's triangle and the vectors it meets, as views indexed from 0 by a range: the
+        # compiler then knows every index is in bounds and drops the negative-index checks
+        m = n - i
+        prow = y[k : k + m]
+        dprow = dy[k : k + m]
+        th = y[tho + i : tho + n]
+        dth = dy[tho + i : tho + n]
+        rr = y[ro + i : ro + n]
+        ri = rr[0]
+        ti = th[0]
+        acc = 0.0
+        for j in range(m):
+            acc += prow[j] * th[j]
+        for j in range(m):
+            dprow[j] = -lam_f * prow[j] + ri * rr[j]
+        for j in range(1, m):
+            dth[j] -= prow[j] * ti
+        dth[0] -= acc
+        dy[do_ + i] = -lam_f * y[do_ + i] + ri * Ff
+        k += m
+
+
 @kernel
 def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     """The adaptive dynamic damping controller of Part II eqs. 15-25 with the reference of Sec. IV.
@@ -177,28 +217,18 @@ def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     dy[o + S_W] = -lam * y[o + S_W] + lam * r
     Ff = lam * M * xd - y[o + S_W]
 
-    # PAA (eqs. 21-23). Psi(x) is written into the rho-derivative slots, then consumed in place.
+    # PAA (eqs. 21-23): s = -P theta + d + phi_d e1 with phi_d = (Psi, -V Psi), accumulated in the theta
+    # slots of dy.
     e1 = xd - V
+    information_filter(y, dy, n, ro, po, do_, tho, lam_f, Ff)
+    # Psi(x) is written into the rho-derivative slots, then consumed in place.
     basis_values(cp, bo, ang, dy, ro)
     for i in range(n_basis):
         psi = dy[ro + i]
-        # s = -P theta + d + phi_d e1, with phi_d = (Psi, -V Psi)
-        for half in range(2):
-            row = i + half * n_basis
-            acc = 0.0
-            base = po + row * n
-            for j in range(n):
-                acc += y[base + j] * y[tho + j]
-            phid = psi if half == 0 else -V * psi
-            dy[tho + row] = -acc + y[do_ + row] + phid * e1
+        dy[tho + i] += psi * e1
+        dy[tho + n_basis + i] -= V * psi * e1
         dy[ro + i] = -lam * y[ro + i] + lam * psi
         dy[ro + n_basis + i] = -lam * y[ro + n_basis + i] - lam * xd * psi
-    for i in range(n):
-        ri = y[ro + i]
-        base = po + i * n
-        for j in range(n):
-            dy[base + j] = -lam_f * y[base + j] + ri * y[ro + j]
-        dy[do_ + i] = -lam_f * y[do_ + i] + ri * Ff
     wo = 4 + N_OWN_COLUMNS + n
     project_update(cp, bo, y, tho, dy, tho, cp[A_MIN], math.inf, out, wo)
     project_update(cp, bo, y, tho + n_basis, dy, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo)
@@ -240,7 +270,7 @@ def commanded_gain(cp, theta, to):
     g = cp[RHO] / (cp[RHO] + 1.0)
     peak = 0.0
     for j in range(G1_GRID):
-        ang = angle(2.0 * math.pi * j / G1_GRID)
+        ang = grid_angle(cp, j)
         a, _ = basis_combination(cp, bo, ang, theta, to)
         b, _ = basis_combination(cp, bo, ang, theta, to + nb)
         peak = max(peak, g * a / b)
@@ -252,22 +282,42 @@ def commanded_gain(cp, theta, to):
 def optimality_gap(cp, q, y, tho):
     """The quantity of eq. 34 at this instant: max over x of |J*(x, Theta_hat) - J(x, V*_{k-1}(x), Theta_hat)|,
     J* at the field the supervisor would command now (Theorem 1's band respected), V*_{k-1} the field
-    commanded last (the snapshot in q)."""
+    commanded last (its values on the grid, cached in q by :func:`cache_commanded_grid`)."""
     nb = int(cp[NB])
     bo = int(cp[BASIS_O])
     r = cp[RHO]
     g_now = commanded_gain(cp, y, tho)
+    vo = Q_HEADER + 4 * nb
     worst = 0.0
     for j in range(G1_GRID):
-        ang = angle(2.0 * math.pi * j / G1_GRID)
+        ang = grid_angle(cp, j)
         a, _ = basis_combination(cp, bo, ang, y, tho)
         b, _ = basis_combination(cp, bo, ang, y, tho + nb)
-        sa, _ = basis_combination(cp, bo, ang, q, Q_HEADER)
-        sb, _ = basis_combination(cp, bo, ang, q, Q_HEADER + nb)
         v_best = g_now * a / b
-        v_prev = q[Q_GAIN] * sa / sb
+        v_prev = q[vo + j]
         worst = max(worst, abs(v_best**r * (a - b * v_best) - v_prev**r * (a - b * v_prev)))
     return worst
+
+
+@kernel
+def cache_commanded_grid(cp, q):
+    """V*_k on the g1 grid, from the snapshot in q, into ``q[Q_HEADER + 4N:]``: the commanded field is frozen
+    between transitions, so :func:`optimality_gap` reads it instead of evaluating it every time."""
+    nb = int(cp[NB])
+    bo = int(cp[BASIS_O])
+    vo = Q_HEADER + 4 * nb
+    for j in range(G1_GRID):
+        ang = grid_angle(cp, j)
+        sa, _ = basis_combination(cp, bo, ang, q, Q_HEADER)
+        sb, _ = basis_combination(cp, bo, ang, q, Q_HEADER + nb)
+        q[vo + j] = q[Q_GAIN] * sa / sb
+
+
+@kernel(inline=True)
+def grid_angle(cp, j):
+    """``angle(x_j)`` of the g1 grid point ``x_j = 2 pi j / G1_GRID``, from the table packed at ``cp[GRID_O]``."""
+    go = int(cp[GRID_O]) + 3 * j
+    return (cp[go], cp[go + 1], cp[go + 2])
 
 
 @kernel

@@ -137,4 +137,3 @@ def velocity_field_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     out[8] = D11
     out[9] = D12
     out[10] = D22
-

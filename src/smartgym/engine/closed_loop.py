@@ -92,11 +92,10 @@ def run_continuous(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out
         t = t0 + k * dt
         for sub in range(nsub):
             ts = t + sub * h
-            for i in range(n):
-                ys[i] = y[i]
             # The four stages in one loop, so that the closed loop, inlined, is compiled once. Each state
             # loop is split at N_PLANT: a loop of known length is unrolled into registers (measured: the
-            # engine 25% faster), the controller's part stays general.
+            # engine 25% faster), the controller's part stays general. The first stage reads y itself
+            # (the right-hand side never writes its state argument): no copy.
             for st in range(4):
                 c = 0.0 if st == 0 else (1.0 if st == 3 else 0.5)
                 if st > 0:
@@ -106,7 +105,8 @@ def run_continuous(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out
                     for i in range(N_PLANT, n):
                         ys[i] = y[i] + c * h * prev[i]
                 record = st == 0 and sub == 0
-                force, torque = rhs(ts + c * h, ys, work[st], mp, up, cp, q, out, record)
+                state = y if st == 0 else ys
+                force, torque = rhs(ts + c * h, state, work[st], mp, up, cp, q, out, record)
                 if record:
                     # The first stage is the closed loop at the sample itself: record it for free.
                     _record(rec, k, t, y, force, torque, out, mp)
