@@ -337,6 +337,24 @@ def test_projection_leaves_the_interior_alone(bt, gap, bounded, data):
     assert np.array_equal(out, s)
 
 
+def test_projection_sees_a_boundary_at_a_tiny_scale():
+    """Regression (found by the property test below): the well-inside test bounds |f - mean| by the sum of
+    the harmonics' amplitudes; computed as sqrt(a^2 + b^2) it underflowed to 0 for coefficients of 1e-206,
+    so a theta on the boundary passed as 'well inside' and an outward direction was left unprojected.
+    Here f = 3e-206 cos(4x) / sqrt(pi) with lo at its grid minimum: the direction e_7 (which deepens the
+    minimum) points out of the set: its outward part must be removed (Proj[s] . n_a <= 0 on every active
+    facet), so Proj[s] differs from s."""
+    basis = PeriodicBasis("fourier", 8)
+    theta = np.zeros(8)
+    theta[7] = 3.1291697359428506e-206
+    lo = basis.slack(theta, 0.0)
+    s = np.zeros(8)
+    s[7] = 1.0
+    out = basis.project(theta, s, lo, math.inf)
+    assert np.all(facet_normals(basis, theta, lo, math.inf) @ out <= 1e-12)
+    assert not np.allclose(out, s)
+
+
 @given(basis_and_theta(), st.sampled_from(["lo", "hi", "both"]), st.data())
 def test_projection_removes_only_the_outward_component(bt, which, data):
     """On the boundary (a facet of the set exactly active), Proj[s] is the Euclidean projection of s onto
