@@ -100,6 +100,22 @@ def test_effort_factors():
     assert decay.force(15.0, 0, 0.0) == pytest.approx(20.0 * (0.5 + 0.5 * math.exp(-1.0)))
 
 
+def test_fluctuating_effort():
+    """Fluctuating: F = (1 + A sum_k w_k sin(2 pi f_k t + phi_k)) F_h with sum w_k = 1, so within (1 +- A) F_h;
+    the same for an exponential surface, whose body is packed differently (the sinusoids sit after it)."""
+    a, b = P.constant(20.0), P.constant(4.0)
+    eff = Effort("fluctuating", amplitude=0.05, bandwidth=0.5, components=8, seed=3)
+    freqs, phases, weights = eff.tail().reshape(3, 8)
+    assert weights.sum() == pytest.approx(1.0) and np.all(freqs > 0) and np.all(freqs <= 0.5 * 1.001)
+    t = np.linspace(0.0, 60.0, 3001)
+    expected = 1.0 + 0.05 * np.sin(2 * np.pi * np.outer(t, freqs) + phases) @ weights
+    for user, f_h in ((AffineHillUser(a, b, eff), 20.0 - 4.0 * 1.5), (ExponentialHillUser(0.1, 16.0, eff), None)):
+        f_h = f_h if f_h is not None else 16.0 * math.exp(-0.1 * 1.5)
+        f = np.array([user.force(ti, 0.3, 1.5) for ti in t])
+        np.testing.assert_allclose(f, expected * f_h, rtol=1e-12)
+        assert np.all(np.abs(f / f_h - 1.0) <= 0.05) and np.std(f / f_h) > 0.005
+
+
 def test_non_hill_users():
     """A damper brakes, F = -c xd; a random force stays within its amplitude; a record replays linearly."""
     assert DamperUser(2.0).force(0.0, 0.0, 3.0) == -6.0

@@ -39,3 +39,19 @@ def test_part1_reproduction_passes_its_checks_and_keeps_the_contract(tmp_path):
     assert len(summary["checks"]) == 7
     check_output(*[p for p in (tmp_path / "rep").iterdir() if p.is_dir()])
     assert (tmp_path / "rep" / "index.html").is_file() and (tmp_path / "rep" / "realization.png").is_file()
+
+
+@pytest.mark.slow
+def test_part2_reproduction_passes_its_checks_and_keeps_the_contract(tmp_path):
+    """Sec. V in simulation (issue 3's numbers): a_hat, b_hat within 2% of the truth everywhere, the last
+    control phase within 2% of V*, fewer training phases in the second half (the run and eight more seeds),
+    the observer, passivity, and the fatigue scenario retraining onto the tired user's surface."""
+    summary = REPRODUCTIONS["li-horowitz-part2"].run(tmp_path / "rep")
+    failed = [c for c in summary["checks"] if not c["passed"]]
+    assert not failed, failed
+    assert len(summary["checks"]) == 10
+    check_output(*[p for p in (tmp_path / "rep").iterdir() if p.is_dir()])
+    rep = tmp_path / "rep"
+    assert (rep / "fig3_reference_modes.png").is_file() and (rep / "fig8_optimal_velocity.png").is_file()
+    rows = (rep / "ensemble.csv").read_text().splitlines()
+    assert len(rows) == 9 and len({r.split(",", 2)[2] for r in rows[1:]}) > 1  # the seeds give different runs

@@ -23,7 +23,7 @@ from smartgym.scenarios import (
     parse_scenario,
     render_markdown,
 )
-from smartgym.scenarios.schema import Integer, Number, Periodic, iter_fields, iter_kinds
+from smartgym.scenarios.schema import ArrayOf, Integer, Number, Periodic, iter_fields, iter_kinds
 
 GOOD = """
 name = "test-crank"
@@ -407,7 +407,10 @@ def test_every_field_is_documented():
         assert f.doc.strip() and "\n" not in f.doc, path
         if isinstance(f.type, Number | Periodic):
             assert f.unit, f"{path} is a number without a unit (use '1' for dimensionless)"
-        if not isinstance(f.type, Number | Periodic | Integer):
+        numeric_array = isinstance(f.type, ArrayOf) and isinstance(f.type.item, Number)
+        if numeric_array:
+            assert f.unit, f"{path} is an array of numbers without a unit"
+        if not isinstance(f.type, Number | Periodic | Integer) and not numeric_array:
             assert f.unit == "", path
     for path, name, kind in iter_kinds():
         assert kind.doc.strip(), f"{path}.kind = {name}"

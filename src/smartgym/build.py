@@ -14,6 +14,7 @@ from pathlib import Path
 from smartgym.circle import PeriodicFunction
 from smartgym.circle.basis import PeriodicBasis
 from smartgym.controllers import DesignError, VelocityFieldController
+from smartgym.controllers.rise import ConstantSetpoint, ExtremumSearch, RiseController
 from smartgym.controllers.self_optimizing import (
     Adaptation,
     Bounds,
@@ -139,6 +140,33 @@ def build_self_optimizing(scenario: Scenario, machine: RotaryMachine, rho: float
     )
 
 
+def build_rise(scenario: Scenario, rho: float) -> RiseController:
+    """Kapadia et al.: the RISE design from [controller] and its reference, a constant set-point or the online
+    extremum search; neither the machine nor the user is read here (J is unknown, tau is measured)."""
+    c = scenario.data["controller"]
+    ref = scenario.data.get("reference", {})
+    kind = ref.get("kind", "optimal")
+    if kind == "extremum_search":
+        reference = ExtremumSearch(
+            (float(ref["bracket"][0]), float(ref["bracket"][1])),
+            float(ref["settle_time"]),
+            float(ref["average_time"]),
+            float(ref["tolerance"]),
+            float(ref["smoothing"]),
+            int(ref["max_evaluations"]),
+            ref["method"],
+        )
+    elif kind == "constant":
+        reference = ConstantSetpoint(float(ref["value"]))
+    else:
+        raise ScenarioError(
+            "reference.kind",
+            f"the rise controller tracks a velocity set-point, not a field (kind = {kind!r})",
+            "use kind = 'extremum_search' (Kapadia et al. Sec. V) or 'constant'",
+        )
+    return RiseController.design(float(c["ks"]), float(c["beta"]), reference, rho)
+
+
 def build(scenario: Scenario) -> Plan:
     """Build the closed loop of a scenario, checking the assumptions of the controller's paper."""
     sim = scenario.data["simulation"]
@@ -149,7 +177,16 @@ def build(scenario: Scenario) -> Plan:
     try:
         if c["kind"] == "self_optimizing":
             controller = build_self_optimizing(scenario, machine, objective.rho)
+        elif c["kind"] == "rise":
+            controller = build_rise(scenario, objective.rho)
         else:
+            if scenario.get("reference.kind", "optimal") == "extremum_search":
+                raise ScenarioError(
+                    "reference.kind",
+                    "the extremum search sets a velocity for the rise controller; a velocity field controller "
+                    "tracks a field",
+                    "use controller.kind = 'rise', or a reference of kind 'optimal', 'constant' or 'field'",
+                )
             hill = assumed_hill(scenario, user) if c["kind"] == "dynamic_damping" or _needs_hill(scenario) else None
             field = build_reference(scenario.data.get("reference", {}), objective, hill)
             controller = VelocityFieldController.design(
@@ -165,7 +202,8 @@ def build(scenario: Scenario) -> Plan:
             )
     except DesignError as err:
         raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
-    _check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"])
+    if hasattr(controller, "gamma"):
+        _check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"])
     m = scenario.data["machine"]
     return Plan(
         ClosedLoop(machine, user, controller),

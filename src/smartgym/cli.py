@@ -28,7 +28,7 @@ from smartgym.scenarios import load_scenario as _load_file
 __all__ = ["DEFAULT_SCENARIO", "OUT_ROOT", "ProgressBar", "cli", "main"]
 
 #: The built-in scenario ``smartgym demo`` runs.
-DEFAULT_SCENARIO = "crank-part1"
+DEFAULT_SCENARIO = "crank-part2"
 #: ``smartgym demo``'s default folder (relative to the working directory).
 DEMO_OUT = Path("smartgym-out")
 #: Where ``run`` and ``reproduce`` write when no ``--out`` is given: ``smartgym-runs/<name>/``. Not below
@@ -242,6 +242,8 @@ def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
     headline = summary.get("headline")
     if headline:
         for item in headline:
+            if str(item.get("label", "")).startswith("passive"):
+                continue  # already the first line
             unit = f" {item['unit']}" if item.get("unit") else ""
             lines.append(f"{item.get('label', '?')}: {_fmt(item.get('value'))}{unit}")
         return lines

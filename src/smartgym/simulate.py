@@ -38,6 +38,8 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
     if plan.loop.controller.kind == "self_optimizing":
         df["mode"] = np.where(df["mode"].to_numpy() == 1.0, "control", "train")
         summary = summarize_part2(scenario, plan, df, traj.final_state)
+    elif plan.loop.controller.kind == "rise":
+        summary = summarize_rise(scenario, plan, df, traj.final_discrete_state)
     else:
         summary = summarize(scenario, plan, df)
     return Result(scenario, df, summary, fields(plan))
@@ -98,6 +100,28 @@ def summarize_part2(scenario: Scenario, plan: Plan, df: pd.DataFrame, final_stat
     out["figures"] = [
         "reference_modes", "velocity_tracking", "hill_parameters", "force_velocity", "hill_surfaces",
         "optimal_velocity", "supervisor", "energy_ledger", "tracking_error", "torques",
+    ]  # fmt: skip
+    return out
+
+
+def summarize_rise(scenario: Scenario, plan: Plan, df: pd.DataFrame, q: np.ndarray) -> dict:
+    """The summary.json of a RISE run (Kapadia et al.): Theorem 1's gain condition for the simulated machine's
+    inertia (the bound the user of the check must supply on a real machine), passivity's premise tau >= 0,
+    and the extremum search's experiments."""
+    from smartgym.results import summary_rise as R
+
+    c = plan.loop.controller
+    out = _common(scenario, plan, df)
+    inertia = float(np.max(plan.loop.machine.inertia(np.linspace(0.0, 2 * math.pi, 64, endpoint=False))))
+    out["design"] = {"ks": c.ks, "beta": c.beta, "rho": c.rho, "smoothing": c.reference.smoothing}
+    out["theorem1"] = c.theorem1(inertia, plan.xdot0).as_dict()
+    out["passivity"]["premise"] = R.user_torque_sign(df["user_force"].to_numpy())
+    if c.searching:
+        out["extremum"] = R.extremum(c, q, plan.loop.user, plan.duration)
+    out["headline"] = R.headline(out)
+    out["figures"] = [
+        "rise_user_torque", "rise_desired_velocity", "rise_velocity_error", "rise_control_input",
+        "rise_user_velocity", "extremum_search", "energy_ledger",
     ]  # fmt: skip
     return out
 

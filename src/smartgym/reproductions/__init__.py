@@ -11,7 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from smartgym.reproductions import li_horowitz_part1
+from smartgym.reproductions import li_horowitz_part1, li_horowitz_part2
 
 
 @dataclass(frozen=True)
@@ -31,6 +31,11 @@ REPRODUCTIONS: dict[str, Reproduction] = {
             "li-horowitz-part1",
             "Li & Horowitz 1997 Part I: Theorem 1 (PVFC), Theorem 2 (decay >= zeta/2), passivity for non-Hill users",
             li_horowitz_part1.reproduce,
+        ),
+        Reproduction(
+            "li-horowitz-part2",
+            "Li & Horowitz 1997 Part II Sec. V: identification, optimal exercise, training rarer, fatigue, Figs. 3-8",
+            li_horowitz_part2.reproduce,
         ),
     )
 }

@@ -41,8 +41,11 @@ def check(name: str, passed: bool, detail: str) -> dict:
     return {"name": name, "passed": bool(passed), "detail": detail}
 
 
-def write_index(outdir: Path, title: str, results: list[Result], checks: list[dict], figures: dict) -> dict:
-    """Save every run and the index (summary.json, index.html, comparison PNGs) atomically."""
+def write_index(
+    outdir: Path, title: str, results: list[Result], checks: list[dict], figures: dict, files: dict | None = None
+) -> dict:
+    """Save every run and the index (summary.json, index.html, comparison PNGs, and ``files``: name ->
+    text) atomically."""
     outdir = Path(outdir)
     if outdir.exists() and any(outdir.iterdir()) and not is_reproduction_folder(outdir):
         raise ValueError(f"refusing to replace {outdir}: it is not the output of a smartgym reproduction")
@@ -54,6 +57,8 @@ def write_index(outdir: Path, title: str, results: list[Result], checks: list[di
             r.save(tmp / r.name)
         for name, fig in figures.items():
             fig.savefig(tmp / f"{name}.png", dpi=130)
+        for name, text in (files or {}).items():
+            (tmp / name).write_text(text)
         summary = {"reproduction": title, "checks": checks, "runs": {r.name: r.summary for r in results}}
         (tmp / "summary.json").write_text(json.dumps(jsonable(summary), indent=2))
         (tmp / "index.html").write_text(_index_html(title, results, checks, figures))

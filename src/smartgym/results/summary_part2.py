@@ -62,10 +62,13 @@ def estimates(c, df: pd.DataFrame, theta_final: np.ndarray, user) -> dict:
     out |= {"a_offline": a_off, "b_offline": b_off, "v_star_offline": r * a_off / b_off}
     truth = getattr(user, "without_effort", None)
     if truth is not None and hasattr(user, "a"):
-        # the truth at the end of the run: the Hill surface times the effort factor then
+        # the truth at the end of the run: the Hill surface times the effort factor then; for an effort that
+        # only fluctuates around 1 (a person holding a constant effort), the surface itself, the mean
         from smartgym.users.kernels import effort_factor
 
-        e = float(effort_factor(user.pack(), float(df["t"].iloc[-1])))
+        effort = getattr(user, "effort", None)
+        fluctuating = effort is not None and effort.kind == "fluctuating"
+        e = 1.0 if fluctuating else float(effort_factor(user.pack(), float(df["t"].iloc[-1])))
         out["a_true"], out["b_true"] = e * user.a(GRID), e * user.b(GRID)
         out["v_star_true"] = r * out["a_true"] / out["b_true"]
     return out
@@ -84,19 +87,24 @@ def snapshots(c, df: pd.DataFrame, starts: list[float]) -> list[dict]:
 
 
 def optimality(df: pd.DataFrame, est: dict, settle: float) -> dict:
-    """How close the user came to the optimum: velocity against V* in the last control phase, after the
-    blend into it and the tracking transient (``settle`` seconds)."""
+    """How close the user came to the optimum: velocity against V* in the last control phase (the run's last
+    phase, or the last one before a final training phase), after the blend into it and the tracking
+    transient (``settle`` seconds)."""
     mode = df["mode"].to_numpy()
-    if mode[-1] != "control":
-        return {"last_phase_is_control": False}
-    start = len(mode) - int(np.argmax(mode[::-1] != "control"))
-    if np.all(mode == "control"):
-        start = 0
+    control = np.flatnonzero(mode == "control")
+    if control.size == 0:
+        return {"last_phase_is_control": False, "control_phases": 0}
+    end = int(control[-1]) + 1
+    start = end - int(np.argmax(mode[:end][::-1] != "control")) if not np.all(mode[:end] == "control") else 0
     t = df["t"].to_numpy()
-    start = min(int(np.searchsorted(t, t[start] + settle)), len(t) - 1)
-    tail = df.iloc[start:]
+    start = min(int(np.searchsorted(t, t[start] + settle)), end - 1)
+    tail = df.iloc[start:end]
     x = np.mod(tail["x"].to_numpy(), 2 * math.pi)
-    out = {"last_phase_is_control": True, "last_control_start": float(tail["t"].iloc[0])}
+    out = {
+        "last_phase_is_control": bool(mode[-1] == "control"),
+        "last_control_start": float(tail["t"].iloc[0]),
+        "last_control_end": float(t[end - 1]),
+    }
     for name in ("v_star_true", "v_star_hat"):
         if name in est:
             ref = np.interp(x, np.append(GRID, 2 * math.pi), np.append(est[name], est[name][0]))
@@ -131,9 +139,10 @@ def headline(summary: dict) -> list[dict]:
         err = summary["estimate_errors"]
         value = f"{100 * err['a']:.2f}, {100 * err['b']:.2f}"
         items.append(_item("a, b estimate error vs truth (max over x)", value, "%"))
-    if opt.get("last_phase_is_control") and "velocity_error_vs_v_star_true_max" in opt:
+    if "velocity_error_vs_v_star_true_max" in opt:
         value = f"{100 * opt['velocity_error_vs_v_star_true_max']:.2f}"
-        items.append(_item("velocity vs true optimum, last control phase (max)", value, "%"))
+        when = f"{opt['last_control_start']:.0f}-{opt['last_control_end']:.0f} s"
+        items.append(_item(f"velocity vs true optimum, last control phase ({when}, max)", value, "%"))
     training = (
         f"{sup['training_phases']} ({sup['training_phases_first_half']} / {sup['training_phases_second_half']}), "
         f"{sup['time_in_training']:.0f} s in training"

@@ -517,8 +517,11 @@ class ArrayOf(FieldType):
 
     item: FieldType
     min_len: int = 0
+    max_len: int | None = None
 
     def describe(self) -> str:
+        if self.max_len is not None and self.max_len == self.min_len:
+            return f"an array of {self.min_len} items, each {self.item.describe()}"
         return f"an array, each item {self.item.describe()}"
 
     def check(self, value: Any, key: str, unit: str, ctx: Context) -> list:
@@ -526,6 +529,8 @@ class ArrayOf(FieldType):
             fail(key, f"expected an array, got {what(value)}", "give " + self.describe())
         if len(value) < self.min_len:
             fail(key, f"has {len(value)} items, needs at least {self.min_len}", "give " + self.describe())
+        if self.max_len is not None and len(value) > self.max_len:
+            fail(key, f"has {len(value)} items, at most {self.max_len} allowed", "give " + self.describe())
         return [self.item.check(v, f"{key}[{i}]", unit, ctx) for i, v in enumerate(value)]
 
 
@@ -589,6 +594,16 @@ EFFORT = KindTable(
                 Field("start", NONNEGATIVE, "s", "Time the decay begins.", 0),
             ),
         ),
+        "fluctuating": Kind(
+            "A person holding a 'constant' effort (Part II Sec. V): the force multiplier wanders smoothly "
+            "around 1, 1 + amplitude * (a sum of sinusoids of random frequency and phase, weights summing to 1).",
+            (
+                Field("amplitude", Number(ge=0, lt=1), "1", "Largest relative departure of the multiplier from 1."),
+                Field("bandwidth", POSITIVE, "Hz", "Highest frequency of the fluctuation."),
+                Field("components", Integer(ge=1), "", "Number of sinusoids.", 16),
+                Field("seed", SEED, "", "Seed of the frequencies, phases and weights.", Ref("simulation.seed")),
+            ),
+        ),
     }
 )
 
@@ -619,7 +634,7 @@ USER = KindTable(
         "random": Kind(
             "Band-limited random torque: a sum of sinusoids of random phase.",
             (
-                Field("amplitude", NONNEGATIVE, "N m", "RMS amplitude of the torque."),
+                Field("amplitude", NONNEGATIVE, "N m", "Bound of the torque's magnitude (never exceeded)."),
                 Field("bandwidth", POSITIVE, "Hz", "Highest frequency of the components."),
                 Field("components", Integer(ge=1), "", "Number of sinusoids.", 16),
                 Field("seed", SEED, "", "Seed of the phases and frequencies.", Ref("simulation.seed")),
@@ -648,6 +663,30 @@ REFERENCE = KindTable(
         "optimal": Kind("The velocity field that optimizes the objective on the Hill surface the controller assumes."),
         "constant": Kind("A constant velocity.", (Field("value", POSITIVE, "rad/s", "The velocity."),)),
         "field": Kind("A given velocity field V(x).", (Field("v", Periodic(), "rad/s", "The velocity field V(x)."),)),
+        "extremum_search": Kind(
+            "The set-point that maximizes the measured objective tau xdot^rho, found online by experiments on "
+            "the running machine (Kapadia et al. Sec. V; for the rise controller).",
+            (
+                Field("method", Choice(("brent",)), "", "Brent's minimization of minus the objective.", "brent"),
+                Field(
+                    "bracket",
+                    ArrayOf(POSITIVE, 2, 2),
+                    "rad/s",
+                    "[lo, hi], 0 < lo < hi: the interval searched.",
+                ),
+                Field("settle_time", POSITIVE, "s", "Wait after each new set-point before measuring.", 20.0),
+                Field("average_time", POSITIVE, "s", "Length of each measurement of the average objective.", 5.0),
+                Field("tolerance", POSITIVE, "rad/s", "Brent's absolute tolerance on the set-point.", 0.05),
+                Field(
+                    "smoothing",
+                    POSITIVE,
+                    "s",
+                    "Time constant of each of the four lags from set-point to desired velocity.",
+                    1.5,
+                ),
+                Field("max_evaluations", Integer(ge=1), "", "Most experiments the search may run.", 40),
+            ),
+        ),
     },
     default="optimal",
 )
@@ -731,14 +770,33 @@ SUPERVISOR = Table(
     )
 )
 
+_FLYWHEEL_FIELDS = (
+    Field("flywheel_inertia", POSITIVE, "kg m^2", "Inertia M2 of the virtual flywheel.", 1.0),
+    Field(
+        "energy",
+        POSITIVE,
+        "J",
+        "Total kinetic energy Ebar of the augmented system (absent: chosen automatically).",
+        OPTIONAL,
+    ),
+    Field("energy_margin", POSITIVE, "1", "Relative margin of the automatic Ebar over its lower bound.", 0.25),
+    Field("gamma", NONNEGATIVE, "1", "Convergence gain gamma of the velocity field controller.", 1.0),
+)
+
 CONTROLLER = KindTable(
     {
-        "pvfc": Kind("Passive velocity field control with a virtual flywheel (Li & Horowitz Part I).", _PART1_FIELDS),
-        "dynamic_damping": Kind("Passive velocity field control by dynamic damping (Part I).", _PART1_FIELDS),
+        "pvfc": Kind(
+            "Passive velocity field control with a virtual flywheel (Li & Horowitz Part I).",
+            _FLYWHEEL_FIELDS + _PART1_FIELDS,
+        ),
+        "dynamic_damping": Kind(
+            "Passive velocity field control by dynamic damping (Part I).", _FLYWHEEL_FIELDS + _PART1_FIELDS
+        ),
         "self_optimizing": Kind(
             "Self-optimizing control: adaptive dynamic damping, force observer, training and optimal fields "
             "switched by an excitation supervisor (Li & Horowitz Part II). Never reads the user's true surface.",
-            (
+            _FLYWHEEL_FIELDS
+            + (
                 Field("basis", BASIS, "", "The basis of the Hill estimates.", {}),
                 Field("bounds", BOUNDS, "", "The bounds the projection keeps.", REQUIRED),
                 Field("adaptation", ADAPTATION, "", "Observer and parameter adaptation.", {}),
@@ -746,19 +804,16 @@ CONTROLLER = KindTable(
                 Field("supervisor", SUPERVISOR, "", "The excitation supervisor.", {}),
             ),
         ),
-    },
-    common=(
-        Field("flywheel_inertia", POSITIVE, "kg m^2", "Inertia M2 of the virtual flywheel.", 1.0),
-        Field(
-            "energy",
-            POSITIVE,
-            "J",
-            "Total kinetic energy Ebar of the augmented system (absent: chosen automatically).",
-            OPTIONAL,
+        "rise": Kind(
+            "Robust (RISE) velocity tracking u = T - tau with the auxiliary input of eq. 18 (Kapadia, Tatlicioglu "
+            "& Dawson). Knows neither the machine's inertia nor the user: tau is measured. Its reference is "
+            "kind = 'extremum_search' or 'constant'.",
+            (
+                Field("ks", POSITIVE, "1/s", "Gain ks of eq. 18.", 5.0),
+                Field("beta", POSITIVE, "N m/s", "beta1 + beta2 of eq. 18 (Theorem 1: beta1 > zeta1 + zeta2).", 2.0),
+            ),
         ),
-        Field("energy_margin", POSITIVE, "1", "Relative margin of the automatic Ebar over its lower bound.", 0.25),
-        Field("gamma", NONNEGATIVE, "1", "Convergence gain gamma of the velocity field controller.", 1.0),
-    ),
+    },
 )
 
 SCHEMA = Table(

@@ -1,7 +1,8 @@
 """Compiled user force models, read from a packed parameter array ``up``.
 
 Layout: ``up[0]`` kind, ``up[1]`` effort kind, ``up[2:5]`` effort parameters, ``up[5:]`` the model's own
-parameters (see each class in :mod:`smartgym.users.models`). The same layout serves the Hill surface a
+parameters (see each class in :mod:`smartgym.users.models`), then whatever the effort needs beyond its three
+slots (a fluctuation's sinusoids, whose offset is ``up[4]``). The same layout serves the Hill surface a
 controller *assumes* (effort ignored there).
 """
 
@@ -21,6 +22,7 @@ RECORDED = 4
 NO_EFFORT = 0
 EFFORT_STEP = 1
 EFFORT_DECAY = 2
+EFFORT_FLUCTUATING = 3
 
 BODY = 5
 
@@ -62,7 +64,8 @@ def hill_force_many(up, o, xs, vs, out):
 
 @kernel(inline=True)
 def effort_factor(up, t):
-    """The user's effort multiplier at time t: a step, or an exponential decay to a floor (fatigue)."""
+    """The user's effort multiplier at time t: a step, an exponential decay to a floor (fatigue), or a
+    smooth fluctuation around 1 (its sinusoids packed after the body, at ``up[4]``)."""
     kind = int(up[1])
     if kind == EFFORT_STEP:
         return 1.0 if t < up[2] else up[3]
@@ -72,6 +75,13 @@ def effort_factor(up, t):
             return 1.0
         floor = up[3]
         return floor + (1.0 - floor) * math.exp(-up[2] * (t - start))
+    if kind == EFFORT_FLUCTUATING:
+        n = int(up[3])
+        o = int(up[4])
+        f = 0.0
+        for i in range(n):
+            f += up[o + 2 * n + i] * math.sin(2.0 * math.pi * up[o + i] * t + up[o + n + i])
+        return 1.0 + up[2] * f
     return 1.0
 
 

@@ -23,7 +23,10 @@ class Effort:
     """A time-varying effort factor on a Hill user (motivation, fatigue: Part I Sec. II-B, Part II Sec. IV).
 
     ``kind = "step"``: factor 1 before ``at`` (s), ``factor`` after. ``kind = "decay"``: 1 before ``start``,
-    then ``floor + (1 - floor) exp(-rate (t - start))`` with ``rate`` in 1/s.
+    then ``floor + (1 - floor) exp(-rate (t - start))`` with ``rate`` in 1/s. ``kind = "fluctuating"``: a
+    person asked to keep a constant effort (Part II Sec. V) who does not quite, ``1 + amplitude * sum_k w_k
+    sin(2 pi f_k t + phi_k)`` with frequencies uniform on (0, bandwidth] Hz, phases uniform, weights
+    Dirichlet (sum 1), all drawn from ``seed``: smooth, and within ``1 +- amplitude``.
     """
 
     kind: str
@@ -32,17 +35,45 @@ class Effort:
     rate: float = 0.0
     floor: float = 1.0
     start: float = 0.0
+    amplitude: float = 0.0
+    bandwidth: float = 1.0
+    components: int = 16
+    seed: int = 0
 
     def pack(self) -> list[float]:
+        """The four head slots ``[kind, p1, p2, p3]`` (for "fluctuating", p3 is filled in by the user's pack
+        with the offset of :meth:`tail`)."""
         if self.kind == "step":
             return [k.EFFORT_STEP, self.at, self.factor, 0.0]
         if self.kind == "decay":
             return [k.EFFORT_DECAY, self.rate, self.floor, self.start]
-        raise ValueError(f"effort kind must be 'step' or 'decay', not {self.kind!r}")
+        if self.kind == "fluctuating":
+            return [k.EFFORT_FLUCTUATING, self.amplitude, self.components, 0.0]
+        raise ValueError(f"effort kind must be 'step', 'decay' or 'fluctuating', not {self.kind!r}")
+
+    def tail(self) -> np.ndarray:
+        """Slots packed after the user's body: the fluctuation's frequencies, phases and weights."""
+        if self.kind != "fluctuating":
+            return np.zeros(0)
+        rng = np.random.default_rng(self.seed)
+        n = self.components
+        freqs = rng.uniform(0.0, self.bandwidth, n) + self.bandwidth * 1e-3
+        phases = rng.uniform(0.0, 2 * math.pi, n)
+        weights = rng.dirichlet(np.ones(n))
+        return np.concatenate([freqs, phases, weights])
 
 
 def _head(kind: int, effort: Effort | None) -> list[float]:
     return [kind] + (effort.pack() if effort else [k.NO_EFFORT, 0.0, 0.0, 0.0])
+
+
+def _pack_hill(kind: int, effort: Effort | None, body: np.ndarray) -> np.ndarray:
+    """Head, body, then the effort's tail, whose offset the head's last effort slot points to."""
+    head = _head(kind, effort)
+    tail = effort.tail() if effort else np.zeros(0)
+    if len(tail):
+        head[4] = len(head) + len(body)
+    return np.concatenate([head, body, tail])
 
 
 class User:
@@ -86,7 +117,7 @@ class AffineHillUser(HillUser):
     effort: Effort | None = None
 
     def pack(self) -> np.ndarray:
-        return np.concatenate([_head(k.AFFINE_HILL, self.effort), self.a.packed, self.b.packed])
+        return _pack_hill(k.AFFINE_HILL, self.effort, np.concatenate([self.a.packed, self.b.packed]))
 
     def without_effort(self) -> AffineHillUser:
         return AffineHillUser(self.a, self.b)
@@ -103,7 +134,7 @@ class ExponentialHillUser(HillUser):
     effort: Effort | None = None
 
     def pack(self) -> np.ndarray:
-        return np.array(_head(k.EXPONENTIAL_HILL, self.effort) + [self.a, self.b])
+        return _pack_hill(k.EXPONENTIAL_HILL, self.effort, np.array([self.a, self.b]))
 
     def without_effort(self) -> ExponentialHillUser:
         return ExponentialHillUser(self.a, self.b)

@@ -1,0 +1,161 @@
+"""Compiled RISE velocity tracking with an online extremum search (Kapadia, Tatlicioglu & Dawson).
+
+The machine is ``J qdd = tau + u`` (eq. 1) with J unknown to the controller; the user torque tau is measured.
+With ``e = qd - qd_d`` (eq. 5) the control is ``u = T - tau`` (eq. 8), where the auxiliary input of eq. 18 is
+
+    ``T = (ks + 1) [e(t0) - e(t) - int_t0^t e] - (beta1 + beta2) int_t0^t sgn(e)``,
+
+so that ``T(t0) = 0``. Its two integrals are the controller's continuous state, integrated by the engine.
+
+The desired velocity qd_d is a set-point ``s`` (from the search, or constant) through four first-order lags
+of rate omega (``qd_d = omega^4 / (s + omega)^4 s``): a step of s then gives a qd_d whose first three
+derivatives are continuous and whose fourth is bounded, the assumption under eq. 5 (qd_d and its
+derivatives bounded, which bound N_d and its derivative, eq. 17).
+
+The search (Sec. V, after Zhang, Dawson, Dixon & Xian 2006) runs in the discrete state q, advanced once per
+control period by :func:`rise_update`, as it would at a fixed rate on a machine: hold a set-point, wait
+``settle`` seconds for the filter and the tracking to settle, then average the measured objective
+``tau qd^rho`` over ``average`` seconds (the integral of the objective is a continuous state, so the average
+is exact, not a sum of samples), report minus that to Brent's minimization (the state machine of
+:mod:`smartgym.references.extremum_kernels`), and hold the next point it asks for.
+
+Parameter layout ``cp``: see :data:`HEADER`. Continuous state ``y[o:]``: ``[int e, int sgn e, f1, f2, f3, f4,
+int tau qd^rho]`` with ``qd_d = f4``. Discrete state ``q``: see :data:`Q_HEADER`, then the Brent state, then the
+log of evaluations (set-point, average objective) pairs.
+"""
+
+from __future__ import annotations
+
+import math
+
+from smartgym._jit import kernel
+from smartgym.circle.packed import angle
+from smartgym.engine.plant import N_PLANT, plant_derivatives
+from smartgym.references.extremum_kernels import (
+    BRENT_STATE_SIZE,
+    brent_best,
+    brent_done,
+    brent_point,
+    brent_report,
+)
+from smartgym.users.kernels import user_force
+
+RISE = 3
+
+# cp header
+KIND, KS, BETA, RHO, OMEGA, REF, SETTLE, AVERAGE, MAX_EVAL = range(9)
+HEADER = 9
+REF_CONSTANT, REF_SEARCH = 0.0, 1.0
+
+# continuous state offsets from o
+S_IE, S_ISG, S_F1, S_F2, S_F3, S_F4, S_IP = range(7)
+N_STATE = 7
+
+# discrete state
+Q_E0, Q_SET, Q_PHASE, Q_T0, Q_IP0, Q_NEVAL = range(6)
+Q_HEADER = 6
+Q_BRENT = Q_HEADER
+Q_LOG = Q_BRENT + BRENT_STATE_SIZE
+SETTLING, AVERAGING, DONE = 0.0, 1.0, 2.0
+
+#: columns the law records besides the standard four (e1 = e of eq. 5, named as in the other controllers)
+OWN_COLUMNS = ("e1", "auxiliary_input", "setpoint", "measured_objective", "search_phase")
+
+
+@kernel(inline=True)
+def objective_rate(tau, xd, rho):
+    """The measured criterion ``tau qd^rho`` (Kapadia eq. 3, Part I eq. 5), extended oddly to qd < 0 so that it
+    stays defined (and finite) for any rho while the machine moves backwards."""
+    if xd >= 0.0:
+        return tau * xd**rho
+    return -tau * (-xd) ** rho
+
+
+@kernel
+def rise_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
+    """Eqs. 5, 8, 18 and the set-point filter: the engine's ``law``. ``f_meas`` is the measured user torque."""
+    ks = cp[KS]
+    beta = cp[BETA]
+    w = cp[OMEGA]
+    f1 = y[o + S_F1]
+    f2 = y[o + S_F2]
+    f3 = y[o + S_F3]
+    qdd = y[o + S_F4]
+    e = xd - qdd
+    aux = (ks + 1.0) * (q[Q_E0] - e - y[o + S_IE]) - beta * y[o + S_ISG]
+    u = aux - f_meas
+    dy[o + S_IE] = e
+    dy[o + S_ISG] = 1.0 if e > 0.0 else (-1.0 if e < 0.0 else 0.0)
+    dy[o + S_F1] = w * (q[Q_SET] - f1)
+    dy[o + S_F2] = w * (f1 - f2)
+    dy[o + S_F3] = w * (f2 - f3)
+    dy[o + S_F4] = w * (f3 - qdd)
+    p = objective_rate(f_meas, xd, cp[RHO])
+    dy[o + S_IP] = p
+    out[0] = u
+    out[1] = qdd
+    # the controller stores nothing: the energy leaving the machine through it is what the motor absorbs
+    out[2] = -u * xd
+    out[3] = 0.0
+    if full:
+        out[4] = e
+        out[5] = aux
+        out[6] = q[Q_SET]
+        out[7] = p
+        out[8] = q[Q_PHASE]
+
+
+@kernel
+def rise_rhs(t, y, dy, mp, up, cp, q, out, full):
+    """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
+    ang = angle(y[0])
+    xd = y[1]
+    force = user_force(up, t, ang, xd)
+    rise_control(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
+    return force, plant_derivatives(mp, ang, xd, force, out, dy)
+
+
+@kernel
+def rise_update(cp, q, t, y, o, out):
+    """Once per control period: advance the online search (Sec. V) at the sample time t."""
+    if cp[REF] != REF_SEARCH or q[Q_PHASE] == DONE:
+        return
+    if q[Q_PHASE] == SETTLING:
+        if t - q[Q_T0] >= cp[SETTLE] - 1e-9:
+            q[Q_PHASE] = AVERAGING
+            q[Q_T0] = t
+            q[Q_IP0] = y[o + S_IP]
+        return
+    if t - q[Q_T0] < cp[AVERAGE] - 1e-9:
+        return
+    mean = (y[o + S_IP] - q[Q_IP0]) / (t - q[Q_T0])
+    k = int(q[Q_NEVAL])
+    q[Q_LOG + 2 * k] = q[Q_SET]
+    q[Q_LOG + 2 * k + 1] = mean
+    q[Q_NEVAL] = k + 1
+    # Brent minimizes: the search maximizes the objective
+    brent_report(q[Q_BRENT : Q_BRENT + BRENT_STATE_SIZE], -mean)
+    if brent_done(q[Q_BRENT : Q_BRENT + BRENT_STATE_SIZE]) or k + 1 >= int(cp[MAX_EVAL]):
+        x_best, _ = brent_best(q[Q_BRENT : Q_BRENT + BRENT_STATE_SIZE])
+        q[Q_SET] = x_best
+        q[Q_PHASE] = DONE
+    else:
+        q[Q_SET] = brent_point(q[Q_BRENT : Q_BRENT + BRENT_STATE_SIZE])
+        q[Q_PHASE] = SETTLING
+    q[Q_T0] = t
+
+
+@kernel
+def smoothing_derivative_bounds(omega, n):
+    """(max |d^3/dt^3|, max |d^4/dt^4|) of the response of ``omega^4/(s + omega)^4`` to a unit step, by sampling
+    ``n`` points of its closed form: the step response is ``1 - exp(-u) sum_{k<4} u^k/k!`` with ``u = omega t``,
+    whose derivative is ``omega g(u)``, ``g = u^3 exp(-u) / 6``; so d^3/dt^3 = omega^3 g''(u) and
+    d^4/dt^4 = omega^4 g'''(u), with ``g'' = (u - u^2 + u^3/6) e^-u`` and ``g''' = (1 - 3u + 3u^2/2 - u^3/6) e^-u``."""
+    m3 = 0.0
+    m4 = 0.0
+    for i in range(n):
+        u = 40.0 * i / (n - 1)
+        ex = math.exp(-u)
+        m3 = max(m3, abs((u - u * u + u**3 / 6.0) * ex))
+        m4 = max(m4, abs((1.0 - 3.0 * u + 1.5 * u * u - u**3 / 6.0) * ex))
+    return omega**3 * m3, omega**4 * m4
