@@ -22,9 +22,14 @@ def check_output(*folders: Path) -> None:
     assert out.returncode == 0, out.stdout + out.stderr
 
 
+#: a 3 s run of the extremum search must still complete experiments for its summary to list them
+SHORT = {"kapadia-sec6": ["reference.settle_time=0.5", "reference.average_time=0.5", "reference.smoothing=0.1"]}
+
+
 @pytest.mark.parametrize("name", smartgym.builtin_names())
 def test_builtin_scenario_keeps_the_output_contract(name, tmp_path):
-    scenario = smartgym.load_scenario(smartgym.builtin_path(name)).with_overrides(["simulation.duration=3"])
+    overrides = ["simulation.duration=3", *SHORT.get(name, [])]
+    scenario = smartgym.load_scenario(smartgym.builtin_path(name)).with_overrides(overrides)
     folder = smartgym.simulate(scenario).save(tmp_path / name)
     check_output(folder)
     assert json.loads((folder / "summary.json").read_text())["passivity"]["passive"]
@@ -55,3 +60,16 @@ def test_part2_reproduction_passes_its_checks_and_keeps_the_contract(tmp_path):
     assert (rep / "fig3_reference_modes.png").is_file() and (rep / "fig8_optimal_velocity.png").is_file()
     rows = (rep / "ensemble.csv").read_text().splitlines()
     assert len(rows) == 9 and len({r.split(",", 2)[2] for r in rows[1:]}) > 1  # the seeds give different runs
+
+
+@pytest.mark.slow
+def test_kapadia_reproduction_passes_its_checks_and_keeps_the_contract(tmp_path):
+    """Sec. VI in simulation (issue 4's numbers): the search within 1% of rho/a = 10 rad/s, of a/2b on an affine
+    user, of the best average on a position-dependent one and of 2/a for rho = 2; tracking for J unknown to the
+    controller; passivity with tau >= 0, and its failure for a braking user."""
+    summary = REPRODUCTIONS["kapadia-2009"].run(tmp_path / "rep")
+    failed = [c for c in summary["checks"] if not c["passed"]]
+    assert not failed, failed
+    assert len(summary["checks"]) == 15
+    check_output(*[p for p in (tmp_path / "rep").iterdir() if p.is_dir()])
+    assert (tmp_path / "rep" / "fig2_desired_velocity.png").is_file()

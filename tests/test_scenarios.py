@@ -73,6 +73,7 @@ def test_good_scenario_fills_defaults():
         "control_rate": 1000.0,
         "substeps": 1,
         "seed": 0,
+        "torque_noise": 0.0,
     }
     assert s.data["machine"] == {
         "kind": "rotary",

@@ -51,6 +51,8 @@ class Plan:
     substeps: int
     x0: float
     xdot0: float
+    torque_noise: float = 0.0
+    seed: int = 0
 
 
 def build_machine(d: dict) -> RotaryMachine:
@@ -204,6 +206,13 @@ def build(scenario: Scenario) -> Plan:
         raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
     if hasattr(controller, "gamma"):
         _check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"])
+    noise = float(sim.get("torque_noise", 0.0))
+    if noise and sim["mode"] != "sampled":
+        raise ScenarioError(
+            "simulation.torque_noise",
+            "a noisy measurement needs samples: it applies in the sampled mode only",
+            "set simulation.mode = 'sampled', or torque_noise = 0",
+        )
     m = scenario.data["machine"]
     return Plan(
         ClosedLoop(machine, user, controller),
@@ -214,6 +223,8 @@ def build(scenario: Scenario) -> Plan:
         int(sim["substeps"]),
         float(m.get("x0", 0.0)),
         float(m.get("xdot0", 0.0)),
+        noise,
+        int(sim.get("seed", 0)),
     )
 
 

@@ -33,6 +33,8 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
         x0=plan.x0,
         xdot0=plan.xdot0,
         progress=progress,
+        torque_noise=plan.torque_noise,
+        seed=plan.seed,
     )
     df = pd.DataFrame(traj.data, columns=list(traj.columns), copy=False)
     if plan.loop.controller.kind == "self_optimizing":

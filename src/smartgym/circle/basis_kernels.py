@@ -314,11 +314,11 @@ def projection_work_size(bp, o):
 
     Fourier: the 2 G facet slacks; the NNLS residual and right-hand side (2 R, R = N + 1 rows); for at most
     R facets with a positive multiplier (linearly independent columns) their ids, b, u, z, y (5 R); the Gram
-    matrix and its Cholesky factor (2 R^2)."""
+    matrix and its Cholesky factor (2 R^2); the facets' normals, computed once per NNLS (2 G R)."""
     if int(bp[o]) != FOURIER_BASIS:
         return 1
     p = int(bp[o + 1]) + 1
-    return 2 * int(bp[o + 2]) + 7 * p + 2 * p * p
+    return 2 * int(bp[o + 2]) + 7 * p + 2 * p * p + 2 * int(bp[o + 2]) * p
 
 
 @kernel
@@ -346,14 +346,18 @@ def _facet_normal(bp, o, theta, to, a, i):
     return _margin_gradient(bp, o, theta, to, i) + _grid_psi(bp, o, a - g, i)
 
 
-@kernel
+@kernel(inline=True)
 def _column(bp, o, theta, to, work, slk, a, i, ldp):
     """Entry i of the NNLS column of facet a: the outward normal n_a (tangent-cone projection), or for the
     least-distance problem of :func:`restore_bounds` ``(-n_a, -slack_a)`` (Lawson & Hanson, Solving Least
     Squares Problems, Ch. 23: LDP ``min |x|, G x >= h`` is NNLS on ``E = [G^T; h^T]``, ``f = e_{N+1}``)."""
-    if i == int(bp[o + 1]):
+    n = int(bp[o + 1])
+    if i == n:
         return -work[slk + a]
-    v = _facet_normal(bp, o, theta, to, a, i)
+    # the normals table that _facet_nnls fills, after the Gram and Cholesky blocks (projection_work_size)
+    g = int(bp[o + 2])
+    p = n + 1
+    v = work[slk + 2 * g + 7 * p + 2 * p * p + a * p + i]
     return -v if ldp else v
 
 
@@ -423,6 +427,14 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
     y = z + pmax
     q = y + pmax
     mm = q + pmax * pmax
+    tb = mm + pmax * pmax
+    # every column entry is read many times (Gram, dual gradient, residual): compute the normals once, for
+    # the facets the iteration may use (those on the boundary; all of them for the LDP)
+    for a in range(2 * g):
+        if not ldp and work[slk + a] > layer:
+            continue
+        for i in range(n):
+            work[tb + a * pmax + i] = _facet_normal(bp, o, theta, to, a, i)
     fnorm = 0.0
     for i in range(rows):
         work[res + i] = work[fv + i]

@@ -15,9 +15,11 @@ derivatives bounded, which bound N_d and its derivative, eq. 17).
 The search (Sec. V, after Zhang, Dawson, Dixon & Xian 2006) runs in the discrete state q, advanced once per
 control period by :func:`rise_update`, as it would at a fixed rate on a machine: hold a set-point, wait
 ``settle`` seconds for the filter and the tracking to settle, then average the measured objective
-``tau qd^rho`` over ``average`` seconds (the integral of the objective is a continuous state, so the average
-is exact, not a sum of samples), report minus that to Brent's minimization (the state machine of
-:mod:`smartgym.references.extremum_kernels`), and hold the next point it asks for.
+``tau qd^rho`` over at least ``average`` seconds, extended to a whole number of turns (a user whose strength
+varies with the angle would otherwise bias each measurement by where the window starts and ends; the
+integral of the objective is a continuous state, so the average is exact, not a sum of samples), report
+minus that to Brent's minimization (the state machine of :mod:`smartgym.references.extremum_kernels`), and
+hold the next point it asks for.
 
 Parameter layout ``cp``: see :data:`HEADER`. Continuous state ``y[o:]``: ``[int e, int sgn e, f1, f2, f3, f4,
 int tau qd^rho]`` with ``qd_d = f4``. Discrete state ``q``: see :data:`Q_HEADER`, then the Brent state, then the
@@ -41,6 +43,7 @@ from smartgym.references.extremum_kernels import (
 from smartgym.users.kernels import user_force
 
 RISE = 3
+TWO_PI = 2.0 * math.pi
 
 # cp header
 KIND, KS, BETA, RHO, OMEGA, REF, SETTLE, AVERAGE, MAX_EVAL = range(9)
@@ -52,8 +55,8 @@ S_IE, S_ISG, S_F1, S_F2, S_F3, S_F4, S_IP = range(7)
 N_STATE = 7
 
 # discrete state
-Q_E0, Q_SET, Q_PHASE, Q_T0, Q_IP0, Q_NEVAL = range(6)
-Q_HEADER = 6
+Q_E0, Q_SET, Q_PHASE, Q_T0, Q_IP0, Q_NEVAL, Q_X0, Q_XEND = range(8)
+Q_HEADER = 8
 Q_BRENT = Q_HEADER
 Q_LOG = Q_BRENT + BRENT_STATE_SIZE
 SETTLING, AVERAGING, DONE = 0.0, 1.0, 2.0
@@ -125,10 +128,20 @@ def rise_update(cp, q, t, y, o, out):
             q[Q_PHASE] = AVERAGING
             q[Q_T0] = t
             q[Q_IP0] = y[o + S_IP]
+            q[Q_X0] = y[0]
+            q[Q_XEND] = math.inf
         return
-    if t - q[Q_T0] < cp[AVERAGE] - 1e-9:
+    elapsed = t - q[Q_T0]
+    if elapsed < cp[AVERAGE] - 1e-9:
         return
-    mean = (y[o + S_IP] - q[Q_IP0]) / (t - q[Q_T0])
+    if q[Q_XEND] == math.inf:
+        # the window's length is reached: extend it to the next whole turn (if the crank turns at all)
+        turns = (y[0] - q[Q_X0]) / TWO_PI
+        q[Q_XEND] = q[Q_X0] + TWO_PI * math.ceil(turns) if turns > 0.0 else -math.inf
+    # a crank that stalls cannot complete its turn: give up the extension after ten windows
+    if y[0] < q[Q_XEND] and elapsed < 10.0 * cp[AVERAGE]:
+        return
+    mean = (y[o + S_IP] - q[Q_IP0]) / elapsed
     k = int(q[Q_NEVAL])
     q[Q_LOG + 2 * k] = q[Q_SET]
     q[Q_LOG + 2 * k + 1] = mean

@@ -167,12 +167,14 @@ def _controller_sample(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
 
 
 @kernel(cache=False)
-def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
+def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise):
     """Sampled-data loop: measure, compute and hold the torque, step the controller, integrate the plant.
 
-    ``work`` is the scratch array of :func:`make_work`. The controller's dissipation is booked at the
-    rate it computes at each sample (its own account); the sampled mode's departure from the continuous
-    energy balance shows up as the ledger residual."""
+    ``work`` is the scratch array of :func:`make_work`. ``noise[k]`` is added to the user-torque measurement
+    of sample k (the sensor; zeros for a perfect one): the controller sees ``F + noise``, the plant and the
+    ledger the true F. The controller's dissipation is booked at the rate it computes at each sample (its own
+    account); the sampled mode's departure from the continuous energy balance shows up as the ledger
+    residual."""
     h = dt / nsub
     s1 = work[6]
     s2 = work[7]
@@ -184,7 +186,7 @@ def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, w
         ang = angle(y[0])
         xd = y[1]
         force = user_force(up, t, ang, xd)
-        _controller_sample(law, cp, q, t, dt, ang, xd, force, y, out, work)
+        _controller_sample(law, cp, q, t, dt, ang, xd, force + noise[k], y, out, work)
         update(cp, q, t + dt, y, N_PLANT, out)
         torque = saturate_torque(mp, out[0])
         _record(rec, k, t, y, force, torque, out, mp)
@@ -206,10 +208,10 @@ def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, w
 
 
 @kernel(cache=False)
-def record_final_sampled(law, k, t, y, rec, mp, up, cp, q, out, work):
+def record_final_sampled(law, k, t, y, rec, mp, up, cp, q, out, work, noise):
     """Record the last sample of a sampled run (measure, compute the torque, no update)."""
     ang = angle(y[0])
     force = user_force(up, t, ang, y[1])
-    law(cp, q, t, ang, y[1], force, y, work[0], N_PLANT, out, True)
+    law(cp, q, t, ang, y[1], force + noise[k], y, work[0], N_PLANT, out, True)
     torque = saturate_torque(mp, out[0])
     _record(rec, k, t, y, force, torque, out, mp)

@@ -56,8 +56,13 @@ def run(
     x0: float = 0.0,
     xdot0: float = 0.0,
     progress: Callable[[float], None] | None = None,
+    torque_noise: float = 0.0,
+    seed: int = 0,
 ) -> Trajectory:
     """Simulate ``duration`` seconds; one recorded row per control period ``1/control_rate``.
+
+    ``torque_noise`` (N m, sampled mode only) is the standard deviation of a Gaussian error added to each
+    sample of the measured user torque, drawn from ``seed``; the true torque drives the plant and the ledger.
 
     ``mode="continuous"`` integrates plant, controller and ledger as one ODE with RK4 steps of
     ``1/(control_rate*substeps)``; ``mode="sampled"`` holds the controller's torque between samples.
@@ -68,6 +73,8 @@ def run(
     n_steps = int(round(duration * control_rate))
     if n_steps < 1 or not math.isclose(n_steps * dt, duration, rel_tol=1e-9, abs_tol=1e-12):
         raise ValueError("duration must be a positive whole number of control periods")
+    if torque_noise and mode != "sampled":
+        raise ValueError("torque_noise needs mode='sampled': a continuous closed loop has no samples to measure")
     ctrl = loop.controller
     mp, up, cp = loop.machine.pack(), loop.user.pack(), ctrl.pack()
     y = initial_state(loop, x0, xdot0)
@@ -84,6 +91,12 @@ def run(
         (cl.run_continuous, cl.record_final) if mode == "continuous" else (cl.run_sampled, cl.record_final_sampled)
     )
     kernels = (ctrl.rhs,) if mode == "continuous" else (ctrl.law,)
+    extra = ()
+    if mode == "sampled":
+        noise = np.zeros(n_steps + 1)
+        if torque_noise:
+            noise[:] = torque_noise * np.random.default_rng([seed, 1]).standard_normal(n_steps + 1)
+        extra = (noise,)
     chunk = n_steps if progress is None else max(1, n_steps // 100)
     k = 0
     while k < n_steps:
@@ -91,11 +104,11 @@ def run(
         t_event = ctrl.next_event(q)
         k_event = n_steps if not t_event < n_steps * dt else max(k + 1, math.ceil(t_event / dt - 1e-9))
         k1 = min(n_steps, k + chunk, k_event)
-        step(kernels[0], ctrl.update, k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work)
+        step(kernels[0], ctrl.update, k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work, *extra)
         k = k1
         if k == k_event and k < n_steps:
             ctrl.on_event(k * dt, y, q)
         if progress is not None:
             progress(k / n_steps)
-    final(kernels[0], n_steps, n_steps * dt, y, rec, mp, up, cp, q, out, work)
+    final(kernels[0], n_steps, n_steps * dt, y, rec, mp, up, cp, q, out, work, *extra)
     return Trajectory(columns, rec, y.copy(), q.copy())

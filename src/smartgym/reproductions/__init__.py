@@ -11,7 +11,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from smartgym.reproductions import li_horowitz_part1, li_horowitz_part2
+from smartgym.reproductions import kapadia_2009, li_horowitz_part1, li_horowitz_part2
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,11 @@ REPRODUCTIONS: dict[str, Reproduction] = {
             "li-horowitz-part2",
             "Li & Horowitz 1997 Part II Sec. V: identification, optimal exercise, training rarer, fatigue, Figs. 3-8",
             li_horowitz_part2.reproduce,
+        ),
+        Reproduction(
+            "kapadia-2009",
+            "Kapadia, Tatlicioglu & Dawson 2009 Sec. VI: RISE tracking, the online Brent search, Figs. 1-5",
+            kapadia_2009.reproduce,
         ),
     )
 }

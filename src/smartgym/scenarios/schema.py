@@ -556,6 +556,13 @@ SIMULATION = Table(
         Field("control_rate", POSITIVE, "Hz", "Control (and output sampling) rate.", 1000),
         Field("substeps", Integer(ge=1), "", "Integrator steps per control period.", 1),
         Field("seed", SEED, "", "Seed of every random draw of the run.", 0),
+        Field(
+            "torque_noise",
+            NONNEGATIVE,
+            "N m",
+            "Standard deviation of the Gaussian error of each user-torque measurement (sampled mode only).",
+            0.0,
+        ),
     )
 )
 
