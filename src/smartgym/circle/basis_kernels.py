@@ -493,16 +493,23 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
                 for k2 in range(npas):
                     work[al + k2] = work[z + k2]
                 break
-            # step from u towards z until a multiplier reaches 0; drop those, rebuild the Gram block
+            # step from u towards z until a multiplier reaches 0; drop those, rebuild the Gram block. The
+            # multiplier that sets the step is dropped by index, not by the sign of its new value: in floating
+            # point u + beta (z - u) lands on +-1e-17, not on 0, and a kept near-zero multiplier made this loop
+            # shrink it for its whole iteration cap and return a non-optimal projection
             beta = 1.0
+            hit = -1
             for k2 in range(npas):
                 if work[z + k2] <= 0.0:
                     den = work[al + k2] - work[z + k2]
-                    beta = min(beta, work[al + k2] / den if den > 0.0 else 0.0)
+                    ratio = work[al + k2] / den if den > 0.0 else 0.0
+                    if ratio < beta or hit < 0 and ratio <= beta:
+                        beta = ratio
+                        hit = k2
             keep = 0
             for k2 in range(npas):
                 u = work[al + k2] + beta * (work[z + k2] - work[al + k2])
-                if u > 0.0:
+                if k2 != hit and u > 0.0:
                     work[pj + keep] = work[pj + k2]
                     work[bb + keep] = work[bb + k2]
                     work[al + keep] = u

@@ -10,7 +10,8 @@ import numpy as np
 class Controller:
     """What the Simulator asks of a controller design (a protocol; the controllers implement it).
 
-    ``rhs``, ``law`` and ``update`` its compiled kernels, ``pack()`` its parameters for them,
+    ``rhs``, ``law`` and ``update`` its compiled kernels and ``continuous_loop``, ``sampled_loop`` the engine's
+    loops built on them, ``pack()`` its parameters for them,
     ``initial_state(x0, xdot0)`` its continuous state
     z(0), ``output_columns`` the names of its own recorded signals, ``initial_discrete_state()`` its
     discrete state q(0), and, for controllers with events (a supervisor), ``next_event(q)``: the time of
@@ -24,6 +25,9 @@ class Controller:
     rhs = None
     law = None
     update = None
+    #: the engine's two loops for this family, compiled with its kernels (see closed_loop's docstring)
+    continuous_loop = None
+    sampled_loop = None
     #: scratch the law needs after its outputs in ``out`` (a law may not allocate)
     scratch_size = 0
 

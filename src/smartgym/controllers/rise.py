@@ -96,6 +96,8 @@ class RiseController(Controller):
     rhs = staticmethod(k.rise_rhs)
     law = staticmethod(k.rise_control)
     update = staticmethod(k.rise_update)
+    continuous_loop = staticmethod(k.rise_continuous)
+    sampled_loop = staticmethod(k.rise_sampled)
 
     @classmethod
     def design(cls, ks: float, beta: float, reference, rho: float = 1.0) -> RiseController:

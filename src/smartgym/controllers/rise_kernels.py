@@ -32,6 +32,7 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle
+from smartgym.engine.closed_loop import continuous_steps, sampled_steps
 from smartgym.engine.plant import N_PLANT, plant_derivatives
 from smartgym.references.extremum_kernels import (
     BRENT_STATE_SIZE,
@@ -172,3 +173,16 @@ def smoothing_derivative_bounds(omega, n):
         m3 = max(m3, abs((u - u * u + u**3 / 6.0) * ex))
         m4 = max(m4, abs((1.0 - 3.0 * u + 1.5 * u * u - u**3 / 6.0) * ex))
     return omega**3 * m3, omega**4 * m4
+
+
+# -- the engine's loops for this family (smartgym.engine.closed_loop): compiled with its kernels, cached --
+@kernel
+def rise_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final):
+    """The continuous closed loop of this family (:func:`~smartgym.engine.closed_loop.continuous_steps`)."""
+    continuous_steps(rise_rhs, rise_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final)
+
+
+@kernel
+def rise_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final):
+    """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
+    sampled_steps(rise_control, rise_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final)

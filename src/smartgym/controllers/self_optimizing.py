@@ -111,6 +111,8 @@ class SelfOptimizingController(Controller):
     rhs = staticmethod(k.self_optimizing_rhs)
     law = staticmethod(k.self_optimizing_control)
     update = staticmethod(k.self_optimizing_update)
+    continuous_loop = staticmethod(k.self_optimizing_continuous)
+    sampled_loop = staticmethod(k.self_optimizing_sampled)
 
     # -- design ------------------------------------------------------------------------------------
     @classmethod

@@ -42,6 +42,7 @@ from smartgym._jit import kernel
 from smartgym.circle.basis_kernels import basis_combination, basis_values, project_update, restore_bounds
 from smartgym.circle.packed import angle, periodic_eval
 from smartgym.controllers.velocity_field_kernels import damping_outputs, dynamic_damping
+from smartgym.engine.closed_loop import continuous_steps, sampled_steps
 from smartgym.engine.plant import N_PLANT, plant_derivatives
 from smartgym.machines.kernels import INERTIA_OFFSET
 from smartgym.users.kernels import user_force
@@ -333,3 +334,52 @@ def self_optimizing_update(cp, q, t, y, o, out):
     q[Q_PERIODS] += 1.0
     if q[Q_K] > 0.0 and q[Q_PERIODS] % G1_EVERY == 0.0:
         q[Q_G1_RUN] = max(q[Q_G1_RUN], optimality_gap(cp, q, y, tho))
+
+
+# -- the engine's loops for this family (smartgym.engine.closed_loop): compiled with its kernels, cached --
+@kernel
+def self_optimizing_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final):
+    """The continuous closed loop of this family (:func:`~smartgym.engine.closed_loop.continuous_steps`)."""
+    continuous_steps(
+        self_optimizing_rhs,
+        self_optimizing_update,
+        k0,
+        k1,
+        t0,
+        dt,
+        nsub,
+        y,
+        rec,
+        mp,
+        up,
+        cp,
+        q,
+        out,
+        work,
+        noise,
+        final,
+    )
+
+
+@kernel
+def self_optimizing_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final):
+    """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
+    sampled_steps(
+        self_optimizing_control,
+        self_optimizing_update,
+        k0,
+        k1,
+        t0,
+        dt,
+        nsub,
+        y,
+        rec,
+        mp,
+        up,
+        cp,
+        q,
+        out,
+        work,
+        noise,
+        final,
+    )

@@ -84,6 +84,8 @@ class VelocityFieldController(Controller):
     rhs = staticmethod(k.velocity_field_rhs)
     law = staticmethod(k.velocity_field_control)
     update = staticmethod(k.no_update)
+    continuous_loop = staticmethod(k.velocity_field_continuous)
+    sampled_loop = staticmethod(k.velocity_field_sampled)
 
     @classmethod
     def design(

@@ -29,6 +29,7 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle, periodic_eval
+from smartgym.engine.closed_loop import continuous_steps, sampled_steps
 from smartgym.engine.plant import N_PLANT, plant_derivatives
 from smartgym.machines.kernels import INERTIA_OFFSET
 from smartgym.references.kernels import reference_eval
@@ -137,3 +138,20 @@ def velocity_field_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     out[8] = D11
     out[9] = D12
     out[10] = D22
+
+
+# -- the engine's loops for this family (smartgym.engine.closed_loop): compiled with its kernels, cached --
+@kernel
+def velocity_field_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final):
+    """The continuous closed loop of this family (:func:`~smartgym.engine.closed_loop.continuous_steps`)."""
+    continuous_steps(
+        velocity_field_rhs, no_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final
+    )
+
+
+@kernel
+def velocity_field_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final):
+    """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
+    sampled_steps(
+        velocity_field_control, no_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final
+    )

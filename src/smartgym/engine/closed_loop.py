@@ -14,8 +14,12 @@ Two modes (see :mod:`smartgym.engine.simulator`):
 
 All loops work in place on arrays passed in, so they can run in chunks (for a progress bar) and resume.
 
-A controller family enters as compiled functions passed as arguments; numba specializes each loop per
-family and caches the specialization, so a family's loops compile only what that family uses:
+A controller family enters as compiled functions passed to the loop bodies below. The bodies are inlined
+(at numba's IR level) into two small loops each family defines in its kernel module, ``continuous_loop``
+and ``sampled_loop``, which name the family's kernels as globals: a family's loops then compile only what
+that family uses, and, having no function-typed arguments, are cached on disk like every other kernel
+(a loop that took the functions as arguments could not be: measured, 6.6 s of compilation in every
+process for Part II). The family's kernels:
 
 - ``rhs(t, y, dy, mp, up, cp, q, out, full) -> (force, torque)``: the whole continuous closed loop with
   the family's law inlined (written in the family's kernel module from :func:`smartgym.engine.plant.
@@ -79,9 +83,11 @@ def _record(rec, k, t, y, force, torque, out, mp):
         rec[k, N_BASE + j] = out[4 + j]
 
 
-@kernel(cache=False)
-def run_continuous(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work):
-    """Advance samples k0 -> k1 (rows k0 .. k1-1 recorded, state left at sample k1).
+@kernel(inline=True)
+def continuous_steps(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final):
+    """Advance samples k0 -> k1 (rows k0 .. k1-1 recorded, state left at sample k1); with ``final``, record
+    row k1 too (the state the run ends on). ``noise`` is ignored: a continuous loop measures nothing (it is
+    there so that both loops of a family take the same arguments).
 
     ``work`` is the scratch array of :func:`make_work`: rows 0-3 hold the RK4 stages, row 4 the stage
     state."""
@@ -119,13 +125,10 @@ def run_continuous(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out
             for i in range(N_PLANT, n):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
         update(cp, q, t + dt, y, N_PLANT, out)
-
-
-@kernel(cache=False)
-def record_final(rhs, k, t, y, rec, mp, up, cp, q, out, work):
-    """Record the last sample (the state the loop ended on)."""
-    force, torque = rhs(t, y, work[0], mp, up, cp, q, out, True)
-    _record(rec, k, t, y, force, torque, out, mp)
+    if final:
+        t = t0 + k1 * dt
+        force, torque = rhs(t, y, work[0], mp, up, cp, q, out, True)
+        _record(rec, k1, t, y, force, torque, out, mp)
 
 
 @kernel
@@ -140,7 +143,7 @@ def _plant_rhs(t, y, dy, mp, up, torque):
     dy[3] = torque * xd
 
 
-@kernel(cache=False)
+@kernel(inline=True)
 def _controller_sample(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
     """One RK4 step of the controller's state ``y[N_PLANT:]`` with its measured inputs held; ``out``
     keeps the outputs at the sample itself (the first stage)."""
@@ -166,8 +169,8 @@ def _controller_sample(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
         y[i] += dt / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
 
-@kernel(cache=False)
-def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise):
+@kernel(inline=True)
+def sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, noise, final):
     """Sampled-data loop: measure, compute and hold the torque, step the controller, integrate the plant.
 
     ``work`` is the scratch array of :func:`make_work`. ``noise[k]`` is added to the user-torque measurement
@@ -205,13 +208,11 @@ def run_sampled(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, w
             _plant_rhs(ts + h, ys, s4, mp, up, torque)
             for i in range(4):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
-
-
-@kernel(cache=False)
-def record_final_sampled(law, k, t, y, rec, mp, up, cp, q, out, work, noise):
-    """Record the last sample of a sampled run (measure, compute the torque, no update)."""
-    ang = angle(y[0])
-    force = user_force(up, t, ang, y[1])
-    law(cp, q, t, ang, y[1], force + noise[k], y, work[0], N_PLANT, out, True)
-    torque = saturate_torque(mp, out[0])
-    _record(rec, k, t, y, force, torque, out, mp)
+    if final:
+        # the last sample: measure and compute the torque, no update
+        t = t0 + k1 * dt
+        ang = angle(y[0])
+        force = user_force(up, t, ang, y[1])
+        law(cp, q, t, ang, y[1], force + noise[k1], y, work[0], N_PLANT, out, True)
+        torque = saturate_torque(mp, out[0])
+        _record(rec, k1, t, y, force, torque, out, mp)

@@ -87,16 +87,10 @@ def run(
     # Column-major, so that the DataFrame of the result wraps the columns without copying them.
     # Every row is written by the loop, so the record needs no initial fill.
     rec = np.empty((n_steps + 1, len(columns)), order="F")
-    step, final = (
-        (cl.run_continuous, cl.record_final) if mode == "continuous" else (cl.run_sampled, cl.record_final_sampled)
-    )
-    kernels = (ctrl.rhs,) if mode == "continuous" else (ctrl.law,)
-    extra = ()
-    if mode == "sampled":
-        noise = np.zeros(n_steps + 1)
-        if torque_noise:
-            noise[:] = torque_noise * np.random.default_rng([seed, 1]).standard_normal(n_steps + 1)
-        extra = (noise,)
+    step = ctrl.continuous_loop if mode == "continuous" else ctrl.sampled_loop
+    noise = np.zeros(n_steps + 1 if mode == "sampled" else 1)
+    if torque_noise:
+        noise[:] = torque_noise * np.random.default_rng([seed, 1]).standard_normal(n_steps + 1)
     chunk = n_steps if progress is None else max(1, n_steps // 100)
     k = 0
     while k < n_steps:
@@ -104,11 +98,11 @@ def run(
         t_event = ctrl.next_event(q)
         k_event = n_steps if not t_event < n_steps * dt else max(k + 1, math.ceil(t_event / dt - 1e-9))
         k1 = min(n_steps, k + chunk, k_event)
-        step(kernels[0], ctrl.update, k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work, *extra)
+        last = k1 == n_steps  # the last chunk also records the state the run ends on
+        step(k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work, noise, last)
         k = k1
         if k == k_event and k < n_steps:
             ctrl.on_event(k * dt, y, q)
         if progress is not None:
             progress(k / n_steps)
-    final(kernels[0], n_steps, n_steps * dt, y, rec, mp, up, cp, q, out, work, *extra)
     return Trajectory(columns, rec, y.copy(), q.copy())
