@@ -169,3 +169,15 @@ def test_extremum_search_is_refused_for_a_velocity_field_controller():
     data = {**BASE, "reference": FAST, "controller": {"kind": "dynamic_damping"}}
     with pytest.raises(ScenarioError, match="reference.kind"):
         build(parse_scenario(data))
+
+
+def test_validate_prints_theorem1s_gain_condition():
+    """The check a user can run before a session: `smartgym validate` states eq. 21 for the scenario."""
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    out = CliRunner().invoke(cli, ["validate", "kapadia-sec6"])
+    assert out.exit_code == 0 and "Theorem 1 gain condition (eq. 21)" in out.output and " holds" in out.output
+    out = CliRunner().invoke(cli, ["validate", "kapadia-sec6", "--set", "machine.inertia=3"])
+    assert out.exit_code == 0 and "does not hold" in out.output

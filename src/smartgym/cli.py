@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import click
+import numpy as np
 
 import smartgym
 from smartgym.scenarios import Scenario, ScenarioError, builtin_description, builtin_names, builtin_path
@@ -409,8 +410,18 @@ def validate(scenario: str, overrides: tuple[str, ...]) -> None:
     from smartgym.build import build
 
     loaded = _load(scenario, overrides)
-    build(loaded)
+    plan = build(loaded)
     click.echo(f"ok: {loaded.name}")
+    controller = plan.loop.controller
+    if getattr(controller, "kind", "") == "rise":
+        # Kapadia et al. eq. 21, for the simulated machine's inertia (on a real machine: an upper bound of J)
+        inertia = float(max(plan.loop.machine.inertia(np.linspace(0.0, 2 * np.pi, 64, endpoint=False))))
+        t1 = controller.theorem1(inertia, plan.xdot0)
+        verdict = "holds" if t1.holds else "does not hold (it is sufficient, not necessary)"
+        click.echo(
+            f"Theorem 1 gain condition (eq. 21), beta1 + beta2 > zeta1 + zeta2: {t1.beta:.4g} vs {t1.zeta1:.4g} + "
+            f"{t1.zeta2:.4g}, {verdict}; for J <= {inertia:g} kg m^2 and set-point steps <= {t1.max_step:g} rad/s"
+        )
 
 
 def main(argv: list[str] | None = None) -> None:
