@@ -29,7 +29,6 @@ a warm ``simulate()`` under 1.0 s.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import math
 import os
@@ -37,11 +36,13 @@ import platform
 import subprocess
 import sys
 import tempfile
-import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import Row, best_of, load_module  # noqa: E402
+from common import fresh_process as _fresh_process  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 SCENARIO = "crank-part2"
@@ -81,42 +82,11 @@ print(json.dumps({{"engine": elapsed, "pure_python": _jit.PURE_PYTHON}}))
 
 
 def load_peers():
-    spec = importlib.util.spec_from_file_location("peers_part2", HERE / "peers_part2.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-@dataclass
-class Row:
-    name: str
-    simulated: float  # simulated seconds actually run
-    seconds: float  # wall time scaled to the full duration
-    note: str = ""
-    xdot_error: float | None = None  # max |xdot_smartgym - xdot_this|
-
-
-def best_of(fn, repeat):
-    best = float("inf")
-    value = None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        value = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, value
+    return load_module("peers_part2")
 
 
 def fresh_process(cache_dir: str) -> dict:
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
-    env.pop("SMARTGYM_PURE_PYTHON", None)
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", COLD_CHILD], env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise RuntimeError(f"the fresh smartgym process failed:\n{proc.stderr}")
-    times = json.loads(proc.stdout.strip().splitlines()[-1])
-    times["wall"] = wall
-    return times
+    return _fresh_process(COLD_CHILD, cache_dir)
 
 
 def pure_python(duration: float):

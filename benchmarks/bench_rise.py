@@ -13,31 +13,21 @@ difference| over the samples it ran).
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
 import platform
-import time
+import sys
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import best_of, load_module  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 
 
 def load_peers():
-    spec = importlib.util.spec_from_file_location("peers_rise", HERE / "peers_rise.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def best_of(fn, repeat):
-    best, value = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        value = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, value
+    return load_module("peers_rise")
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,58 @@
+"""What the benchmark scripts share: loading a peers module beside them, best-of timing, the result row,
+and the fresh-interpreter measurement of a first run."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+
+def load_module(name: str):
+    """A module of this folder by file name (the benchmarks are scripts, not a package)."""
+    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@dataclass
+class Row:
+    name: str
+    simulated: float  # simulated seconds actually run
+    seconds: float  # wall time scaled to the full duration
+    note: str = ""
+    xdot_error: float | None = None  # max |xdot_smartgym - xdot_this|
+
+
+def best_of(fn, repeat):
+    """(least wall time over ``repeat`` calls of fn, the last call's value)."""
+    best = float("inf")
+    value = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        value = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, value
+
+
+def fresh_process(child: str, cache_dir: str) -> dict:
+    """Run the Python code ``child`` in a fresh interpreter whose numba cache is ``cache_dir`` (compiled code,
+    never the pure-Python path); it prints a JSON object of times as its last line, returned with "wall"."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    env.pop("SMARTGYM_PURE_PYTHON", None)
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", child], env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"the fresh smartgym process failed:\n{proc.stderr}")
+    times = json.loads(proc.stdout.strip().splitlines()[-1])
+    times["wall"] = wall
+    return times
