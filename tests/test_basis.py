@@ -564,7 +564,10 @@ def test_restore_bounds_makes_any_theta_feasible(bt, lo, width, data):
     hi = lo + width
     slack = basis.slack(theta, lo, hi)
     # restore acts beyond the round-off layer of the Fourier boundary (basis_kernels._boundary_layer)
-    layer = 1e-12 * (abs(theta[0]) / SQ2PI + np.abs(theta[1:]).sum() / SQPI) if basis.kind == "fourier" else 0.0
+    # (1e-12 of the scale, plus the kernel's 1e-300 floor, which decides for a theta of 1e-302)
+    layer = (
+        1e-12 * (abs(theta[0]) / SQ2PI + np.abs(theta[1:]).sum() / SQPI) + 1e-300 if basis.kind == "fourier" else 0.0
+    )
     restored, changed = basis.restore(theta, lo, hi)
     assert changed == (slack < -layer)
     tol = 1e-11 * (1 + np.abs(theta).sum() + abs(lo))
