@@ -314,11 +314,12 @@ def projection_work_size(bp, o):
 
     Fourier: the 2 G facet slacks; the NNLS residual and right-hand side (2 R, R = N + 1 rows); for at most
     R facets with a positive multiplier (linearly independent columns) their ids, b, u, z, y (5 R); the Gram
-    matrix and its Cholesky factor (2 R^2); the facets' normals, computed once per NNLS (2 G R)."""
+    matrix and its Cholesky factor (2 R^2); the facets' normals, computed at most once per NNLS (2 G R), and
+    whether each is computed yet (2 G)."""
     if int(bp[o]) != FOURIER_BASIS:
         return 1
     p = int(bp[o + 1]) + 1
-    return 2 * int(bp[o + 2]) + 7 * p + 2 * p * p + 2 * int(bp[o + 2]) * p
+    return 2 * int(bp[o + 2]) + 7 * p + 2 * p * p + 2 * int(bp[o + 2]) * p + 2 * int(bp[o + 2])
 
 
 @kernel
@@ -428,13 +429,12 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
     q = y + pmax
     mm = q + pmax * pmax
     tb = mm + pmax * pmax
-    # every column entry is read many times (Gram, dual gradient, residual): compute the normals once, for
-    # the facets the iteration may use (those on the boundary; all of them for the LDP)
+    # every column entry is read many times (Gram, dual gradient, residual): a facet's normal is computed
+    # once, the first time the scan below reaches it (flags after the table); the LDP's scan reaches only
+    # the facets its current correction can reach, usually the few violated ones, not all 2 G
+    fl = tb + 2 * g * pmax
     for a in range(2 * g):
-        if not ldp and work[slk + a] > layer:
-            continue
-        for i in range(n):
-            work[tb + a * pmax + i] = _facet_normal(bp, o, theta, to, a, i)
+        work[fl + a] = 0.0
     fnorm = 0.0
     for i in range(rows):
         work[res + i] = work[fv + i]
@@ -464,6 +464,10 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
                     passive = True
             if passive:
                 continue
+            if work[fl + a] == 0.0:
+                for i in range(n):
+                    work[tb + a * pmax + i] = _facet_normal(bp, o, theta, to, a, i)
+                work[fl + a] = 1.0
             w = _column_dot(bp, o, theta, to, work, slk, a, res, rows, ldp)
             if w > wbest:
                 wbest = w
@@ -513,15 +517,19 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
                     work[pj + keep] = work[pj + k2]
                     work[bb + keep] = work[bb + k2]
                     work[al + keep] = u
+                    work[y + keep] = k2  # where the kept one was, for the Gram block below
                     keep += 1
                 elif int(work[pj + k2]) == best:
                     added_kept = False
             npas = keep
+            # the Gram block of the kept facets is a sub-block of the old one: gather it (through the Cholesky
+            # factor's space, rebuilt at the next solve anyway) instead of recomputing its inner products
             for k2 in range(npas):
-                for k3 in range(k2 + 1):
-                    v = _column_gram(bp, o, theta, to, work, slk, int(work[pj + k2]), int(work[pj + k3]), rows, ldp)
-                    work[q + k2 * pmax + k3] = v
-                    work[q + k3 * pmax + k2] = v
+                for k3 in range(npas):
+                    work[mm + k2 * pmax + k3] = work[q + int(work[y + k2]) * pmax + int(work[y + k3])]
+            for k2 in range(npas):
+                for k3 in range(npas):
+                    work[q + k2 * pmax + k3] = work[mm + k2 * pmax + k3]
             if npas == 0:
                 break
         for i in range(rows):
