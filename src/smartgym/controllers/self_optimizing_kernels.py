@@ -3,13 +3,14 @@
 The reference generator of Sec. IV is split in two: the *fields* are evaluated here, from the discrete
 state ``q`` (which field is commanded, the frozen parameter snapshots of the optimal-field estimates, the
 spline blend between the previous and the new field); the *supervisor* that decides the transitions at
-the times T_k is :class:`smartgym.controllers.self_optimizing.ExcitationSupervisor`, an event handler
-the engine calls between chunks of the compiled loop.
+the times T_k is :meth:`smartgym.controllers.self_optimizing.SelfOptimizingController.on_event`, an
+event handler the engine calls between chunks of the compiled loop.
 
 Discrete state ``q`` (see :data:`Q_HEADER`): ``[mode, previous mode, T_k, T_sp, training origin,
 gain of the current snapshot, gain of the previous snapshot, next event time, k, training phases,
 g1, g2, e_opt, dwell, running g1, periods since T_k]``, then the current snapshot theta*_k (2N) and the
-previous one (2N). The compiled per-period ``update`` samples g1 (eq. 34) into q, so that the supervisor
+previous one (2N), then the commanded field V*_k on the g1 grid (G1_GRID values, cached at each transition by
+:func:`cache_commanded_grid`). The compiled per-period ``update`` samples g1 (eq. 34) into q, so that the supervisor
 needs nothing but the controller's own state, as on a machine. A control field is
 ``V_k*(x) = gain * a*(x) / b*(x)`` (eq. 26 with the snapshot taken at T_k, eq. after Lemma 1); the gain
 is rho/(rho+1), lowered when the estimate would leave Theorem 1's velocity band.
