@@ -10,7 +10,9 @@ import sys
 import numpy as np
 import pytest
 
+import smartgym
 from conftest import dd_loop
+from smartgym.build import build
 from smartgym.engine import ClosedLoop, run
 from smartgym.engine.oracle import oracle
 from smartgym.users import RandomUser
@@ -86,3 +88,34 @@ def test_pure_python_path_equals_the_compiled_one(tmp_path):
     pure = np.array(json.loads(out.stdout))
     compiled = run(dd_loop(), 0.05, x0=0.0, xdot0=1.0).data[-1]
     np.testing.assert_allclose(pure, compiled, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [
+        ("crank-part1", ["simulation.mode='sampled'"]),
+        ("crank-part2", []),
+        ("crank-part2", ["simulation.mode='sampled'"]),
+        ("kapadia-sec6", []),
+        ("kapadia-sec6", ["simulation.mode='sampled'", "simulation.torque_noise=0.5"]),
+    ],
+)
+def test_pure_python_path_equals_the_compiled_one_for_every_family(name, overrides):
+    """Every controller family's loops (continuous and sampled, with a noisy sensor) give the same samples
+    uncompiled as compiled, to round-off: the compiled path is the readable source, not a second one."""
+    ov = ["simulation.duration=0.05", *overrides]
+    code = (
+        "import json, smartgym; from smartgym.build import build; from smartgym.engine import run;"
+        f"sc = smartgym.load_scenario(smartgym.builtin_path({name!r})).with_overrides({ov!r}); p = build(sc);"
+        "tr = run(p.loop, p.duration, mode=p.mode, control_rate=p.control_rate, substeps=p.substeps, x0=p.x0,"
+        " xdot0=p.xdot0, torque_noise=p.torque_noise, seed=p.seed); print(json.dumps(tr.data.tolist()))"
+    )
+    env = dict(os.environ, SMARTGYM_PURE_PYTHON="1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    pure = np.array(json.loads(out.stdout.strip().splitlines()[-1]))
+    sc = smartgym.load_scenario(smartgym.builtin_path(name)).with_overrides(ov)
+    p = build(sc)
+    compiled = run(p.loop, p.duration, mode=p.mode, control_rate=p.control_rate, substeps=p.substeps, x0=p.x0,
+                   xdot0=p.xdot0, torque_noise=p.torque_noise, seed=p.seed).data  # fmt: skip
+    np.testing.assert_allclose(pure, compiled, rtol=1e-9, atol=1e-9)
