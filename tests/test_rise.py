@@ -181,3 +181,11 @@ def test_validate_prints_theorem1s_gain_condition():
     assert out.exit_code == 0 and "Theorem 1 gain condition (eq. 21)" in out.output and " holds" in out.output
     out = CliRunner().invoke(cli, ["validate", "kapadia-sec6", "--set", "machine.inertia=3"])
     assert out.exit_code == 0 and "does not hold" in out.output
+
+
+def test_an_unfinished_search_says_so():
+    """A run shorter than the search reports the set-point it held, marked as not found yet."""
+    r = smartgym.simulate(scenario(reference=FAST, simulation={"duration": 20.0}))
+    ex = r.summary["extremum"]
+    assert not ex["done"] and "note" in ex
+    assert any("NOT finished" in item["label"] for item in r.summary["headline"])

@@ -61,7 +61,11 @@ def headline(summary: dict) -> list[dict]:
     items = []
     ex = summary.get("extremum")
     if ex:
-        items.append(_item("set-point found by the online search", f"{ex['final_setpoint']:.4g}", "rad/s"))
+        if ex["done"]:
+            items.append(_item("set-point found by the online search", f"{ex['final_setpoint']:.4g}", "rad/s"))
+        else:
+            label = "search NOT finished: set-point held at the end (lengthen the run)"
+            items.append(_item(label, f"{ex['final_setpoint']:.4g}", "rad/s"))
         if "optimum_true" in ex:
             items.append(_item("true optimum (from the simulated user)", f"{ex['optimum_true']:.4g}", "rad/s"))
             items.append(_item("set-point error", f"{100 * ex['final_setpoint_error']:.3f}", "%"))
