@@ -65,6 +65,7 @@ SQRT_2PI = math.sqrt(TWO_PI)
 INV_SQRT_2PI = 1.0 / math.sqrt(TWO_PI)
 INV_SQRT_PI = 1.0 / math.sqrt(math.pi)
 FOURIER_HEADER = 4
+PASSIVE = 2.0  # flag of a facet in the NNLS's passive set
 BSPLINE_HEADER = 3
 
 
@@ -430,8 +431,9 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
     mm = q + pmax * pmax
     tb = mm + pmax * pmax
     # every column entry is read many times (Gram, dual gradient, residual): a facet's normal is computed
-    # once, the first time the scan below reaches it (flags after the table); the LDP's scan reaches only
-    # the facets its current correction can reach, usually the few violated ones, not all 2 G
+    # once, the first time the scan below reaches it; the LDP's scan reaches only the facets its current
+    # correction can reach, usually a few, not all 2 G. The flags after the table: 0 not computed yet,
+    # 1 computed, PASSIVE in the passive set (so that the scan skips it without searching the set)
     fl = tb + 2 * g * pmax
     for a in range(2 * g):
         work[fl + a] = 0.0
@@ -458,11 +460,7 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
         for a in range(2 * g):
             if (not ldp and work[slk + a] > layer) or work[slk + a] > reach:
                 continue
-            passive = False
-            for k in range(npas):
-                if int(work[pj + k]) == a:
-                    passive = True
-            if passive:
+            if work[fl + a] == PASSIVE:
                 continue
             if work[fl + a] == 0.0:
                 for i in range(n):
@@ -476,6 +474,7 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
             break
         k = npas
         work[pj + k] = best
+        work[fl + best] = PASSIVE
         work[bb + k] = _column_dot(bp, o, theta, to, work, slk, best, fv, rows, ldp)
         work[al + k] = 0.0
         for k2 in range(k + 1):
@@ -519,8 +518,10 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer):
                     work[al + keep] = u
                     work[y + keep] = k2  # where the kept one was, for the Gram block below
                     keep += 1
-                elif int(work[pj + k2]) == best:
-                    added_kept = False
+                else:
+                    work[fl + int(work[pj + k2])] = 1.0  # dropped: a candidate again
+                    if int(work[pj + k2]) == best:
+                        added_kept = False
             npas = keep
             # the Gram block of the kept facets is a sub-block of the old one: gather it (through the Cholesky
             # factor's space, rebuilt at the next solve anyway) instead of recomputing its inner products
