@@ -99,9 +99,11 @@ def summarize_part2(scenario: Scenario, plan: Plan, df: pd.DataFrame, final_stat
             "v_star": P2.relative_error(est["v_star_hat"], est["v_star_true"]),
         }
     out["headline"] = P2.headline(out)
+    # what a person wants to know first (issue 3): the identified strength curve, the optimal exercise and how
+    # close the user came to it, how much training it took, and the energy ledger (passivity)
     out["figures"] = [
-        "reference_modes", "velocity_tracking", "hill_parameters", "force_velocity", "hill_surfaces",
-        "optimal_velocity", "supervisor", "energy_ledger", "tracking_error", "torques",
+        "hill_parameters", "optimal_velocity", "reference_modes", "energy_ledger", "velocity_tracking",
+        "force_velocity", "hill_surfaces", "supervisor", "tracking_error", "torques",
     ]  # fmt: skip
     return out
 
