@@ -18,8 +18,9 @@ if TYPE_CHECKING:
 
 
 def _time_plot(result: Result, column: str, ylabel: str, label: str) -> tuple[Figure, object] | None:
+    """A RISE run's ``column`` against time, or None for another controller's run or without the data."""
     t, y = _col(result, "t"), _col(result, column)
-    if t is None or y is None or len(t) == 0:
+    if not _is_rise(result) or t is None or y is None or len(t) == 0:
         return None
     fig, ax = _new_figure()
     ax.plot(*_envelope(t, y), color="k", lw=1.1, ls="-", label=label)
@@ -41,8 +42,6 @@ def _is_rise(result: Result) -> bool:
 )
 def rise_user_torque(result: Result) -> Figure | None:
     """Fig. 1: the measured user torque against time."""
-    if not _is_rise(result):
-        return None
     out = _time_plot(result, "user_force", r"user torque $\tau$ (N m)", r"$\tau(t)$")
     if out is None:
         return None
@@ -62,8 +61,6 @@ def rise_user_torque(result: Result) -> Figure | None:
 )
 def rise_desired_velocity(result: Result) -> Figure | None:
     """Fig. 2: the desired velocity and the search's set-points against time."""
-    if not _is_rise(result):
-        return None
     out = _time_plot(result, "v_desired", r"velocity (rad/s)", r"$\dot q_d(t)$")
     if out is None:
         return None
@@ -110,8 +107,6 @@ def rise_velocity_error(result: Result) -> Figure | None:
 )
 def rise_control_input(result: Result) -> Figure | None:
     """Fig. 4: the control input u and the auxiliary input T."""
-    if not _is_rise(result):
-        return None
     out = _time_plot(result, "motor_torque", r"torque (N m)", r"$u(t)$")
     if out is None:
         return None
@@ -128,8 +123,6 @@ def rise_control_input(result: Result) -> Figure | None:
 )
 def rise_user_velocity(result: Result) -> Figure | None:
     """Fig. 5: the velocity against time."""
-    if not _is_rise(result):
-        return None
     out = _time_plot(result, "xdot", r"velocity $\dot q$ (rad/s)", r"$\dot q(t)$")
     if out is None:
         return None
