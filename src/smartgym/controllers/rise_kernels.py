@@ -31,9 +31,8 @@ from __future__ import annotations
 import math
 
 from smartgym._jit import kernel
-from smartgym.circle.packed import angle
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps
-from smartgym.engine.plant import N_PLANT, plant_derivatives
+from smartgym.engine.plant import closed_loop_rhs
 from smartgym.references.extremum_kernels import (
     BRENT_STATE_SIZE,
     brent_best,
@@ -41,7 +40,6 @@ from smartgym.references.extremum_kernels import (
     brent_point,
     brent_report,
 )
-from smartgym.users.kernels import user_force
 
 RISE = 3
 TWO_PI = 2.0 * math.pi
@@ -112,11 +110,7 @@ def rise_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
 @kernel
 def rise_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
-    ang = angle(y[0])
-    xd = y[1]
-    force = user_force(up, t, ang, xd)
-    rise_control(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
-    return force, plant_derivatives(mp, ang, xd, force, out, dy)
+    return closed_loop_rhs(rise_control, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel

@@ -26,7 +26,8 @@ Continuous state ``y[o:]`` (offsets from ``o``), all integrated by the engine:
   ``w(0) = lambda M(x0) xd(0)`` makes ``F_f(0) = 0``, the filter at rest;
 - ``rho`` (2N): the filtered regressor of eq. 14, ``rho = lambda/(s+lambda) phi``, ``phi = [1, -xd] (x) Psi(x)``
   (eq. 8 with the orthonormal kernel of eq. 5, Z = I);
-- ``P`` (2N x 2N, symmetric: its upper triangle, row by row, 2N(2N+1)/2 entries, see :func:`p_index`)
+- ``P`` (2N x 2N, symmetric: its upper triangle, row by row, 2N(2N+1)/2 entries:
+  P[i, j], i <= j, at i n - i(i-1)/2 + j - i)
   and ``d`` (2N): eqs. 22-23, ``Pdot = -lambda_f P + rho rho^T``, ``ddot = -lambda_f d + rho F_f``, both
   from zero, so that ``d = P Theta`` (eq. 24) for a Hill user. P is symmetric by construction; storing
   half of it halves the work of the PAA's largest part;
@@ -41,12 +42,11 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.circle.basis_kernels import basis_combination, basis_values, project_update, restore_bounds
-from smartgym.circle.packed import angle, periodic_eval
+from smartgym.circle.packed import periodic_eval
 from smartgym.controllers.velocity_field_kernels import damping_outputs, dynamic_damping
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps
-from smartgym.engine.plant import N_PLANT, plant_derivatives
+from smartgym.engine.plant import closed_loop_rhs
 from smartgym.machines.kernels import INERTIA_OFFSET
-from smartgym.users.kernels import user_force
 
 SELF_OPTIMIZING = 2
 
@@ -80,12 +80,6 @@ def state_offsets(n):
     th = d + n
     lw = th + n
     return rho, p, d, th, lw
-
-
-@kernel(inline=True)
-def p_index(n, i, j):
-    """Position of P[i, j], i <= j, in the packed upper triangle (row by row) of an n x n symmetric P."""
-    return i * n - (i * (i - 1)) // 2 + (j - i)
 
 
 @kernel
@@ -256,11 +250,7 @@ def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
 @kernel
 def self_optimizing_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
-    ang = angle(y[0])
-    xd = y[1]
-    force = user_force(up, t, ang, xd)
-    self_optimizing_control(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
-    return force, plant_derivatives(mp, ang, xd, force, out, dy)
+    return closed_loop_rhs(self_optimizing_control, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel

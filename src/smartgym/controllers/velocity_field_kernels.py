@@ -28,12 +28,12 @@ from __future__ import annotations
 import math
 
 from smartgym._jit import kernel
-from smartgym.circle.packed import angle, periodic_eval
+from smartgym.circle.packed import periodic_eval
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps
-from smartgym.engine.plant import N_PLANT, plant_derivatives
+from smartgym.engine.plant import closed_loop_rhs
 from smartgym.machines.kernels import INERTIA_OFFSET
 from smartgym.references.kernels import reference_eval
-from smartgym.users.kernels import hill_force, user_force
+from smartgym.users.kernels import hill_force
 
 PVFC = 0
 DYNAMIC_DAMPING = 1
@@ -82,11 +82,7 @@ def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma):
 @kernel
 def velocity_field_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
-    ang = angle(y[0])
-    xd = y[1]
-    force = user_force(up, t, ang, xd)
-    velocity_field_control(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
-    return force, plant_derivatives(mp, ang, xd, force, out, dy)
+    return closed_loop_rhs(velocity_field_control, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel

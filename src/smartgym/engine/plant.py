@@ -8,7 +8,9 @@ State ``y = [x, xd, W_user, W_motor, E_diss, z...]``; the controller owns ``z = 
 from __future__ import annotations
 
 from smartgym._jit import kernel
+from smartgym.circle.packed import angle
 from smartgym.machines.kernels import machine_acceleration, saturate_torque
+from smartgym.users.kernels import user_force
 
 N_PLANT = 5  # x, xd, W_user, W_motor, E_diss
 
@@ -24,3 +26,14 @@ def plant_derivatives(mp, ang, xd, force, out, dy):
     dy[3] = torque * xd
     dy[4] = out[2]
     return torque
+
+
+@kernel(inline=True)
+def closed_loop_rhs(law, t, y, dy, mp, up, cp, q, out, full):
+    """The continuous closed loop with a family's ``law`` (the engine's ``rhs``): the user's force at the state,
+    the law (which reads it as its measurement), the plant and the ledger. Returns (force, applied torque)."""
+    ang = angle(y[0])
+    xd = y[1]
+    force = user_force(up, t, ang, xd)
+    law(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
+    return force, plant_derivatives(mp, ang, xd, force, out, dy)
