@@ -147,7 +147,11 @@ def test_theorem1_check_scales_with_inertia_and_step():
     c = RiseController.design(5.0, 2.0, ConstantSetpoint(10.0, smoothing=2.0))
     a, b = c.theorem1(1.0), c.theorem1(3.0, xdot0=5.0)
     assert b.zeta1 == pytest.approx(3.0 * 0.5 * a.zeta1) and b.zeta2 == pytest.approx(3.0 * 0.5 * a.zeta2)
-    assert a.holds == (2.0 > a.zeta1 + a.zeta2)
+    # a 10 rad/s step from rest through lags of 2 s (omega = 0.5): zeta2 = J D omega^4 = 0.625 (g''' is 1 at
+    # u = 0, test_smoothing_bounds_are_the_closed_form) and zeta1 = J D omega^3 max|g''| = 10 0.125 0.168
+    # = 0.21 (g'' is largest where g''' vanishes, u = 0.4158), so beta = 2 meets eq. 21 and beta = 0.5 does not
+    assert a.zeta2 == pytest.approx(0.625, rel=1e-12) and a.zeta1 == pytest.approx(0.21, abs=0.001)
+    assert a.holds and not RiseController.design(5.0, 0.5, ConstantSetpoint(10.0, smoothing=2.0)).theorem1(1.0).holds
 
 
 @pytest.mark.parametrize(
