@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from scipy.signal import lfilter
 
 from smartgym.reproductions.common import check, run_all, variant, write_index
 from smartgym.results.figures import render_figures
@@ -148,7 +149,7 @@ def _ensemble_checks(ensemble: list) -> list[dict]:
 
 def _fatigue_checks(r) -> list[dict]:
     s = r.summary
-    effort = load_scenario(builtin_path(FATIGUE)).data["user"]["effort"]
+    effort = r.scenario.data["user"]["effort"]
     t_change, factor = float(effort["at"]), float(effort["factor"])
     starts = [t for t in s["supervisor"]["training_starts"] if t > t_change]
     # summary["estimates"] holds the truth at the end of the run: the surface times the effort then
@@ -172,17 +173,14 @@ def observer_error(r) -> float:
     """RMS of the observer's output against the true force through the same filter lambda/(s + lambda),
     relative to the RMS force, after the filter's start-up (5/lambda)."""
     df = r.timeseries
-    lam = float(load_scenario(builtin_path(MAIN)).data["controller"]["adaptation"]["observer_rate"])
+    lam = float(r.scenario.data["controller"]["adaptation"]["observer_rate"])
     t, f = df.t.to_numpy(), df.user_force.to_numpy()
     h = float(t[1] - t[0])
-    # exact discretization of the first-order filter for a force linear between samples
+    # the exact discretization of the first-order filter for a force linear between samples,
+    # ff[i] = e ff[i-1] + c0 f[i-1] + c1 f[i]; its start (ff[0] = c1 f[0], not 0) is long past at 5/lambda
     e = math.exp(-lam * h)
     c1 = 1.0 - (1.0 - e) / (lam * h)
-    c0 = (1.0 - e) - c1
-    ff = np.empty_like(f)
-    ff[0] = 0.0
-    for i in range(1, len(f)):
-        ff[i] = e * ff[i - 1] + c0 * f[i - 1] + c1 * f[i]
+    ff = lfilter([c1, (1.0 - e) - c1], [1.0, -e], f)
     keep = t > 5.0 / lam
     diff = df.observed_force.to_numpy()[keep] - ff[keep]
     return float(np.sqrt(np.mean(diff**2)) / np.sqrt(np.mean(f[keep] ** 2)))
