@@ -148,7 +148,6 @@ class RiseController(Controller):
     def initial_discrete_state(self) -> np.ndarray:
         n = self.reference.max_evaluations if self.searching else 0
         q = np.zeros(k.Q_LOG + 2 * n)
-        q[k.Q_E0] = 0.0  # e(t0) = xdot0 - qd_d(0) = 0 with the filter started at xdot0
         if self.searching:
             r = self.reference
             brent = q[k.Q_BRENT : k.Q_BRENT + BRENT_STATE_SIZE]

@@ -54,8 +54,8 @@ S_IE, S_ISG, S_F1, S_F2, S_F3, S_F4, S_IP = range(7)
 N_STATE = 7
 
 # discrete state
-Q_E0, Q_SET, Q_PHASE, Q_T0, Q_IP0, Q_NEVAL, Q_X0, Q_XEND = range(8)
-Q_HEADER = 8
+Q_SET, Q_PHASE, Q_T0, Q_IP0, Q_NEVAL, Q_X0, Q_XEND = range(7)
+Q_HEADER = 7
 Q_BRENT = Q_HEADER
 Q_LOG = Q_BRENT + BRENT_STATE_SIZE
 SETTLING, AVERAGING, DONE = 0.0, 1.0, 2.0
@@ -84,7 +84,8 @@ def rise_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     f3 = y[o + S_F3]
     qdd = y[o + S_F4]
     e = xd - qdd
-    aux = (ks + 1.0) * (q[Q_E0] - e - y[o + S_IE]) - beta * y[o + S_ISG]
+    # eq. 18's e(t0) is 0: the set-point filter starts at rest at the initial velocity (RiseController.initial_state)
+    aux = (ks + 1.0) * (-e - y[o + S_IE]) - beta * y[o + S_ISG]
     u = aux - f_meas
     dy[o + S_IE] = e
     dy[o + S_ISG] = 1.0 if e > 0.0 else (-1.0 if e < 0.0 else 0.0)
