@@ -608,8 +608,8 @@ def test_other_errors_are_explicit():
         basis.restore(np.zeros(5), 2.0, 1.0)
     assert PeriodicBasis("fourier", 10).grid_points == 80 and PeriodicBasis("fourier", 10, 44).grid_points == 44
     assert (
-        len(PeriodicBasis("fourier", 10).pack()) == PeriodicBasis("fourier", 10).packed_size == 4 + 10 * 80
-    )  # header + the G x N table
+        len(PeriodicBasis("fourier", 10).pack()) == PeriodicBasis("fourier", 10).packed_size == 4 + 2 * 10 * 80
+    )  # header + the G x N table, row by row and column by column
     assert len(PeriodicBasis("bspline", 10).pack()) == PeriodicBasis("bspline", 10).packed_size == 3
 
 

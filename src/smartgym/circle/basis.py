@@ -114,7 +114,7 @@ class PeriodicBasis:
 
     @property
     def packed_size(self) -> int:
-        return bk.FOURIER_HEADER + self.size * self.grid_points if self.kind == "fourier" else bk.BSPLINE_HEADER
+        return bk.FOURIER_HEADER + 2 * self.size * self.grid_points if self.kind == "fourier" else bk.BSPLINE_HEADER
 
     def grid_angles(self) -> np.ndarray:
         """The Fourier projection grid ``x_j = 2 pi j / G``."""
@@ -138,7 +138,9 @@ class PeriodicBasis:
         angles = TWO_PI * (np.outer(np.arange(g), k) % g) / g
         trig = np.where(np.arange(1, n) % 2 == 1, np.cos(angles), np.sin(angles))
         table = np.hstack([np.full((g, 1), 1.0 / math.sqrt(TWO_PI)), trig / math.sqrt(math.pi)])
-        return np.concatenate([[FOURIER_BASIS, n, g, h * h / 8.0], table.ravel()])
+        # the table twice: row by row (Psi(x_j), one grid value is a dot product) and column by column (psi_i
+        # on the grid, so that all G grid values are N contiguous multiply-adds, :func:`bk._grid_values`)
+        return np.concatenate([[FOURIER_BASIS, n, g, h * h / 8.0], table.ravel(), table.T.ravel()])
 
     @staticmethod
     def _bounds(lo, hi) -> tuple[float, float]:

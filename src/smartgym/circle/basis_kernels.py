@@ -8,7 +8,8 @@ Packed layout ``bp`` at offset ``o`` (float64):
 
 - Fourier (kind 0): ``bp[o] = 0, bp[o+1] = N, bp[o+2] = G`` (projection grid points), ``bp[o+3] = h^2/8``
   with ``h = 2 pi / G`` (the margin factor, see :func:`fourier_margin`), then the table ``Psi(x_j)`` of the
-  basis on the grid ``x_j = 2 pi j / G``, row j at ``o + 4 + j N``. Size ``4 + G N``. The basis is
+  basis on the grid ``x_j = 2 pi j / G``, row j at ``o + 4 + j N``, then the same table column by column (psi_i on
+  the grid, column i at ``o + 4 + G N + i G``). Size ``4 + 2 G N``. The basis is
   ``[1/sqrt(2 pi), cos x/sqrt(pi), sin x/sqrt(pi), cos 2x/sqrt(pi), ...]`` truncated at N functions; on the
   grid it is a table look-up, trig-free, and a grid value of ``Psi theta`` is one contiguous dot product
   (the projection evaluates all 2 G facets at every step where a bound is near).
@@ -73,7 +74,7 @@ BSPLINE_HEADER = 3
 def basis_packed_size(bp, o):
     """Number of slots of the basis packed at offset ``o``."""
     if int(bp[o]) == FOURIER_BASIS:
-        return FOURIER_HEADER + int(bp[o + 1]) * int(bp[o + 2])
+        return FOURIER_HEADER + 2 * int(bp[o + 1]) * int(bp[o + 2])
     return BSPLINE_HEADER
 
 
@@ -379,12 +380,13 @@ def projection_work_size(bp, o):
 
     Fourier: the 2 G facet slacks; the NNLS residual and right-hand side (2 R, R = N + 1 rows); for at most
     R facets with a positive multiplier (linearly independent columns) their ids, b, u, z, y (5 R); the Gram
-    matrix and its Cholesky factor (2 R^2); the facets' normals, computed at most once per NNLS (2 G R), and
-    whether each is computed yet (2 G). The warm-start memory is separate: :func:`projection_memory_size`."""
+    matrix and its Cholesky factor (2 R^2); the facets' normals, computed at most once per NNLS (2 G R),
+    whether each is computed yet (2 G), and the margin's gradient they share (R). The warm-start memory is
+    separate: :func:`projection_memory_size`."""
     if int(bp[o]) != FOURIER_BASIS:
         return 1
     p = int(bp[o + 1]) + 1
-    return 2 * int(bp[o + 2]) + 7 * p + 2 * p * p + 2 * int(bp[o + 2]) * p + 2 * int(bp[o + 2])
+    return 2 * int(bp[o + 2]) + 8 * p + 2 * p * p + 2 * int(bp[o + 2]) * p + 2 * int(bp[o + 2])
 
 
 @kernel
@@ -399,59 +401,131 @@ def projection_memory_size(bp, o):
 @kernel
 def _fourier_slacks(bp, o, theta, to, lo, hi, work, slk):
     """Facet slacks into ``work[slk:slk+2G]`` (lo facets ``f(x_j) - m - lo``, then hi facets ``hi - f(x_j) - m``);
-    returns the smallest. Grid values by table look-up, as in :func:`fourier_grid_extremes`."""
+    returns the smallest. The grid values are accumulated column by column (psi_i on the grid, contiguous): the
+    same sums, in the same order, as one dot product per grid point (:func:`_grid_value`), but they vectorize
+    across the grid (measured: the row-wise scan was a third of a projection near the bound)."""
     g = int(bp[o + 2])
+    n = int(bp[o + 1])
     m, _r = fourier_margin(bp, o, theta, to)
+    f = work[slk : slk + g]
+    for j in range(g):
+        f[j] = 0.0
+    co = o + FOURIER_HEADER + g * n
+    for i in range(n):
+        col = bp[co + i * g : co + (i + 1) * g]
+        ti = theta[to + i]
+        for j in range(g):
+            f[j] += col[j] * ti
+    up = work[slk + g : slk + 2 * g]
     smin = math.inf
     for j in range(g):
-        f = _grid_value(bp, o, theta, to, j)
-        work[slk + j] = f - m - lo
-        work[slk + g + j] = hi - f - m
-        smin = min(smin, work[slk + j], work[slk + g + j])
+        fj = f[j]
+        f[j] = fj - m - lo
+        up[j] = hi - fj - m
+        smin = min(smin, f[j], up[j])
     return smin
 
 
-@kernel
-def _facet_normal(bp, o, theta, to, a, i):
-    """Component i of the outward normal of facet a: a < G is ``g = lo - f(x_a) + m`` (normal
-    ``-Psi(x_a) + grad m``), a >= G is ``g = f(x_{a-G}) + m - hi`` (normal ``Psi(x_{a-G}) + grad m``)."""
+@kernel(inline=True)
+def _nnls_layout(bp, o, slk):
+    """Offsets of the NNLS's scratch from the facet slacks at ``slk`` (:func:`projection_work_size`): residual,
+    right-hand side, passive ids, b, u, z, y, the Gram matrix, its Cholesky factor, the facets' normals (row a
+    at ``tb + a R``), their flags, and the margin's gradient (N)."""
     g = int(bp[o + 2])
-    if a < g:
-        return _margin_gradient(bp, o, theta, to, i) - _grid_psi(bp, o, a, i)
-    return _margin_gradient(bp, o, theta, to, i) + _grid_psi(bp, o, a - g, i)
+    pmax = int(bp[o + 1]) + 1
+    res = slk + 2 * g
+    fv = res + pmax
+    pj = fv + pmax
+    bb = pj + pmax
+    al = bb + pmax
+    z = al + pmax
+    y = z + pmax
+    q = y + pmax
+    mm = q + pmax * pmax
+    tb = mm + pmax * pmax
+    fl = tb + 2 * g * pmax
+    gm = fl + 2 * g
+    return res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm
 
 
 @kernel(inline=True)
-def _column(bp, o, theta, to, work, slk, a, i, ldp):
-    """Entry i of the NNLS column of facet a: the outward normal n_a (tangent-cone projection), or for the
-    least-distance problem of :func:`restore_bounds` ``(-n_a, -slack_a)`` (Lawson & Hanson, Solving Least
-    Squares Problems, Ch. 23: LDP ``min |x|, G x >= h`` is NNLS on ``E = [G^T; h^T]``, ``f = e_{N+1}``)."""
-    n = int(bp[o + 1])
-    if i == n:
-        return -work[slk + a]
-    # the normals table that _facet_nnls fills, after the Gram and Cholesky blocks (projection_work_size)
+def _margin_gradients(bp, o, theta, to, work, gm):
+    """``grad m`` (:func:`_margin_gradient`) into ``work[gm:gm+N]``: every facet's normal shares it, so it is
+    computed once per NNLS, theta being fixed during one."""
+    for i in range(int(bp[o + 1])):
+        work[gm + i] = _margin_gradient(bp, o, theta, to, i)
+
+
+@kernel(inline=True)
+def _store_normal(bp, o, work, tb, gm, a):
+    """The outward normal of facet a into row a of the normals table: a < G is ``g = lo - f(x_a) + m`` (normal
+    ``-Psi(x_a) + grad m``), a >= G is ``g = f(x_{a-G}) + m - hi`` (normal ``Psi(x_{a-G}) + grad m``)."""
     g = int(bp[o + 2])
-    p = n + 1
-    v = work[slk + 2 * g + 7 * p + 2 * p * p + a * p + i]
-    return -v if ldp else v
+    n = int(bp[o + 1])
+    pmax = n + 1
+    row = work[tb + a * pmax : tb + a * pmax + n]
+    grad = work[gm : gm + n]
+    j = a if a < g else a - g
+    psi = bp[o + FOURIER_HEADER + j * n : o + FOURIER_HEADER + (j + 1) * n]
+    if a < g:
+        for i in range(n):
+            row[i] = grad[i] - psi[i]
+    else:
+        for i in range(n):
+            row[i] = grad[i] + psi[i]
 
 
-@kernel
-def _column_dot(bp, o, theta, to, work, slk, a, vec, rows, ldp):
-    """``column_a . work[vec:vec+rows]``."""
+@kernel(inline=True)
+def _column_dot(work, tb, pmax, slk, a, vec, n, ldp):
+    """``column_a . work[vec:vec+rows]`` for the NNLS column of facet a: the outward normal n_a (tangent-cone
+    projection, rows = N), or for the least-distance problem of :func:`restore_bounds` ``(-n_a, -slack_a)``
+    (rows = N + 1; Lawson & Hanson, Solving Least Squares Problems, Ch. 23: LDP ``min |x|, G x >= h`` is NNLS on
+    ``E = [G^T; h^T]``, ``f = e_{N+1}``). The negations are exact, so this is the sum of the column's products
+    in order, bit for bit."""
+    row = work[tb + a * pmax : tb + a * pmax + n]
+    v = work[vec : vec + n]
     acc = 0.0
-    for i in range(rows):
-        acc += _column(bp, o, theta, to, work, slk, a, i, ldp) * work[vec + i]
+    for i in range(n):
+        acc += row[i] * v[i]
+    if ldp:
+        return -acc - work[slk + a] * work[vec + n]
     return acc
 
 
-@kernel
-def _column_gram(bp, o, theta, to, work, slk, a, b, rows, ldp):
-    """``column_a . column_b``."""
+@kernel(inline=True)
+def _column_gram(work, tb, pmax, slk, a, b, n, ldp):
+    """``column_a . column_b`` (:func:`_column_dot`)."""
+    ra = work[tb + a * pmax : tb + a * pmax + n]
+    rb = work[tb + b * pmax : tb + b * pmax + n]
     acc = 0.0
-    for i in range(rows):
-        acc += _column(bp, o, theta, to, work, slk, a, i, ldp) * _column(bp, o, theta, to, work, slk, b, i, ldp)
+    for i in range(n):
+        acc += ra[i] * rb[i]
+    if ldp:
+        acc += work[slk + a] * work[slk + b]
     return acc
+
+
+@kernel(inline=True)
+def _residual(work, tb, pmax, slk, fv, res, al, pj, npas, n, ldp):
+    """``f - sum_k u_k column_{pj_k}`` into ``work[res:res+rows]``, facet by facet (contiguous rows); per entry the
+    same terms in the same order as entry by entry."""
+    r = work[res : res + n]
+    f = work[fv : fv + n]
+    for i in range(n):
+        r[i] = f[i]
+    if ldp:
+        work[res + n] = work[fv + n]
+    for k2 in range(npas):
+        a = int(work[pj + k2])
+        c = work[al + k2]
+        row = work[tb + a * pmax : tb + a * pmax + n]
+        if ldp:
+            for i in range(n):
+                r[i] += c * row[i]
+            work[res + n] += c * work[slk + a]
+        else:
+            for i in range(n):
+                r[i] -= c * row[i]
 
 
 @kernel
@@ -480,9 +554,9 @@ def _cholesky_solve(work, q, mm, rhs, z, y, stride, p, reg):
         work[z + u] = acc / work[mm + u * stride + u]
 
 
-@kernel
+@kernel(reassociate=True)
 def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
-    """Lawson-Hanson NNLS ``min_{u >= 0} |f - sum_a u_a column_a|`` over the facet columns of :func:`_column`.
+    """Lawson-Hanson NNLS ``min_{u >= 0} |f - sum_a u_a column_a|`` over the facet columns of :func:`_column_dot`.
 
     The caller has written the facet slacks (``work[wo:wo+2G]``) and ``f`` (``work[fv:fv+rows]``, rows = N, or
     N + 1 for the LDP). Candidates: the facets on or beyond the boundary (slack <= layer) for the tangent cone,
@@ -494,21 +568,12 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
     rows = n + 1 if ldp else n
     pmax = n + 1
     slk = wo
-    res = slk + 2 * g
-    fv = res + pmax
-    pj = fv + pmax
-    bb = pj + pmax
-    al = bb + pmax
-    z = al + pmax
-    y = z + pmax
-    q = y + pmax
-    mm = q + pmax * pmax
-    tb = mm + pmax * pmax
+    res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm = _nnls_layout(bp, o, slk)
     # every column entry is read many times (Gram, dual gradient, residual): a facet's normal is computed
     # once, the first time the scan below reaches it; the LDP's scan reaches only the facets its current
     # correction can reach, usually a few, not all 2 G. The flags after the table: 0 not computed yet,
     # 1 computed, PASSIVE in the passive set (so that the scan skips it without searching the set)
-    fl = tb + 2 * g * pmax
+    _margin_gradients(bp, o, theta, to, work, gm)
     for a in range(2 * g):
         work[fl + a] = 0.0
     fnorm = 0.0
@@ -520,7 +585,7 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
     # with slack > |n_a| |Delta| cannot be reached by the current correction Delta and is skipped unscanned
     k = n // 2
     nmax = math.sqrt(n / TWO_PI) + bp[o + 3] * k * k * math.sqrt(n) * INV_SQRT_PI
-    npas = _warm_start(bp, o, theta, to, work, slk, ldp, layer, rows, mem) if mem >= 0 else 0
+    npas = _warm_start(bp, o, work, slk, ldp, layer, mem) if mem >= 0 else 0
     for _outer in range(4 * pmax):
         reach = math.inf
         if ldp and work[res + n] > 0.0:
@@ -537,10 +602,9 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
             if work[fl + a] == PASSIVE:
                 continue
             if work[fl + a] == 0.0:
-                for i in range(n):
-                    work[tb + a * pmax + i] = _facet_normal(bp, o, theta, to, a, i)
+                _store_normal(bp, o, work, tb, gm, a)
                 work[fl + a] = 1.0
-            w = _column_dot(bp, o, theta, to, work, slk, a, res, rows, ldp)
+            w = _column_dot(work, tb, pmax, slk, a, res, n, ldp)
             if w > wbest:
                 wbest = w
                 best = a
@@ -549,10 +613,10 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
         k = npas
         work[pj + k] = best
         work[fl + best] = PASSIVE
-        work[bb + k] = _column_dot(bp, o, theta, to, work, slk, best, fv, rows, ldp)
+        work[bb + k] = _column_dot(work, tb, pmax, slk, best, fv, n, ldp)
         work[al + k] = 0.0
         for k2 in range(k + 1):
-            v = _column_gram(bp, o, theta, to, work, slk, best, int(work[pj + k2]), rows, ldp)
+            v = _column_gram(work, tb, pmax, slk, best, int(work[pj + k2]), n, ldp)
             work[q + k * pmax + k2] = v
             work[q + k2 * pmax + k] = v
         npas += 1
@@ -607,11 +671,7 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
                     work[q + k2 * pmax + k3] = work[mm + k2 * pmax + k3]
             if npas == 0:
                 break
-        for i in range(rows):
-            acc = work[fv + i]
-            for k2 in range(npas):
-                acc -= work[al + k2] * _column(bp, o, theta, to, work, slk, int(work[pj + k2]), i, ldp)
-            work[res + i] = acc
+        _residual(work, tb, pmax, slk, fv, res, al, pj, npas, n, ldp)
         if not added_kept:
             break  # round-off: the most outward facet cannot enter; what is left is below tolerance
     if mem >= 0:
@@ -624,8 +684,8 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
     return npas
 
 
-@kernel
-def _warm_start(bp, o, theta, to, work, slk, ldp, layer, rows, mem):
+@kernel(reassociate=True)
+def _warm_start(bp, o, work, slk, ldp, layer, mem):
     """Start :func:`_facet_nnls` from a passive set one of its last two calls of the same kind ended with
     (stored at ``work[mem]``, two slots of a count then the facet ids): returns the number of facets put in
     the passive set, with their multipliers ``u > 0``, the Gram block and the residual ``f - E u`` in place,
@@ -640,21 +700,11 @@ def _warm_start(bp, o, theta, to, work, slk, ldp, layer, rows, mem):
     of Lawson-Hanson's method, which then ends at the same optimum (the projection is unique), so the
     memory is only a hint: facets no longer candidates (the tangent cone's facets off the boundary) are
     left out, and while a multiplier is not positive the facets with non-positive ones are dropped and
-    the rest solved again (empty: the cold start)."""
+    the rest solved again (empty: the cold start). The margin's gradient is in place (:func:`_facet_nnls`)."""
     n = int(bp[o + 1])
     g = int(bp[o + 2])
     pmax = n + 1
-    res = slk + 2 * g
-    fv = res + pmax
-    pj = fv + pmax
-    bb = pj + pmax
-    al = bb + pmax
-    z = al + pmax
-    y = z + pmax
-    q = y + pmax
-    mm = q + pmax * pmax
-    tb = mm + pmax * pmax
-    fl = tb + 2 * g * pmax
+    res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm = _nnls_layout(bp, o, slk)
     best = -1
     score = 0
     for slot in range(2):
@@ -680,17 +730,16 @@ def _warm_start(bp, o, theta, to, work, slk, ldp, layer, rows, mem):
         a = int(fa)
         if work[fl + a] == PASSIVE or (not ldp and work[slk + a] > layer):
             continue
-        for i in range(n):
-            work[tb + a * pmax + i] = _facet_normal(bp, o, theta, to, a, i)
+        _store_normal(bp, o, work, tb, gm, a)
         work[fl + a] = PASSIVE
         work[pj + npas] = a
         npas += 1
     while npas > 0:
         for k2 in range(npas):
             a = int(work[pj + k2])
-            work[bb + k2] = _column_dot(bp, o, theta, to, work, slk, a, fv, rows, ldp)
+            work[bb + k2] = _column_dot(work, tb, pmax, slk, a, fv, n, ldp)
             for k3 in range(k2 + 1):
-                v = _column_gram(bp, o, theta, to, work, slk, a, int(work[pj + k3]), rows, ldp)
+                v = _column_gram(work, tb, pmax, slk, a, int(work[pj + k3]), n, ldp)
                 work[q + k2 * pmax + k3] = v
                 work[q + k3 * pmax + k2] = v
         reg = 0.0
@@ -709,11 +758,7 @@ def _warm_start(bp, o, theta, to, work, slk, ldp, layer, rows, mem):
         npas = keep
     for k2 in range(npas):
         work[al + k2] = work[z + k2]
-    for i in range(rows):
-        acc = work[fv + i]
-        for k2 in range(npas):
-            acc -= work[al + k2] * _column(bp, o, theta, to, work, slk, int(work[pj + k2]), i, ldp)
-        work[res + i] = acc
+    _residual(work, tb, pmax, slk, fv, res, al, pj, npas, n, ldp)
     return npas
 
 
