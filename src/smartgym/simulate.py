@@ -41,7 +41,8 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
     )
     df = pd.DataFrame(traj.data, columns=list(traj.columns), copy=False)
     if plan.loop.controller.kind == "self_optimizing":
-        df["mode"] = np.where(df["mode"].to_numpy() == 1.0, "control", "train")
+        # categorical: the codes are the kernel's own, so the column costs no string per sample
+        df["mode"] = pd.Categorical.from_codes((df["mode"].to_numpy() == 1.0).astype(np.int8), ["train", "control"])
         summary = summarize_part2(scenario, plan, df, traj.final_state)
     elif plan.loop.controller.kind == "rise":
         summary = summarize_rise(scenario, plan, df, traj.final_discrete_state)
@@ -99,7 +100,7 @@ def summarize_part2(scenario: Scenario, plan: Plan, df: pd.DataFrame, final_stat
     out = _common(scenario, plan, df)
     th = N_PLANT + state_offsets(c.n_params)[3]
     est = P2.estimates(c, df, final_state[th : th + c.n_params], plan.loop.user)
-    sup = {"rule": c.supervisor.rule} | P2.phases(df["t"].to_numpy(), df["mode"].to_numpy())
+    sup = {"rule": c.supervisor.rule} | P2.phases(df["t"].to_numpy(), df["mode"])
     out |= {
         "design": {
             "flywheel_inertia": c.flywheel_inertia,

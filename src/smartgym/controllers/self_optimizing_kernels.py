@@ -121,8 +121,9 @@ RESTORE_MEMORY = 4
 def scratch_offsets(cp, n):
     """Offsets in ``out`` of this law's scratch for 2N = n parameters: the stage regressors rho_0..rho_3
     (4 n, for :func:`self_optimizing_advance`), the projection's work area, then its warm-start memories
-    (2 blocks x N_MEMORIES), then (:func:`harmonics_offset`) the basis's harmonics at the stage's x (N) and
-    the step's P_n as a full n x n matrix (:func:`stage_information`)."""
+    (2 blocks x N_MEMORIES), then (:func:`harmonics_offset`) the basis's harmonics at the stage's x (N),
+    the step's P_n as a full n x n matrix (:func:`stage_information`) and the estimates on the g1 grid
+    (:func:`grid_scratch_offset`)."""
     bo = int(cp[BASIS_O])
     rs = 4 + N_OWN_COLUMNS + n
     wo = rs + 4 * n
@@ -134,7 +135,13 @@ def scratch_offsets(cp, n):
 def scratch_size(cp):
     """Length of this law's scratch (:func:`scratch_offsets`)."""
     n = 2 * int(cp[NB])
-    return harmonics_offset(cp, n) + n // 2 + n * n - scratch_offsets(cp, n)[0]
+    return grid_scratch_offset(cp, n) + 2 * G1_GRID - scratch_offsets(cp, n)[0]
+
+
+@kernel(inline=True)
+def grid_scratch_offset(cp, n):
+    """Offset in ``out`` of the estimates on the g1 grid (:func:`optimality_gap`), after the step's P_n."""
+    return harmonics_offset(cp, n) + n // 2 + n * n
 
 
 @kernel(inline=True)
@@ -420,40 +427,56 @@ def self_optimizing_stage_rhs(st, h, t, e, y, base, dy, mp, up, cp, q, out, full
     return closed_loop_stage_rhs(self_optimizing_stage_control, st, h, t, e, y, base, dy, mp, up, cp, q, out, full)
 
 
+@kernel(inline=True)
+def _band_gain(cp, peak):
+    """rho/(rho+1), lowered so that the commanded field's peak ``gain * max a/b`` stays below 98% of Theorem 1's
+    band V_d < (a_min - F_min)/b_max."""
+    g = cp[RHO] / (cp[RHO] + 1.0)
+    limit = 0.98 * cp[V_BAND]
+    return g if g * peak < limit else g * limit / (g * peak)
+
+
 @kernel
 def commanded_gain(cp, theta, to):
     """rho/(rho+1), lowered so that gain a/b stays below 98% of Theorem 1's band V_d < (a_min - F_min)/b_max
     (the field the supervisor would command for this estimate)."""
     nb = int(cp[NB])
     bo = int(cp[BASIS_O])
-    g = cp[RHO] / (cp[RHO] + 1.0)
     peak = 0.0
     for j in range(G1_GRID):
         ang = grid_angle(cp, j)
         go = grid_harmonics(cp, j)
         a, _ = basis_combination_tab(cp, bo, ang, cp, go, theta, to)
         b, _ = basis_combination_tab(cp, bo, ang, cp, go, theta, to + nb)
-        peak = max(peak, g * a / b)
-    limit = 0.98 * cp[V_BAND]
-    return g if peak < limit else g * limit / peak
+        peak = max(peak, a / b)
+    return _band_gain(cp, peak)
 
 
 @kernel
-def optimality_gap(cp, q, y, tho):
+def optimality_gap(cp, q, y, tho, out, go_):
     """The quantity of eq. 34 at this instant: max over x of |J*(x, Theta_hat) - J(x, V*_{k-1}(x), Theta_hat)|,
-    J* at the field the supervisor would command now (Theorem 1's band respected), V*_{k-1} the field
-    commanded last (its values on the grid, cached in q by :func:`cache_commanded_grid`)."""
+    J* at the field the supervisor would command now (Theorem 1's band respected, :func:`commanded_gain`),
+    V*_{k-1} the field commanded last (its values on the grid, cached in q by :func:`cache_commanded_grid`).
+    The estimates on the grid are evaluated once, into ``out[go_:go_ + 2 G1_GRID]``, for both the gain and the
+    gap."""
     nb = int(cp[NB])
     bo = int(cp[BASIS_O])
     r = cp[RHO]
-    g_now = commanded_gain(cp, y, tho)
-    vo = Q_HEADER + 4 * nb
-    worst = 0.0
+    peak = 0.0
     for j in range(G1_GRID):
         ang = grid_angle(cp, j)
         go = grid_harmonics(cp, j)
         a, _ = basis_combination_tab(cp, bo, ang, cp, go, y, tho)
         b, _ = basis_combination_tab(cp, bo, ang, cp, go, y, tho + nb)
+        out[go_ + j] = a
+        out[go_ + G1_GRID + j] = b
+        peak = max(peak, a / b)
+    g_now = _band_gain(cp, peak)
+    vo = Q_HEADER + 4 * nb
+    worst = 0.0
+    for j in range(G1_GRID):
+        a = out[go_ + j]
+        b = out[go_ + G1_GRID + j]
         v_best = g_now * a / b
         v_prev = q[vo + j]
         if r == 1.0:  # the usual power objective: v**1 is v, exactly, without a libm pow
@@ -522,7 +545,7 @@ def self_optimizing_update(cp, q, t, y, o, out):
     restore_bounds(cp, bo, y, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb)
     q[Q_PERIODS] += 1.0
     if q[Q_K] > 0.0 and q[Q_PERIODS] % G1_EVERY == 0.0:
-        q[Q_G1_RUN] = max(q[Q_G1_RUN], optimality_gap(cp, q, y, tho))
+        q[Q_G1_RUN] = max(q[Q_G1_RUN], optimality_gap(cp, q, y, tho, out, grid_scratch_offset(cp, 2 * n_basis)))
 
 
 # -- the engine's loops for this family (smartgym.engine.closed_loop): compiled with its kernels, cached --

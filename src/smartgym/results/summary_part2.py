@@ -17,9 +17,9 @@ GRID = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
 SETTLE = 2.0
 
 
-def phases(t: np.ndarray, mode: np.ndarray) -> dict:
-    """Start times of the training and control phases, from the recorded mode."""
-    train = mode == "train"
+def phases(t: np.ndarray, mode) -> dict:
+    """Start times of the training and control phases, from the recorded mode (an array or a Series)."""
+    train = np.asarray(mode == "train")
     starts_train = [float(t[0])] if train[0] else []
     starts_train += [float(v) for v in t[1:][train[1:] & ~train[:-1]]]
     starts_control = [float(v) for v in t[1:][~train[1:] & train[:-1]]]
@@ -36,19 +36,26 @@ def phases(t: np.ndarray, mode: np.ndarray) -> dict:
 
 def offline_fit(df: pd.DataFrame, bins: int = 64, min_spread: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Sec. V: a least-squares line F = a - b v through the observed (velocity, force) samples at each of
-    ``bins`` positions, as the paper's off-line fit; nan where the velocities do not spread enough."""
+    ``bins`` positions, as the paper's off-line fit; nan where the velocities do not spread enough (fewer than 10
+    samples, or a velocity range below ``min_spread``). The lines of all bins at once, from per-bin sums of the
+    centred samples: slope = S_vf / S_vv, intercept = mean f - slope mean v."""
     keep = df["t"].to_numpy() >= SETTLE
     x = np.mod(df["x"].to_numpy()[keep], 2 * math.pi)
     v = df["xdot"].to_numpy()[keep]
     f = df["observed_force"].to_numpy()[keep]
     idx = np.minimum((x / (2 * math.pi) * bins).astype(int), bins - 1)
-    a, b = np.full(bins, np.nan), np.full(bins, np.nan)
-    for i in range(bins):
-        sel = idx == i
-        if sel.sum() < 10 or np.ptp(v[sel]) < min_spread:
-            continue
-        slope, intercept = np.polyfit(v[sel], f[sel], 1)
-        a[i], b[i] = intercept, -slope
+    count = np.bincount(idx, minlength=bins)
+    lo, hi = np.full(bins, np.inf), np.full(bins, -np.inf)
+    np.minimum.at(lo, idx, v)
+    np.maximum.at(hi, idx, v)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v_mean = np.bincount(idx, v, bins) / count
+        f_mean = np.bincount(idx, f, bins) / count
+        dv = v - v_mean[idx]
+        slope = np.bincount(idx, dv * (f - f_mean[idx]), bins) / np.bincount(idx, dv * dv, bins)
+    ok = (count >= 10) & (hi - lo >= min_spread)
+    a = np.where(ok, f_mean - slope * v_mean, np.nan)
+    b = np.where(ok, -slope, np.nan)
     return a, b
 
 
@@ -90,18 +97,18 @@ def optimality(df: pd.DataFrame, est: dict, settle: float) -> dict:
     """How close the user came to the optimum: velocity against V* in the last control phase (the run's last
     phase, or the last one before a final training phase), after the blend into it and the tracking
     transient (``settle`` seconds)."""
-    mode = df["mode"].to_numpy()
-    control = np.flatnonzero(mode == "control")
+    is_control = np.asarray(df["mode"] == "control")
+    control = np.flatnonzero(is_control)
     if control.size == 0:
         return {"last_phase_is_control": False, "control_phases": 0}
     end = int(control[-1]) + 1
-    start = end - int(np.argmax(mode[:end][::-1] != "control")) if not np.all(mode[:end] == "control") else 0
+    start = end - int(np.argmax(~is_control[:end][::-1])) if not np.all(is_control[:end]) else 0
     t = df["t"].to_numpy()
     start = min(int(np.searchsorted(t, t[start] + settle)), end - 1)
     tail = df.iloc[start:end]
     x = np.mod(tail["x"].to_numpy(), 2 * math.pi)
     out = {
-        "last_phase_is_control": bool(mode[-1] == "control"),
+        "last_phase_is_control": bool(is_control[-1]),
         "last_control_start": float(tail["t"].iloc[0]),
         "last_control_end": float(t[end - 1]),
     }
