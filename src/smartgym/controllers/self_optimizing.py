@@ -311,15 +311,12 @@ class SelfOptimizingController(Controller):
         return self.pack()
 
     def p_matrix(self, y: np.ndarray) -> np.ndarray:
-        """The PAA's information matrix P (eq. 22) as a full 2N x 2N array, from a closed-loop state y
-        (the controller stores its upper triangle)."""
+        """The PAA's information matrix P (eq. 22) as a 2N x 2N array (a copy), from a closed-loop state y."""
         from smartgym.engine.plant import N_PLANT
 
         n = self.n_params
         p = N_PLANT + k.state_offsets(n)[1]
-        P = np.zeros((n, n))
-        P[np.triu_indices(n)] = y[p : p + n * (n + 1) // 2]
-        return P + np.triu(P, 1).T
+        return y[p : p + n * n].reshape(n, n).copy()
 
     # -- estimates ---------------------------------------------------------------------------------
     _grid = np.linspace(0.0, TWO_PI, 64, endpoint=False)

@@ -26,25 +26,25 @@ Continuous state ``y[o:]`` (offsets from ``o``), all integrated by the engine:
   ``w(0) = lambda M(x0) xd(0)`` makes ``F_f(0) = 0``, the filter at rest;
 - ``rho`` (2N): the filtered regressor of eq. 14, ``rho = lambda/(s+lambda) phi``, ``phi = [1, -xd] (x) Psi(x)``
   (eq. 8 with the orthonormal kernel of eq. 5, Z = I);
-- ``d`` (2N) and, last, ``P`` (2N x 2N, symmetric: its upper triangle, row by row, 2N(2N+1)/2 entries:
-  P[i, j], i <= j, at i n - i(i-1)/2 + j - i): eqs. 22-23, ``Pdot = -lambda_f P + rho rho^T``,
-  ``ddot = -lambda_f d + rho F_f``, both from zero, so that ``d = P Theta`` (eq. 24) for a Hill user. P is
-  symmetric by construction; storing half of it halves the work of the PAA's largest part;
+- ``d`` (2N) and, last, ``P`` (2N x 2N, row by row, P[i, j] at i n + j): eqs. 22-23, ``Pdot = -lambda_f P +
+  rho rho^T``, ``ddot = -lambda_f d + rho F_f``, both from zero, so that ``d = P Theta`` (eq. 24) for a Hill user.
+  P is stored whole, not as its triangle, so that every product and update runs over contiguous rows of equal
+  length, which vectorize (measured: the triangle's short rows made its product and update twice as dear);
+  it stays symmetric bit for bit, because every entry (i, j) is computed with the same operations, in the same
+  order, as (j, i) (products ``rho_i rho_j`` commute exactly);
 - ``theta`` (2N): eq. 21, ``thetadot = mu Proj[-P theta + d + phi_d e1]`` with ``phi_d = [1, -V_d] (x) Psi(x)``
   (eq. 18); the projection keeps ``a_hat >= a_min`` and ``b_min <= b_hat <= b_max`` everywhere on the circle;
 - ``L1, L2``: the training weights of eqs. 29-30.
 
-How P is integrated (continuous mode). Everything is one RK4 step of 1/(rate substeps), but P, 2N(2N+1)/2 of
-the 2 + 7N + 2N(2N+1)/2 controller states (210 of 282 for N = 10), is left out of the engine's stage
+How P is integrated (continuous mode). Everything is one RK4 step of 1/(rate substeps), but P, (2N)^2 of
+the 2 + 7N + (2N)^2 controller states (400 of 472 for N = 10), is left out of the engine's stage
 arithmetic (:func:`smartgym.engine.closed_loop.split_steps`): eq. 22 is linear with the forcing
 ``R = rho rho^T``, so RK4's stage values are ``P_s = a_s P_n + sum_{j<s} b_sj rho_j rho_j^T`` (P_n at the
 step's start, rho_j the regressor of stage j, a_s and b_sj polynomials in lambda_f h:
 :func:`~smartgym.engine.closed_loop.linear_rk4_weights`) and its result is
 ``P_{n+1} = a P_n + sum_j b_j rho_j rho_j^T``. Eq. 21 needs P only through ``P_s theta_s = a_s (P_n theta_s) +
 sum_{j<s} b_sj rho_j (rho_j . theta_s)``: one product with P_n per stage, rank-one corrections from the
-stored stage regressors, and one update of P per step (:func:`self_optimizing_advance`); stage 0 reads P_n from
-the packed triangle and leaves a full n x n copy in the scratch, whose contiguous rows stages 1-3 read (the
-products then vectorize; :func:`stage_information`). This is the same
+stored stage regressors, and one update of P per step (:func:`self_optimizing_advance`). This is the same
 RK4 (4th order, the same stage values in exact arithmetic, so it keeps d and P Theta as consistent as the
 full RK4 did); only round-off differs. d (2N) stays in the stage arithmetic. The sampled mode and the
 closed-loop right-hand side for the oracle (:func:`self_optimizing_rhs`) keep P in the ODE (eqs. 22-23 as
@@ -109,7 +109,7 @@ def state_offsets(n):
 @kernel
 def state_size(n):
     """Number of continuous states for 2N = n parameters."""
-    return state_offsets(n)[1] + n * (n + 1) // 2
+    return state_offsets(n)[1] + n * n
 
 
 #: warm-start memories of the projection per parameter block: one per RK4 stage, one for the restore
@@ -121,9 +121,8 @@ RESTORE_MEMORY = 4
 def scratch_offsets(cp, n):
     """Offsets in ``out`` of this law's scratch for 2N = n parameters: the stage regressors rho_0..rho_3
     (4 n, for :func:`self_optimizing_advance`), the projection's work area, then its warm-start memories
-    (2 blocks x N_MEMORIES), then (:func:`harmonics_offset`) the basis's harmonics at the stage's x (N),
-    the step's P_n as a full n x n matrix (:func:`stage_information`) and the estimates on the g1 grid
-    (:func:`grid_scratch_offset`)."""
+    (2 blocks x N_MEMORIES), then (:func:`harmonics_offset`) the basis's harmonics at the stage's x (N) and
+    the estimates on the g1 grid (:func:`grid_scratch_offset`)."""
     bo = int(cp[BASIS_O])
     rs = 4 + N_OWN_COLUMNS + n
     wo = rs + 4 * n
@@ -140,8 +139,8 @@ def scratch_size(cp):
 
 @kernel(inline=True)
 def grid_scratch_offset(cp, n):
-    """Offset in ``out`` of the estimates on the g1 grid (:func:`optimality_gap`), after the step's P_n."""
-    return harmonics_offset(cp, n) + n // 2 + n * n
+    """Offset in ``out`` of the estimates on the g1 grid (:func:`optimality_gap`), after the harmonics."""
+    return harmonics_offset(cp, n) + n // 2
 
 
 @kernel(inline=True)
@@ -202,48 +201,33 @@ def reference_field(cp, q, t, ang, tab, too, L1, L2, dL1, dL2):
 
 @kernel(reassociate=True)
 def information_filter(y, dy, n, ro, po, do_, tho, lam_f, Ff):
-    """The PAA's information filter (eqs. 22-23) and ``-P theta + d`` (eq. 21) in one pass over P's packed
-    triangle: ``dP = -lambda_f P + rho rho^T``, ``dd = -lambda_f d + rho F_f`` into dy, and ``d - P theta``
-    into dy's theta slots. The largest part of the law (2N(2N+1)/2 entries); its sums may be reordered
-    (``reassociate``) so that they vectorize: they feed the estimates, not the torque's energy balance."""
+    """The PAA's information filter (eqs. 22-23) and ``-P theta + d`` (eq. 21): ``dP = -lambda_f P + rho rho^T``,
+    ``dd = -lambda_f d + rho F_f`` into dy, and ``d - P theta`` into dy's theta slots. The sums may be reordered
+    (``reassociate``) so that they vectorize: they feed the estimates, not the torque's energy balance; dP's
+    entries are sums of two terms, symmetric in (i, j) whatever the order."""
     for i in range(n):
-        dy[tho + i] = y[do_ + i]
-    k = po
-    for i in range(n):
-        # row i of P's triangle and the vectors it meets, as views indexed from 0 by a range: the
-        # compiler then knows every index is in bounds and drops the negative-index checks
-        m = n - i
-        prow = y[k : k + m]
-        dprow = dy[k : k + m]
-        th = y[tho + i : tho + n]
-        dth = dy[tho + i : tho + n]
-        rr = y[ro + i : ro + n]
-        ri = rr[0]
-        ti = th[0]
+        prow = y[po + i * n : po + (i + 1) * n]
+        dprow = dy[po + i * n : po + (i + 1) * n]
+        rr = y[ro : ro + n]
+        th = y[tho : tho + n]
+        ri = rr[i]
         acc = 0.0
-        for j in range(m):
+        for j in range(n):
             acc += prow[j] * th[j]
-        for j in range(m):
+        for j in range(n):
             dprow[j] = -lam_f * prow[j] + ri * rr[j]
-        for j in range(1, m):
-            dth[j] -= prow[j] * ti
-        dth[0] -= acc
+        dy[tho + i] = y[do_ + i] - acc
         dy[do_ + i] = -lam_f * y[do_ + i] + ri * Ff
-        k += m
 
 
 @kernel(reassociate=True)
-def stage_information(y, base, dy, n, ro, po, do_, tho, lam_f, Ff, out, rs, st, h, fo):
+def stage_information(y, base, dy, n, ro, po, do_, tho, lam_f, Ff, out, rs, st, h):
     """Eqs. 21-23 at RK4 stage st with P in closed form (module docstring): ``dd = -lambda_f d + rho F_f`` into
     dy, ``d - P_s theta`` into dy's theta slots with ``P_s theta = a_s (P_n theta) + sum_{j<st} b_sj rho_j
     (rho_j . theta)``, P_n read from ``base`` (the step's start), the stage regressors rho_j from ``out[rs:]``,
     where this stage's rho is stored for the later stages and for :func:`self_optimizing_advance`. The sums
-    may be reordered (``reassociate``), as in :func:`information_filter`.
-
-    Stage 0 reads P_n from the state's packed triangle and unpacks it into the scratch at ``out[fo:fo+n n]``;
-    stages 1-3 of the same step read that full copy, where ``P_n theta = sum_j theta_j P_n[j, :]`` (P symmetric)
-    is n contiguous multiply-adds of length n, which vectorize (the triangle's short rows and their dot products
-    do not: measured, the triangular product was the law's largest part)."""
+    may be reordered (``reassociate``), as in :func:`information_filter`. ``P_n theta = sum_j theta_j P_n[j, :]``
+    (P symmetric): n contiguous multiply-adds of length n, which vectorize."""
     a_s, b0, b1, b2, _b3 = linear_rk4_weights(lam_f, h, st)
     for i in range(n):
         out[rs + st * n + i] = y[ro + i]
@@ -251,32 +235,11 @@ def stage_information(y, base, dy, n, ro, po, do_, tho, lam_f, Ff, out, rs, st, 
         dy[tho + i] = y[do_ + i]
     th = y[tho : tho + n]
     dth = dy[tho : tho + n]
-    if st == 0:
-        # P_n theta over the packed triangle: row i meets theta[i:] (the upper part) and gives theta_i to the
-        # lower part of the rows below it; row i of the triangle is also row i and column i of the full copy
-        k = po
+    for j in range(n):
+        c = a_s * th[j]
+        prow = base[po + j * n : po + (j + 1) * n]
         for i in range(n):
-            m = n - i
-            prow = base[k : k + m]
-            thr = th[i:n]
-            dthr = dth[i:n]
-            frow = out[fo + i * n + i : fo + (i + 1) * n]
-            ti = a_s * thr[0]
-            acc = 0.0
-            for j in range(m):
-                acc += prow[j] * thr[j]
-                frow[j] = prow[j]
-            for j in range(1, m):
-                dthr[j] -= prow[j] * ti
-                out[fo + (i + j) * n + i] = prow[j]
-            dthr[0] -= a_s * acc
-            k += m
-    else:
-        for j in range(n):
-            c = a_s * th[j]
-            frow = out[fo + j * n : fo + (j + 1) * n]
-            for i in range(n):
-                dth[i] -= c * frow[i]
+            dth[i] -= c * prow[i]
     for j in range(st):
         b = b0 if j == 0 else (b1 if j == 1 else b2)
         r = out[rs + j * n : rs + (j + 1) * n]
@@ -288,29 +251,42 @@ def stage_information(y, base, dy, n, ro, po, do_, tho, lam_f, Ff, out, rs, st, 
             dth[i] -= c * r[i]
 
 
-@kernel(reassociate=True)
+@kernel
 def self_optimizing_advance(cp, y, o, out, h):
-    """The end of an RK4 step of eq. 22 in closed form (module docstring): ``P <- a P + sum_j b_j rho_j rho_j^T``
-    over the packed triangle, with the four stage regressors that :func:`stage_information` stored."""
+    """The end of an RK4 step of eq. 22 in closed form (module docstring): ``P <- a P + sum_j b_j rho_j rho_j^T``,
+    with the four stage regressors that :func:`stage_information` stored. Written as ``sum_j s_j w_j w_j^T``
+    with ``w_j = sqrt(|b_j|) rho_j`` (overwriting rho_j, whose use ends here) and s_j the sign of b_j: entry
+    (i, j) is then ``a P_ij + (s_0 w_0i) w_0j + ...``, the same products as entry (j, i) (a sign change is
+    exact), added in the same order, so P stays symmetric bit for bit. Not reassociated, for that reason."""
     n = 2 * int(cp[NB])
     po = o + state_offsets(n)[1]
     rs = scratch_offsets(cp, n)[0]
     a, b0, b1, b2, b3 = linear_rk4_weights(cp[LAM_F], h, 4)
-    r0 = out[rs : rs + n]
-    r1 = out[rs + n : rs + 2 * n]
-    r2 = out[rs + 2 * n : rs + 3 * n]
-    r3 = out[rs + 3 * n : rs + 4 * n]
-    k = po
+    w0 = out[rs : rs + n]
+    w1 = out[rs + n : rs + 2 * n]
+    w2 = out[rs + 2 * n : rs + 3 * n]
+    w3 = out[rs + 3 * n : rs + 4 * n]
+    q0 = math.sqrt(abs(b0))
+    q1 = math.sqrt(abs(b1))
+    q2 = math.sqrt(abs(b2))
+    q3 = math.sqrt(abs(b3))
     for i in range(n):
-        m = n - i
-        prow = y[k : k + m]
-        c0 = b0 * r0[i]
-        c1 = b1 * r1[i]
-        c2 = b2 * r2[i]
-        c3 = b3 * r3[i]
-        for j in range(m):
-            prow[j] = a * prow[j] + c0 * r0[i + j] + c1 * r1[i + j] + c2 * r2[i + j] + c3 * r3[i + j]
-        k += m
+        w0[i] *= q0
+        w1[i] *= q1
+        w2[i] *= q2
+        w3[i] *= q3
+    g0 = math.copysign(1.0, b0)
+    g1 = math.copysign(1.0, b1)
+    g2 = math.copysign(1.0, b2)
+    g3 = math.copysign(1.0, b3)
+    for i in range(n):
+        prow = y[po + i * n : po + (i + 1) * n]
+        c0 = g0 * w0[i]
+        c1 = g1 * w1[i]
+        c2 = g2 * w2[i]
+        c3 = g3 * w3[i]
+        for j in range(n):
+            prow[j] = a * prow[j] + c0 * w0[j] + c1 * w1[j] + c2 * w2[j] + c3 * w3[j]
 
 
 @kernel
@@ -380,7 +356,7 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
     if st < 0:
         information_filter(y, dy, n, ro, po, do_, tho, lam_f, Ff)
     else:
-        stage_information(y, base, dy, n, ro, po, do_, tho, lam_f, Ff, out, rs, st, h, hs + n_basis)
+        stage_information(y, base, dy, n, ro, po, do_, tho, lam_f, Ff, out, rs, st, h)
     # Psi(x) is written into the rho-derivative slots, then consumed in place.
     basis_values_tab(cp, bo, ang, out, hs, dy, ro)
     for i in range(n_basis):
