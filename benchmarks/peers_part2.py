@@ -32,7 +32,8 @@ numbers (hard-coded below; ``tests/test_benchmark_peers_part2.py`` checks that t
   ``hi - f(x_j) - m(theta) >= 0`` with the margin ``m = (h^2/8) sum_{i>=1} k_i^2 |theta_i| / sqrt(pi)``, ``h = 2 pi /
   G``, k_i the harmonic of psi_i; ``a_hat >= a_min`` on Theta's first N entries, ``b_min <= b_hat <= b_max`` on the
   last N. ``Proj[s]`` is the projection of s onto the tangent cone of the facets on the boundary (slack within
-  the round-off layer ``1e-12 (|c| + r)``), ``s - sum_a u_a n_a`` with ``u = nnls([n_a], s)``; after every RK4
+  the round-off layer ``1e-12 (|c| + r)``), ``s - sum_a u_a n_a`` with ``u = nnls([n_a], s)``; an RK4 step's four
+  stages project on the facets on the boundary at the step's start (their normals at each stage); after every RK4
   step Theta is put back on the set by the Euclidean projection onto the linearized facets (a least-distance
   problem, Lawson & Hanson Ch. 23, solved by NNLS), as smartgym's per-period ``update`` does.
 
@@ -178,11 +179,17 @@ def boundary_layer(theta):
     return 1e-12 * (abs(c) + r) + 1e-300
 
 
-def project(theta, s, lo, hi):
-    """Proj[s] at theta (eq. 21): s projected onto the tangent cone of the facets on (or beyond) the boundary.
-    Returns (Proj[s], whether it changed)."""
-    slack = facet_slacks(theta, lo, hi)
-    active = np.nonzero(slack <= boundary_layer(theta))[0]
+def active_facets(theta, lo, hi):
+    """The facets on (or beyond) the boundary at theta: slack within the round-off layer."""
+    return np.nonzero(facet_slacks(theta, lo, hi) <= boundary_layer(theta))[0]
+
+
+def project(theta, s, lo, hi, active=None):
+    """Proj[s] at theta (eq. 21): s projected onto the tangent cone of the facets on (or beyond) the boundary,
+    or of the facets ``active`` (an RK4 step's stages project on the facets found at the step's start, as
+    smartgym's ``project_update_staged``). Returns (Proj[s], whether it changed)."""
+    if active is None:
+        active = active_facets(theta, lo, hi)
     if active.size == 0:
         return s, False
     normals = facet_normals(theta)[active].T  # (N, p)
@@ -252,9 +259,10 @@ def initial_state():
     return y
 
 
-def paper_rhs(t, y, info=None):
+def paper_rhs(t, y, info=None, active=None):
     """dy/dt of the closed loop in the first training phase. ``info['projected']`` (if a dict is given) is set
-    to True when the projection changed the update direction."""
+    to True when the projection changed the update direction. ``active``: per block, the facets to project on
+    (None: those on the boundary at this state)."""
     x, xd, v2, w = y[I_X], y[I_XD], y[I_V2], y[I_W]
     rho = y[I_RHO:I_P]
     P = y[I_P:I_D].reshape(NP, NP)
@@ -316,8 +324,8 @@ def paper_rhs(t, y, info=None):
     e1 = xd - V
     direction = -P @ theta + d + phi_d * e1
     thdot = np.empty(NP)
-    for block, lo, hi in BLOCKS:
-        proj, changed = project(theta[block], direction[block], lo, hi)
+    for i, (block, lo, hi) in enumerate(BLOCKS):
+        proj, changed = project(theta[block], direction[block], lo, hi, None if active is None else active[i])
         thdot[block] = MU * proj
         if changed and info is not None:
             info["projected"] = True
@@ -367,10 +375,12 @@ def plain_numpy_rk4(duration=2.0):
     for k in range(n):
         tk = t[k]
         info = {}
-        k1 = paper_rhs(tk, y, info)
-        k2 = paper_rhs(tk + 0.5 * h, y + 0.5 * h * k1, info)
-        k3 = paper_rhs(tk + 0.5 * h, y + 0.5 * h * k2, info)
-        k4 = paper_rhs(tk + h, y + h * k3, info)
+        # the step's stages project on the facets on the boundary at its start
+        active = [active_facets(y[I_TH:I_L][block], lo, hi) for block, lo, hi in BLOCKS]
+        k1 = paper_rhs(tk, y, info, active)
+        k2 = paper_rhs(tk + 0.5 * h, y + 0.5 * h * k1, info, active)
+        k3 = paper_rhs(tk + 0.5 * h, y + 0.5 * h * k2, info, active)
+        k4 = paper_rhs(tk + h, y + h * k3, info, active)
         y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         for block, lo, hi in BLOCKS:
             th, moved = restore(y[I_TH:I_L][block], lo, hi)

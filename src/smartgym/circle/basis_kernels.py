@@ -824,6 +824,69 @@ def project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem):
 
 
 @kernel
+def stage_candidates_size(bp, o):
+    """Length of the candidate memory of :func:`project_update_staged`: a count and up to 2 G facet ids (1 for
+    B-splines)."""
+    if int(bp[o]) != FOURIER_BASIS:
+        return 1
+    return 1 + 2 * int(bp[o + 2])
+
+
+@kernel
+def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st):
+    """:func:`project_update` for the stages of one RK4 step, with the facets that are candidates (on or beyond
+    the boundary) taken at the step's start: stage ``st == 0`` finds them from theta's slacks and keeps their ids
+    in ``work[cm:cm + stage_candidates_size]``; stages 1-3 project on those same facets, their normals at the
+    stage's theta, without scanning the grid again.
+
+    Why: a stage state ``theta_n + c h k`` moves along the facets stage 0 projected on, and whether each of them
+    is still within the round-off layer of the boundary there is decided by round-off. Re-deciding it at every
+    stage made Lawson-Hanson add and drop nearly collinear facets (measured: 7-9 Cholesky solves per projection
+    at stages 1 and 3 against 2 at stage 0). With the set fixed over the step, every stage's direction lies in the
+    tangent cone of the same facets, and so does RK4's positive combination of them. A facet that becomes active
+    within a step is projected on from the next step, and :func:`restore_bounds`, once per control period, puts
+    back any overshoot, as it does for a facet met between periods: the bounds hold at every period, as before.
+    B-splines (a box, exact and cheap): :func:`project_update` at every stage."""
+    if int(bp[o]) != FOURIER_BASIS:
+        return project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem)
+    g = int(bp[o + 2])
+    n = int(bp[o + 1])
+    c = theta[to] * INV_SQRT_2PI
+    m, r = fourier_margin(bp, o, theta, to)
+    layer = _boundary_layer(c, r)
+    if st <= 0:
+        work[cm] = 0.0
+        amp = fourier_amplitude(bp, o, theta, to)
+        if c - amp - m > lo + layer and c + amp + m < hi - layer:
+            return False
+        if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) > layer:
+            return False
+        count = 0
+        for a in range(2 * g):
+            if work[wo + a] <= layer:
+                work[cm + 1 + count] = a
+                count += 1
+        work[cm] = count
+    else:
+        count = int(work[cm])
+        if count == 0:
+            return False
+        for a in range(2 * g):
+            work[wo + a] = math.inf
+        for e in range(count):
+            work[wo + int(work[cm + 1 + e])] = 0.0
+    res = wo + 2 * g
+    fv = res + n + 1
+    for i in range(n):
+        work[fv + i] = s[so + i]
+    if _facet_nnls(bp, o, theta, to, work, wo, False, layer, mem) == 0:
+        return False
+    for i in range(n):
+        s[so + i] = work[res + i]
+    return True
+
+
+@kernel
 def restore_bounds(bp, o, theta, to, lo, hi, work, wo, mem):
     """Move ``theta[to:to+N]`` back into the projection set after a discrete step; True if it changed.
 

@@ -61,9 +61,11 @@ from smartgym.circle.basis_kernels import (
     basis_harmonics,
     basis_values_tab,
     project_update,
+    project_update_staged,
     projection_memory_size,
     projection_work_size,
     restore_bounds,
+    stage_candidates_size,
 )
 from smartgym.circle.packed import periodic_eval
 from smartgym.controllers.velocity_field_kernels import damping_outputs, dynamic_damping
@@ -121,8 +123,9 @@ RESTORE_MEMORY = 4
 def scratch_offsets(cp, n):
     """Offsets in ``out`` of this law's scratch for 2N = n parameters: the stage regressors rho_0..rho_3
     (4 n, for :func:`self_optimizing_advance`), the projection's work area, then its warm-start memories
-    (2 blocks x N_MEMORIES), then (:func:`harmonics_offset`) the basis's harmonics at the stage's x (N) and
-    the estimates on the g1 grid (:func:`grid_scratch_offset`)."""
+    (2 blocks x N_MEMORIES), then (:func:`harmonics_offset`) the basis's harmonics at the stage's x (N), the
+    estimates on the g1 grid (:func:`grid_scratch_offset`) and the step's candidate facets of each block
+    (:func:`candidates_offset`)."""
     bo = int(cp[BASIS_O])
     rs = 4 + N_OWN_COLUMNS + n
     wo = rs + 4 * n
@@ -134,7 +137,14 @@ def scratch_offsets(cp, n):
 def scratch_size(cp):
     """Length of this law's scratch (:func:`scratch_offsets`)."""
     n = 2 * int(cp[NB])
-    return grid_scratch_offset(cp, n) + 2 * G1_GRID - scratch_offsets(cp, n)[0]
+    return candidates_offset(cp, n) + 2 * stage_candidates_size(cp, int(cp[BASIS_O])) - scratch_offsets(cp, n)[0]
+
+
+@kernel(inline=True)
+def candidates_offset(cp, n):
+    """Offset in ``out`` of the two blocks' candidate facets of the step (:func:`~smartgym.circle.basis_kernels.
+    project_update_staged`), after the g1 grid's estimates."""
+    return grid_scratch_offset(cp, n) + 2 * G1_GRID
 
 
 @kernel(inline=True)
@@ -370,8 +380,15 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
     slot = max(st, 0)
     ma = mo + slot * msz
     mb = mo + (N_MEMORIES + slot) * msz
-    project_update(cp, bo, y, tho, dy, tho, cp[A_MIN], math.inf, out, wo, ma)
-    project_update(cp, bo, y, tho + n_basis, dy, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb)
+    if st < 0:
+        project_update(cp, bo, y, tho, dy, tho, cp[A_MIN], math.inf, out, wo, ma)
+        project_update(cp, bo, y, tho + n_basis, dy, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb)
+    else:
+        # the step's stages project on the facets found at its start (project_update_staged)
+        ca = candidates_offset(cp, n)
+        cb = ca + stage_candidates_size(cp, bo)
+        project_update_staged(cp, bo, y, tho, dy, tho, cp[A_MIN], math.inf, out, wo, ma, ca, st)
+        project_update_staged(cp, bo, y, tho + n_basis, dy, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb, cb, st)
     mu = cp[MU]
     for i in range(n):
         dy[tho + i] *= mu
