@@ -38,12 +38,14 @@ The state is addressed by offset, not by slice: a slice costs an array header on
 
 from __future__ import annotations
 
+import math
+
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle
 from smartgym.engine.plant import N_PLANT
 from smartgym.engine.safety import actuate, actuator, book_applied, sense, status, supervise
 from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy, saturate_torque
-from smartgym.users.kernels import user_force, user_time_part
+from smartgym.users.kernels import time_part_from_sines, time_sinusoids, user_force, user_time_part
 
 BASE_COLUMNS = (
     "t",
@@ -213,17 +215,45 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
 
     A step visits two new instants, its middle (stages 1 and 2) and its end (stage 3, the next step's stage
     0, evaluated at exactly the next step's time so that the value carries over): the user's time part
-    (for a fluctuating effort, 16 sinusoids) is computed once for each."""
+    (for a fluctuating effort, 16 sinusoids) is computed once for each, its sinusoids turned by h/2 from the
+    instant before (below)."""
     h = dt / nsub
     ys = work[4]
+    # A time part made of sinusoids is advanced by rotation: each new instant is h/2 after the last, so
+    # (cos, sin) of every phase turns by the same angle, 4 multiplications instead of a libm sine (measured: the
+    # 16 sines of a fluctuating effort were a tenth of Part II's run). Resynchronized from t every RESYNC steps
+    # (the rotations' round-off stays below 1e-13 of the amplitude). Rows 5-8 of work hold cos, sin and the
+    # rotation; a time part of other kinds, or too many sinusoids for a row, is evaluated directly.
+    ns, so = time_sinusoids(up)
+    rotate = 0 < ns <= work.shape[1]
+    cs = work[5]
+    sn = work[6]
+    cr = work[7]
+    sr = work[8]
+    if rotate:
+        for i in range(ns):
+            cr[i] = math.cos(math.pi * up[so + i] * h)
+            sr[i] = math.sin(math.pi * up[so + i] * h)
     e0 = user_time_part(up, t0 + k0 * dt)
     for k in range(k0, k1):
         t = t0 + k * dt
+        if rotate and (k - k0) % RESYNC == 0:
+            for i in range(ns):
+                arg = 2.0 * math.pi * up[so + i] * t + up[so + ns + i]
+                cs[i] = math.cos(arg)
+                sn[i] = math.sin(arg)
+            e0 = time_part_from_sines(up, ns, so, sn)
         for sub in range(nsub):
             ts = t + sub * h
             t_end = t + (sub + 1) * h if sub + 1 < nsub else t0 + (k + 1) * dt
-            e_mid = user_time_part(up, ts + 0.5 * h)
-            e_end = user_time_part(up, t_end)
+            if rotate:
+                _turn(cs, sn, cr, sr, ns)
+                e_mid = time_part_from_sines(up, ns, so, sn)
+                _turn(cs, sn, cr, sr, ns)
+                e_end = time_part_from_sines(up, ns, so, sn)
+            else:
+                e_mid = user_time_part(up, ts + 0.5 * h)
+                e_end = user_time_part(up, t_end)
             for st in range(4):
                 c = 0.0 if st == 0 else (1.0 if st == 3 else 0.5)
                 if st > 0:
@@ -243,6 +273,20 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
         t = t0 + k1 * dt
         force, torque = rhs(0, h, t, user_time_part(up, t), y, y, work[0], mp, up, cp, q, out, True)
         _record(rec, k1, t, y, force, torque, out, mp, io)
+
+
+#: steps between two resynchronizations of a rotated time part (:func:`split_steps`)
+RESYNC = 1000
+
+
+@kernel(inline=True)
+def _turn(cs, sn, cr, sr, n):
+    """Turn every phase by its rotation: ``(cos, sin)(a + d)`` from ``(cos, sin)(a)`` and ``(cos, sin)(d)``."""
+    for i in range(n):
+        c = cs[i]
+        s = sn[i]
+        cs[i] = c * cr[i] - s * sr[i]
+        sn[i] = s * cr[i] + c * sr[i]
 
 
 @kernel

@@ -148,6 +148,31 @@ def user_force(up, t, ang, xd):
 
 
 @kernel(inline=True)
+def time_sinusoids(up):
+    """``(n, o)``: the user's time part as n sinusoids ``w_i sin(2 pi f_i t + phi_i)``, frequencies at ``up[o:]``,
+    phases at ``up[o + n:]``, weights at ``up[o + 2 n:]`` (a Hill user's fluctuating effort, a random user); n = 0
+    when the time part is not made of them (:func:`user_time_part` is then the only way to it)."""
+    kind = int(up[0])
+    if (kind == AFFINE_HILL or kind == EXPONENTIAL_HILL) and int(up[1]) == EFFORT_FLUCTUATING:
+        return int(up[3]), int(up[4])
+    if kind == RANDOM:
+        return int(up[BODY + 1]), BODY + 2
+    return 0, 0
+
+
+@kernel(inline=True)
+def time_part_from_sines(up, n, o, sines):
+    """:func:`user_time_part` from the values ``sines[i] = sin(2 pi f_i t + phi_i)`` of :func:`time_sinusoids`:
+    the same sum, in the same order."""
+    f = 0.0
+    for i in range(n):
+        f += up[o + 2 * n + i] * sines[i]
+    if int(up[0]) == RANDOM:
+        return up[BODY] * f
+    return 1.0 + up[2] * f
+
+
+@kernel(inline=True)
 def applied_pulse_width(up, command):
     """What the stimulator delivers for a commanded pulse width (us): the command clipped to ``[0,
     pulse_width_max]`` (a pulse width cannot be negative, and the stimulator has a largest one)."""
