@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from smartgym.machines import elbow_kernels as k
+from smartgym.machines.kernels import PORT_SIZE, port
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,7 @@ class ElbowMachine:
 
     def pack(self) -> np.ndarray:
         mp = np.zeros(k.ELBOW_SIZE)
-        mp[0], mp[1] = self.kind_code, self.torque_limit
+        mp[:PORT_SIZE] = port(self.kind_code, self.torque_limit)
         mp[k.J_ : k.MOTOR_GAIN + 1] = [self.inertia, self.mgl, self.theta0, self.k_e1, self.k_e2, self.b_v,
                                        self.b_d, self.motor_gain]  # fmt: skip
         return mp
@@ -49,6 +50,10 @@ class ElbowMachine:
 
     def acceleration(self, q: float, qd: float, muscle_torque: float, motor_torque: float) -> float:
         return float(k.elbow_acceleration(self.pack(), q, qd, muscle_torque, motor_torque))
+
+    def inertia_bounds(self) -> tuple[float, float]:
+        """(least, largest) inertia, kg m^2: the elbow's J is constant (as a crank's M(x) bounds)."""
+        return self.inertia, self.inertia
 
     def stored_energy(self, q: float, qd: float) -> float:
         return float(k.elbow_stored_energy(self.pack(), q, qd))

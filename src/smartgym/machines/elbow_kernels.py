@@ -1,7 +1,8 @@
 """Compiled elbow dynamics (Allen, Stubbs & Dixon eqs. 1-5), read from a packed parameter array ``mp``.
 
-Layout: ``mp[0]`` kind (:data:`ELBOW`), ``mp[1]`` motor torque limit (N m, ``inf`` when none; as a crank's, so
-:func:`smartgym.machines.kernels.saturate_torque` applies), then
+Layout: the actuator port's slots of every machine (:data:`smartgym.machines.kernels.PORT_SIZE`: ``mp[0]`` kind,
+:data:`ELBOW`; ``mp[1]`` motor torque limit, N m, ``inf`` when none; the continuous tank), so that
+:func:`smartgym.machines.kernels.saturate_torque` and the passivity layer apply as to a crank; then
 :data:`J_`, :data:`MGL`, :data:`THETA0`, :data:`K_E1`, :data:`K_E2`, :data:`B_V`, :data:`B_D`,
 :data:`MOTOR_GAIN`.
 """
@@ -11,10 +12,11 @@ from __future__ import annotations
 import math
 
 from smartgym._jit import kernel
+from smartgym.machines.kernels import PORT_SIZE
 
 ELBOW = 2
-J_, MGL, THETA0, K_E1, K_E2, B_V, B_D, MOTOR_GAIN = range(2, 10)
-ELBOW_SIZE = 10
+J_, MGL, THETA0, K_E1, K_E2, B_V, B_D, MOTOR_GAIN = range(PORT_SIZE, PORT_SIZE + 8)
+ELBOW_SIZE = PORT_SIZE + 8
 
 
 @kernel(inline=True)

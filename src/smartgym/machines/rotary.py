@@ -34,7 +34,7 @@ class RotaryMachine:
     kind_code = k.ROTARY
 
     def pack(self) -> np.ndarray:
-        return np.concatenate([[self.kind_code, self.torque_limit], self.inertia.packed])
+        return np.concatenate([k.port(self.kind_code, self.torque_limit), self.inertia.packed])
 
     def coriolis(self, x):
         """C(x) = M'(x)/2 (Part I, below eq. 1)."""
