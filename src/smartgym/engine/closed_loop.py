@@ -41,7 +41,7 @@ from __future__ import annotations
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle
 from smartgym.engine.plant import N_PLANT
-from smartgym.engine.safety import actuate, actuator, book_applied, sense, status, supervise
+from smartgym.engine.safety import actuate, actuator, book_applied, record_status, sense, supervise
 from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy, saturate_torque
 from smartgym.users.kernels import user_force, user_time_part
 
@@ -71,9 +71,10 @@ def make_work(n_state: int, n_out: int):
 
 
 @kernel(inline=True)
-def write_row(rec, k, t, y, force, torque, stored, out, io):
+def write_row(rec, k, t, y, force, torque, stored, out, mp, io):
     """Row k of the record: the base columns (:data:`BASE_COLUMNS`, with the machine's ``stored`` energy and the
-    supervisor's state and tank of :mod:`smartgym.engine.safety`), then the law's own columns."""
+    supervisor's state and tank of :mod:`smartgym.engine.safety`, the sampled layer's or the continuous one's),
+    then the law's own columns."""
     rec[k, 0] = t
     rec[k, 1] = y[0]
     rec[k, 2] = y[1]
@@ -84,7 +85,7 @@ def write_row(rec, k, t, y, force, torque, stored, out, io):
     rec[k, 7] = y[2]
     rec[k, 8] = y[4]
     rec[k, 9] = y[3]
-    rec[k, 10], rec[k, 11] = status(io)
+    rec[k, 10], rec[k, 11] = record_status(io, mp, y[3])
     for j in range(rec.shape[1] - N_BASE):
         rec[k, N_BASE + j] = out[4 + j]
 
@@ -92,7 +93,7 @@ def write_row(rec, k, t, y, force, torque, stored, out, io):
 @kernel
 def _record(rec, k, t, y, force, torque, out, mp, io):
     """A crank's row: its stored energy is the machine's kinetic energy plus the controller's (``out[3]``)."""
-    write_row(rec, k, t, y, force, torque, machine_kinetic_energy(mp, angle(y[0]), y[1]) + out[3], out, io)
+    write_row(rec, k, t, y, force, torque, machine_kinetic_energy(mp, angle(y[0]), y[1]) + out[3], out, mp, io)
 
 
 @kernel(inline=True)
@@ -121,8 +122,10 @@ def _rk4_combine(y, work, h, n):
 @kernel(inline=True)
 def continuous_steps(rhs, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """Advance samples k0 -> k1 (rows k0 .. k1-1 recorded, state left at sample k1); with ``final``, record
-    row k1 too (the state the run ends on). ``io`` (:mod:`smartgym.engine.safety`) is only read for the
-    record: a continuous loop has no samples, so no sensors and no supervisor.
+    row k1 too (the state the run ends on). ``io`` (:mod:`smartgym.engine.safety`) serves the record only: a
+    continuous loop has no samples, so no sensors and no supervisor; its passivity layer acts at the actuator
+    port, in the right-hand side (:func:`smartgym.engine.plant.port_torque`), and the record keeps its tank's
+    level in io (:func:`smartgym.engine.safety.record_status`).
 
     ``work`` is the scratch array of :func:`make_work`: rows 0-3 hold the RK4 stages, row 4 the stage
     state."""

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import _controller_sample, write_row
-from smartgym.engine.plant import N_PLANT
+from smartgym.engine.plant import N_PLANT, port_torque
 from smartgym.engine.safety import actuate, actuator, book_applied, running, sense, supervise
 from smartgym.machines.elbow_kernels import elbow_acceleration, elbow_dissipation, elbow_stored_energy
 from smartgym.machines.kernels import saturate_torque
@@ -35,15 +35,14 @@ from smartgym.users.kernels import muscle_torque
 def elbow_record(rec, k, t, y, muscle, motor, out, mp, io):
     """The engine's row (:func:`smartgym.engine.closed_loop.write_row`) for the elbow: ``user_force`` is the
     muscle's torque, ``stored_energy`` the elbow's (kinetic + potential)."""
-    write_row(rec, k, t, y, muscle, motor, elbow_stored_energy(mp, y[0], y[1]), out, io)
+    write_row(rec, k, t, y, muscle, motor, elbow_stored_energy(mp, y[0], y[1]), out, mp, io)
 
 
 @kernel(inline=True)
-def elbow_plant_derivatives(mp, up, t, pos, qd, pulse_width, motor_command, dy):
-    """d/dt of the plant and the ledger for a pulse width and a motor command; returns (muscle torque,
-    applied motor torque)."""
+def elbow_plant_derivatives(mp, up, t, pos, qd, pulse_width, motor, dy):
+    """d/dt of the plant and the ledger for a pulse width and the applied motor torque (saturated by the caller:
+    the actuator port's, continuous or sampled); returns (muscle torque, motor torque)."""
     muscle = muscle_torque(up, t, pulse_width)
-    motor = saturate_torque(mp, motor_command)
     dy[0] = qd
     dy[1] = elbow_acceleration(mp, pos, qd, muscle, motor)
     dy[2] = muscle * qd
@@ -57,7 +56,8 @@ def elbow_rhs(law, t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with a family's ``law``: the law on the state (it measures q and qd, not
     the muscle's torque), then the plant. Returns (muscle torque, motor torque)."""
     law(cp, q, t, y[0], y[1], 0.0, y, dy, N_PLANT, out, full)
-    return elbow_plant_derivatives(mp, up, t, y[0], y[1], out[2], out[0], dy)
+    motor = port_torque(mp, out[0], y[1], y[3], out[3])
+    return elbow_plant_derivatives(mp, up, t, y[0], y[1], out[2], motor, dy)
 
 
 @kernel(inline=True)

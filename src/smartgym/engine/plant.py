@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle
+from smartgym.engine.safety import tank_torque
 from smartgym.machines.kernels import machine_acceleration, saturate_torque
 from smartgym.users.kernels import user_force, user_force_given
 
@@ -16,10 +17,20 @@ N_PLANT = 5  # x, xd, W_user, W_motor, E_diss
 
 
 @kernel(inline=True)
-def plant_derivatives(mp, ang, xd, force, out, dy):
+def port_torque(mp, command, xd, w_motor, stored):
+    """The torque the actuator port applies in the continuous mode for the law's ``command``: saturated, then
+    scaled by the passivity layer when it is on (:func:`smartgym.engine.safety.tank_torque`, which books the
+    applied torque, so saturation comes first). ``w_motor`` is the ledger's ``int T xd`` at this state,
+    ``stored`` the law's stored energy."""
+    return tank_torque(mp, saturate_torque(mp, command), xd, w_motor, stored)
+
+
+@kernel(inline=True)
+def plant_derivatives(mp, ang, xd, force, out, dy, w_motor):
     """d/dt of the plant and ledger states given the user's force and the law's outputs ``out``
-    (``out[0]`` commanded torque, ``out[2]`` dissipated power); returns the applied (saturated) torque."""
-    torque = saturate_torque(mp, out[0])
+    (``out[0]`` commanded torque, ``out[2]`` dissipated power, ``out[3]`` stored energy) at a state whose motor
+    work is ``w_motor``; returns the applied torque (:func:`port_torque`)."""
+    torque = port_torque(mp, out[0], xd, w_motor, out[3])
     dy[0] = xd
     dy[1] = machine_acceleration(mp, ang, xd, force, torque)
     dy[2] = force * xd
@@ -36,7 +47,7 @@ def closed_loop_rhs(law, t, y, dy, mp, up, cp, q, out, full):
     xd = y[1]
     force = user_force(up, t, ang, xd)
     law(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
-    return force, plant_derivatives(mp, ang, xd, force, out, dy)
+    return force, plant_derivatives(mp, ang, xd, force, out, dy, y[3])
 
 
 @kernel(inline=True)
@@ -48,4 +59,4 @@ def closed_loop_stage_rhs(law, st, h, t, e, y, base, dy, mp, up, cp, q, out, ful
     xd = y[1]
     force = user_force_given(up, e, ang, xd)
     law(cp, q, t, ang, xd, force, y, base, st, h, dy, N_PLANT, out, full)
-    return force, plant_derivatives(mp, ang, xd, force, out, dy)
+    return force, plant_derivatives(mp, ang, xd, force, out, dy, y[3])

@@ -35,6 +35,11 @@ One control period, at sample k (:func:`sense`, :func:`supervise`, :func:`actuat
    goes (the torque's changes) and keeps in reserve (the current torque). A deficit (the bound did not hold)
    is dissipated by the passivity controller of Hannaford & Ryu (IEEE Trans. Robot. Autom. 18(1), 2002), the
    adaptive damper that takes the observed deficit out.
+
+The continuous mode has no samples, hence no sensors and no supervisor; its passivity layer
+(:func:`tank_torque`) acts at the actuator port inside the closed loop's right-hand side, on a tank ``E = E0 -
+int T xd dt`` that the ledger already integrates, and its parameters are slots of the machine's packed
+parameters (:func:`continuous_port`).
 """
 
 from __future__ import annotations
@@ -44,6 +49,8 @@ import math
 import numpy as np
 
 from smartgym._jit import kernel
+from smartgym.machines.kernels import TANK_BAND, TANK_ENERGY, TANK_SPAN, TANK_THRESHOLD
+from smartgym.machines.kernels import TORQUE_LIMIT as PORT_TORQUE_LIMIT
 
 # header
 (ENABLED, TORQUE_LIMIT, VELOCITY_LIMIT, RATE_LIMIT, WATCHDOG, SAFE_STATE, BRAKE_GAIN, PASSIVITY, ACCEL_MAX,
@@ -133,10 +140,11 @@ def make_io(
     return io
 
 
-#: the keys of the safety table make_io reads (build.py derives accel_max and position_tolerance)
+#: the keys of the safety settings (build.py derives accel_max and position_tolerance; the tank's threshold is
+#: the continuous layer's, :func:`continuous_port`)
 SAFETY_KEYS = ("torque_limit", "velocity_limit", "torque_rate_limit", "watchdog_timeout", "safe_state", "brake_gain",
                "passivity", "accel_max", "force_range", "position_tolerance", "reset_times", "start_times",
-               "encoder_resolution", "inertia_min", "force_bound")  # fmt: skip
+               "encoder_resolution", "inertia_min", "force_bound", "tank_threshold")  # fmt: skip
 
 
 @kernel(inline=True)
@@ -450,3 +458,110 @@ def report(io: np.ndarray) -> dict:
         "torque_clipped_samples": int(io[st + S_CLIPPED]),
         "tank_min": None if math.isnan(io[st + S_TANK_MIN]) else float(io[st + S_TANK_MIN]),
     }
+
+
+# -- the passivity layer in the continuous mode ------------------------------------------------------------
+
+#: the continuous tank's default threshold (J), below which it starts to scale a torque that gives power
+TANK_THRESHOLD_DEFAULT = 0.01
+#: how many integration steps the layer's ramp and band span at least: the steepest slope of
+#: :func:`smootherstep` (15/8) over the largest rate x step at which RK4 is accurate (0.5, as
+#: smartgym.build.MAX_RATE_STEP), so that the layer never makes the closed loop stiff for the integrator
+RESOLUTION_STEPS = 15.0 / 8.0 / 0.5
+#: the safety settings the continuous mode takes: the torque limit (a saturation) and the passivity layer; the
+#: others act on samples
+CONTINUOUS_SAFETY_KEYS = ("torque_limit", "passivity", "tank_threshold")
+
+
+def continuous_port(mp: np.ndarray, safety: dict, step: float, inertia_min: float) -> None:
+    """Set up a machine's packed actuator port (:mod:`smartgym.machines.kernels`) for a continuous run with
+    ``safety`` (keys of :data:`CONTINUOUS_SAFETY_KEYS`), integrated with RK4 steps of ``step`` s on a machine of
+    least inertia ``inertia_min``: the torque limit, the lower of the machine's and the table's, and the tank
+    (:func:`tank_torque`), which takes its initial energy at the run's first evaluation."""
+    mp[PORT_TORQUE_LIMIT] = min(mp[PORT_TORQUE_LIMIT], safety.get("torque_limit", math.inf))
+    if safety.get("passivity", "off") == "tank":
+        mp[TANK_ENERGY] = math.nan
+        mp[TANK_THRESHOLD] = safety.get("tank_threshold", TANK_THRESHOLD_DEFAULT)
+        mp[TANK_SPAN] = RESOLUTION_STEPS * step
+        mp[TANK_BAND] = RESOLUTION_STEPS * step / inertia_min
+
+
+@kernel(inline=True)
+def smootherstep(u):
+    """0 for u <= 0, 1 for u >= 1, ``u^3 (10 - 15 u + 6 u^2)`` between: C2 (its first and second derivatives
+    vanish at both ends), so a right-hand side through it stays smooth enough for RK4. Its steepest slope is 15/8,
+    at u = 1/2."""
+    if u >= 1.0:
+        return 1.0
+    if u <= 0.0:
+        return 0.0
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+@kernel(inline=True)
+def tank_torque(mp, torque, xd, w_motor, stored):
+    """The torque the continuous passivity layer applies for ``torque`` (already saturated) at the velocity xd,
+    with the motor's work so far ``w_motor`` (the ledger's ``int T xd``) and the controller's stored energy
+    ``stored`` (read once, at the run's first evaluation: the tank's initial energy E0).
+
+    The tank is ``E = E0 - int T_a xd dt``: no state of its own, the ledger integrates the work. The applied
+    torque is ``T_a = s T``, with ``P = T xd`` the power the motor would give, r the C2 ramp :func:`smootherstep`
+    (0 at an empty tank, 1 at a full one), c = :data:`RESOLUTION_STEPS` and h the integration step:
+
+    - ``P <= -w``, the motor absorbs: ``s = 1``, with the band ``w = c h T^2 / M_min``;
+    - ``P > 0``, it would give: ``s = r(E / E_r)``;
+    - ``-w < P <= 0``: ``s = r + (1 - r) g(P)``, g from 1 at ``P = -w`` to 0 at ``P = 0`` (1 - smootherstep): the
+      blend in the power that keeps s continuous where the power changes sign (both branches give r at P = 0);
+
+    over the ramp's span ``E_r = sqrt(E_th^2 + (c h)^2 (w^2 + max(P, 0)^2))``: the threshold E_th, or c
+    integration steps of the power, whichever is larger (smoothly). The spans are what RK4 resolves: the
+    tank's drain changes with E at most at ``(15/8) |P| / E_r <= 0.5 / h``, and the torque with the velocity
+    at most at ``(15/8) T^2 / (w M) <= 0.5 / h`` (the largest rate x step of smartgym.build.MAX_RATE_STEP).
+
+    Why the motor never gives more than the tank held: the applied power ``s P`` is positive only through
+    ``r(E / E_r) P``, which vanishes at E <= 0 (in the band it is negative). So ``dE/dt >= 0`` wherever E <= 0:
+    in exact arithmetic E stays >= 0, ``int T_a xd <= E0``. Where ``E >= E_r`` (for a torque that absorbs or
+    gives little, ``E >= sqrt(E_th^2 + (c h w)^2)``, about E_th) the torque is the controller's exactly. The
+    spans shrink with the step: as h -> 0 the layer tends to the ideal tank, which cuts a giving torque exactly
+    when the tank is empty.
+
+    Slots of ``mp`` (:mod:`smartgym.machines.kernels`): TANK_ENERGY = E0 (``inf``: the layer is off; ``nan``: the
+    tank takes ``stored`` now), TANK_THRESHOLD = E_th, TANK_SPAN = c h, TANK_BAND = c h / M_min."""
+    e0 = mp[TANK_ENERGY]
+    if e0 == math.inf:
+        return torque
+    if e0 != e0:
+        e0 = max(stored, 0.0)
+        mp[TANK_ENERGY] = e0
+    p = torque * xd
+    band = mp[TANK_BAND] * torque * torque
+    if p <= -band:
+        return torque
+    e = e0 - w_motor
+    th = mp[TANK_THRESHOLD]
+    ch = mp[TANK_SPAN]
+    giving = max(p, 0.0)
+    span = math.sqrt(th * th + ch * ch * (band * band + giving * giving))
+    if e >= span:
+        return torque
+    r = smootherstep(e / span)
+    if p > 0.0:
+        return torque * r
+    # -w < P <= 0 (so w > 0): from 1 (absorbing) to r at zero power
+    return torque * (r + (1.0 - r) * (1.0 - smootherstep((p + band) / band)))
+
+
+@kernel(inline=True)
+def record_status(io, mp, w_motor):
+    """(supervisor state, tank energy) for the record. In the sampled mode the supervisor's (:func:`status`);
+    with the continuous tank on, the run state and ``E0 - W_motor``, whose lowest value at the samples is kept
+    in io for :func:`report` (the continuous loop writes io only here)."""
+    e0 = mp[TANK_ENERGY]
+    if e0 == math.inf:
+        return status(io)
+    st = int(io[O_STATE])
+    e = e0 - w_motor
+    io[st + S_TANK] = e
+    if not io[st + S_TANK_MIN] <= e:  # nan until the first sample
+        io[st + S_TANK_MIN] = e
+    return io[st + S_MODE], e

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from smartgym.engine import closed_loop as cl
-from smartgym.engine.safety import make_io
+from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, continuous_port, make_io
 from smartgym.machines import RotaryMachine
 from smartgym.users import User
 
@@ -76,7 +76,9 @@ def run(
 
     ``safety`` (the settings of :func:`smartgym.engine.safety.make_io`) puts the safety supervisor between the
     controller and the actuator, ``faults`` (dicts with kind, signal, start, duration, size) corrupts the
-    sensors or the actuator; both need the sampled mode.
+    sensors or the actuator; both need the sampled mode, except the torque limit and the passivity layer
+    (:data:`~smartgym.engine.safety.CONTINUOUS_SAFETY_KEYS`), which the continuous mode applies at the actuator
+    port (:func:`~smartgym.engine.safety.continuous_port`).
 
     ``mode="continuous"`` integrates plant, controller and ledger as one ODE with RK4 steps of
     ``1/(control_rate*substeps)``; ``mode="sampled"`` holds the controller's torque between samples.
@@ -92,10 +94,16 @@ def run(
         raise ValueError(f"record_every must be >= 1 and divide the run's {n_steps} control periods, not {every}")
     if torque_noise and mode != "sampled":
         raise ValueError("torque_noise needs mode='sampled': a continuous closed loop has no samples to measure")
-    if (safety is not None or faults) and mode != "sampled":
-        raise ValueError("the safety supervisor and injected faults act on samples: they need mode='sampled'")
+    if faults and mode != "sampled":
+        raise ValueError("injected faults act on samples: they need mode='sampled'")
+    if safety is not None and mode != "sampled" and not set(safety) <= set(CONTINUOUS_SAFETY_KEYS):
+        extra = sorted(set(safety) - set(CONTINUOUS_SAFETY_KEYS))
+        raise ValueError(f"the safety settings {extra} act on samples: they need mode='sampled' (the continuous "
+                         f"mode takes {list(CONTINUOUS_SAFETY_KEYS)})")
     ctrl = loop.controller
     mp, up, cp = loop.machine.pack(), loop.user.pack(), ctrl.pack()
+    if safety is not None and mode == "continuous":
+        continuous_port(mp, safety, 1.0 / (control_rate * int(substeps)), loop.machine.inertia_bounds()[0])
     y = initial_state(loop, x0, xdot0)
     q = ctrl.initial_discrete_state()
     ctrl.on_start(y, q)
