@@ -252,7 +252,16 @@ def test_adversarial_users_never_break_eq7_with_the_layer(kind, gamma, rate, use
 @pytest.mark.parametrize(
     ("edit", "key"),
     [
-        (lambda d: d["simulation"].update(mode="continuous"), "simulation.mode"),
+        # the continuous mode takes the torque limit and the passivity layer only: the first key that needs
+        # samples, in the table's order, is named
+        (lambda d: d["simulation"].update(mode="continuous"), "safety.velocity_limit"),
+        (
+            lambda d: (d["simulation"].update(mode="continuous"),
+                       d.update(safety=dict(torque_limit=30.0, passivity="tank", watchdog_timeout=0.005))),
+            "safety.watchdog_timeout",
+        ),  # fmt: skip
+        (lambda d: d["safety"].update(tank_threshold=0.1), "safety.tank_threshold"),  # the continuous layer's
+        (lambda d: d["safety"].pop("velocity_limit"), "safety.velocity_limit"),
         (lambda d: d["safety"].update(torque_limit=-1.0), "safety.torque_limit"),
         (lambda d: d["safety"].update(safe_state="coast"), "safety.safe_state"),
         (lambda d: d["safety"].pop("force_range"), "safety.force_range"),
@@ -262,8 +271,9 @@ def test_adversarial_users_never_break_eq7_with_the_layer(kind, gamma, rate, use
     ],
 )
 def test_bad_safety_tables_are_refused_with_their_key(edit, key):
-    """The supervisor needs samples, positive limits, a known safe state and the sensor range; a fault names a
-    known kind and a signal that has it."""
+    """The supervisor needs samples (the continuous mode refuses every key but the torque limit and the passivity
+    layer), positive limits, a known safe state, the speed limit and the sensor range; the sampled layer has no
+    threshold; a fault names a known kind and a signal that has it."""
     d = copy.deepcopy(scenario("crank-part1").data)
     edit(d)
     with pytest.raises(ScenarioError) as err:

@@ -25,6 +25,7 @@ from smartgym.controllers.self_optimizing import (
 )
 from smartgym.engine import ClosedLoop
 from smartgym.engine.closed_loop import BASE_COLUMNS
+from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, TANK_THRESHOLD_DEFAULT
 from smartgym.machines import ConstantInertiaMachine, ElbowMachine, RotaryMachine
 from smartgym.objectives import ModifiedPower
 from smartgym.references import ConstantField, PeriodicField, VelocityField
@@ -341,18 +342,41 @@ def build(scenario: Scenario) -> Plan:
 PLAUSIBILITY_MARGIN = 2.0
 
 
+#: the [safety] keys that act on samples (the sensors, the supervisor's checks and states, the encoder), with
+#: the value that asks nothing of them (the schema's default; None: any value asks), which the continuous mode
+#: therefore refuses; it takes the torque limit (a saturation) and the passivity layer (engine.safety
+#: CONTINUOUS_SAFETY_KEYS)
+SAMPLED_ONLY = {"velocity_limit": None, "force_range": None, "torque_rate_limit": None, "watchdog_timeout": None,
+                "safe_state": "zero_torque", "brake_gain": 1.0, "reset_times": [], "start_times": [],
+                "encoder_resolution": None}  # fmt: skip
+#: the keys of the continuous layer, which the sampled one (a worst case per period) has no use for
+CONTINUOUS_ONLY = ("tank_threshold",)
+
+
 def _safety(scenario: Scenario, machine, control_rate: float) -> tuple[dict | None, tuple]:
     """The supervisor's settings from [safety], with the bounds its plausibility checks derive from the machine,
-    and the [[faults]]; both need the sampled mode."""
+    and the [[faults]]; in the continuous mode, which has no samples, only the torque limit and the passivity
+    layer (:func:`_continuous_safety`)."""
     d = scenario.data.get("safety")
     faults = tuple({"duration": math.inf, **f} for f in scenario.data.get("faults", []))
-    if (d is not None or faults) and scenario.data["simulation"]["mode"] != "sampled":
-        key = "safety" if d is not None else "faults"
-        raise ScenarioError(
-            "simulation.mode",
-            f"[{key}] acts on samples (sensors, a supervisor at the control rate): it needs the sampled mode",
-            "set simulation.mode = 'sampled'",
-        )
+    if scenario.data["simulation"]["mode"] != "sampled":
+        return _continuous_safety(d, faults), faults
+    if d is not None:
+        for key in ("velocity_limit", "force_range"):
+            if key not in d:
+                raise ScenarioError(
+                    f"safety.{key}",
+                    "is required in the sampled mode: the supervisor's plausibility checks are bounded by it",
+                    f"give safety.{key}",
+                )
+        for key in CONTINUOUS_ONLY:
+            if key in d:
+                raise ScenarioError(
+                    f"safety.{key}",
+                    "belongs to the continuous mode's passivity layer; the sampled layer bounds each period's "
+                    "worst-case work instead (docs/reliability.md)",
+                    f"remove safety.{key}, or set simulation.mode = 'continuous'",
+                )
     for i, f in enumerate(faults):
         if f["kind"] == "torque_saturation" and f["signal"] not in ("torque", "all"):
             raise ScenarioError(
@@ -381,6 +405,32 @@ def _safety(scenario: Scenario, machine, control_rate: float) -> tuple[dict | No
     s["inertia_min"] = m_min
     s["force_bound"] = s["force_range"] + passive
     return s, faults
+
+
+def _continuous_safety(d: dict | None, faults: tuple) -> dict | None:
+    """[safety] in the continuous mode: the torque limit and the passivity layer, with the layer's defaults
+    filled in (so the summary shows them); a key that acts on samples, and any [[faults]], are refused."""
+    for key, inert in SAMPLED_ONLY.items():
+        if d is not None and key in d and (inert is None or d[key] != inert):
+            raise ScenarioError(
+                f"safety.{key}",
+                "acts on samples (sensors and a supervisor at the control rate): the continuous mode has none, and "
+                "its [safety] takes only torque_limit, passivity and tank_threshold",
+                f"remove safety.{key}, or set simulation.mode = 'sampled'",
+            )
+    if faults:
+        raise ScenarioError(
+            "faults",
+            "injected faults act on samples (the sensors, the actuator at the control rate): the continuous mode "
+            "has none",
+            "set simulation.mode = 'sampled', or remove the [[faults]]",
+        )
+    if d is None:
+        return None
+    s = {k: d[k] for k in CONTINUOUS_SAFETY_KEYS if k in d}
+    if s.get("passivity", "off") == "tank":
+        s.setdefault("tank_threshold", TANK_THRESHOLD_DEFAULT)
+    return s
 
 
 def _inertia_and_passive_torque(machine, v_max: float) -> tuple[float, float]:

@@ -15,7 +15,9 @@ BY_WATCHDOG = ("dropout", "stale")
 
 def safety(plan, df, io: np.ndarray) -> dict:
     """Events (time and cause), final state, torque limit held at every recorded sample, and each fault's
-    detection latency from the time it became observable."""
+    detection latency from the time it became observable. In the continuous mode (no supervisor: the torque
+    limit is a saturation and the tank the continuous one, :func:`smartgym.engine.safety.tank_torque`), the
+    clipped samples are the recorded ones at the limit."""
     out = sf.report(io)
     s = plan.safety
     dt = 1.0 / plan.control_rate
@@ -24,6 +26,8 @@ def safety(plan, df, io: np.ndarray) -> dict:
         out["settings"] = {k: s[k] for k in sf.SAFETY_KEYS if k in s}
         out["torque_limit_held"] = bool(np.all(torque <= s["torque_limit"] * (1 + 1e-12)))
         out["torque_max"] = float(torque.max())
+        if plan.mode == "continuous":
+            out["torque_clipped_samples"] = int(np.sum(torque >= s["torque_limit"] * (1 - 1e-12)))
     faults = []
     for f in plan.faults:
         row = {k: f[k] for k in ("kind", "signal", "start", "duration", "size")}

@@ -954,14 +954,28 @@ CONTROLLER = KindTable(
 
 SAFETY = Table(
     (
-        Field("torque_limit", POSITIVE, "N m", "Largest torque the supervisor lets through to the actuator."),
-        Field("velocity_limit", POSITIVE, "rad/s", "A measured speed above it is a fault."),
+        Field(
+            "torque_limit",
+            POSITIVE,
+            "N m",
+            "Largest torque the supervisor lets through to the actuator (continuous mode: a saturation).",
+        ),
+        Field(
+            "velocity_limit",
+            POSITIVE,
+            "rad/s",
+            "A measured speed above it is a fault. Required in the sampled mode; the continuous mode, which has no "
+            "samples, refuses it, like every key below but passivity and tank_threshold.",
+            OPTIONAL,
+        ),
         Field(
             "force_range",
             POSITIVE,
             "N m",
             "Range of the user-torque sensor (the largest user torque the machine is built for): a reading "
-            "beyond it is implausible, and it bounds the accelerations the plausibility checks allow.",
+            "beyond it is implausible, and it bounds the accelerations the plausibility checks allow. Required "
+            "in the sampled mode.",
+            OPTIONAL,
         ),
         Field("torque_rate_limit", POSITIVE, "N m/s", "Largest change of the torque per second (run state).", OPTIONAL),
         Field("watchdog_timeout", POSITIVE, "s", "A fault when no fresh measurement arrives for this long.", OPTIONAL),
@@ -977,8 +991,19 @@ SAFETY = Table(
             "passivity",
             Choice(("off", "tank")),
             "",
-            "The passivity layer: an energy tank at the motor port with Hannaford & Ryu's passivity controller.",
+            "The passivity layer: an energy tank at the motor port (sampled mode: with Hannaford & Ryu's "
+            "passivity controller; continuous mode: a smooth scaling of the torque that gives power, "
+            "docs/reliability.md).",
             "off",
+        ),
+        Field(
+            "tank_threshold",
+            POSITIVE,
+            "J",
+            "Continuous mode only: the tank's level below which a torque that gives power is scaled down, by a "
+            "smooth ramp to zero at an empty tank (absent: 0.01 J). The ramp also spans at least 3.75 integration "
+            "steps of the power, so that the integrator resolves it (docs/reliability.md).",
+            OPTIONAL,
         ),
         Field(
             "reset_times",
@@ -1036,7 +1061,14 @@ SCHEMA = Table(
         Field("objective", OBJECTIVE, "", "What the optimal reference optimizes.", {}),
         Field("reference", REFERENCE, "", "The velocity field the controller tracks.", {}),
         Field("controller", CONTROLLER, "", "The passive controller."),
-        Field("safety", SAFETY, "", "The safety supervisor between controller and actuator (sampled mode).", OPTIONAL),
+        Field(
+            "safety",
+            SAFETY,
+            "",
+            "The safety supervisor between controller and actuator (sampled mode); in the continuous mode, the "
+            "torque limit and the passivity layer only.",
+            OPTIONAL,
+        ),
         Field("faults", ArrayOf(FAULT), "", "Faults injected into the sensors or the actuator (sampled mode).", []),
     )
 )
