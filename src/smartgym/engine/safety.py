@@ -495,7 +495,8 @@ def smootherstep(u):
         return 1.0
     if u <= 0.0:
         return 0.0
-    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+    v = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+    return v if v < 1.0 else 1.0  # rounding can leave an ulp above 1 just below u = 1: a scaling never amplifies
 
 
 @kernel(inline=True)
