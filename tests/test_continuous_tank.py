@@ -306,3 +306,20 @@ def test_adversarial_users_never_break_eq7_with_the_layer(family):
         assert tank_min >= -ROUNDING, tank_min
 
     case()
+
+
+def test_output_contract_in_the_continuous_mode(tmp_path):
+    """shared/tools/check_output.py on a continuous run with [safety]: the time series has safety_state and
+    tank_energy, the summary a safety section with the layer's settings (its default threshold filled in) and
+    tank_min; the saved scenario (defaults resolved) loads and builds again."""
+    from test_outputs import check_output
+
+    folder = smartgym.simulate(scenario("kapadia-sec6", 5.0)).save(tmp_path / "tank")
+    check_output(folder)
+    summary = json.loads((folder / "summary.json").read_text())
+    s = summary["safety"]
+    assert summary["mode"] == "continuous" and s["final_state"] == "run" and s["events"] == []
+    assert s["settings"] == {"torque_limit": 100.0, "passivity": "tank", "tank_threshold": TANK_THRESHOLD_DEFAULT}
+    assert s["tank_min"] == 0.0  # RISE starts with an empty tank, E_ctrl(0) = 0
+    again = smartgym.load_scenario(next(folder.glob("*.toml")))
+    assert build(again).safety == build(scenario("kapadia-sec6", 5.0)).safety
