@@ -17,10 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, target
+from hypothesis import assume, example, given, settings, target
 from hypothesis import strategies as st
 
 import smartgym
+import strategies as S
 from conftest import crank, hill_user
 from smartgym.controllers import VelocityFieldController
 from smartgym.engine import ClosedLoop, run
@@ -283,65 +284,204 @@ def test_output_contract_with_safety(tmp_path):
     assert summary["safety"]["events"][0]["cause"] == "non-finite measurement"
 
 
-_seen_all = {"cases": 0, "smallest_margin": math.inf, "worst": None}
+# -- drawn machines, users and gains, for every controller (issue 6 item 4; tests/strategies.py) -----------------
+#: cases per drawn test: the profile's (ci 60, deep 2000), and at least 150 (a case is a few tens of ms)
+DRAWN = max(150, settings.default.max_examples)
+DRAWN_STATS = STATS.with_name(STATS.stem + "-drawn.json")
+_drawn: dict = {}
 
 
-@settings(deadline=None, max_examples=25)
-@given(
-    name=st.sampled_from(["crank-part2", "kapadia-sec6"]),
-    rate=st.sampled_from([2000.0, 1000.0, 500.0, 200.0]),
-    user=st.one_of(
-        st.fixed_dictionaries(
-            {
-                "kind": st.just("random"),
-                "amplitude": st.floats(0.5, 40.0),
-                "bandwidth": st.floats(0.1, 30.0),
-                "seed": st.integers(0, 10**6),
-            }
-        ),
-        st.fixed_dictionaries({"kind": st.just("damper"), "c": st.floats(0.0, 20.0)}),
-    ),
-)
-def test_part2_and_rise_never_break_eq7_with_the_layer(name, rate, user):
-    """The adversarial users of the test above against Part II's self-optimizing controller and the RISE
-    controller (whose own theorem covers no user that pulls or brakes), sampled, with the layer: eq. 7 holds
-    to the integrator's error in every case."""
-    d = copy.deepcopy(scenario(name, duration=5.0).data)
-    d["user"] = user
-    d["simulation"]["control_rate"] = rate
-    d["simulation"]["substeps"] = int(math.ceil(2000.0 / rate))
-    r = smartgym.simulate(parse_scenario(d))
+def _tally(label: str) -> dict:
+    return _drawn.setdefault(label, {"tried": 0, "refused": 0, "refused_by": {}, "cases": 0, "faulted_by": {},
+                                     "smallest_margin": math.inf, "worst": None})  # fmt: skip
+
+
+def _write_drawn() -> None:
+    DRAWN_STATS.write_text(json.dumps(_drawn, indent=1, default=str))
+
+
+def drawn_run(label: str, d: dict):
+    """Load and simulate a drawn scenario. One the loader refuses (a ScenarioError naming its key) is counted
+    and rejected; tests/strategies.py draws inside the accepted region, so these stay rare."""
+    s = _tally(label)
+    s["tried"] += 1
+    try:
+        r = smartgym.simulate(parse_scenario(d))
+    except ScenarioError as err:
+        s["refused"] += 1
+        s["refused_by"][err.key] = s["refused_by"].get(err.key, 0) + 1
+        _write_drawn()
+        assume(False)
+    s["cases"] += 1
+    events = r.summary["safety"]["events"]
+    if events:  # the supervisor declared a fault: from then on the safe state's zero torque
+        s["faulted_by"][events[0]["cause"]] = s["faulted_by"].get(events[0]["cause"], 0) + 1
+    return r
+
+
+def eq7(r) -> tuple[float, float]:
+    """(eq. 7's margin, its tolerance: the tank's and the plant integrator's, as test_fault_matrix)."""
     df = r.timeseries
-    machine = smartgym.build.build(r.scenario).loop.machine
+    machine = smartgym.build.build_machine(r.scenario.data["machine"])
     cols = [df[c].to_numpy() for c in ("x", "xdot", "supplied_energy", "motor_work")]
     tol = tank_tolerance(df["motor_torque"].to_numpy()) + integration_error(machine, *cols)
     margin = r.summary["passivity"]["margin"]
+    return (margin if math.isfinite(margin) else -math.inf), tol
+
+
+def motor_net_work(r) -> tuple[float, float]:
+    """(-max int T qd, its tolerance) for the elbow: the tank starts at E_ctrl(0) = 0 (the ICL controller stores
+    no energy), so with the layer the motor's net work never exceeds 0. The record's int T qd and the tank's
+    sum T dx agree to rounding (T is held over each RK4 step, so the two integrals are the same linear invariant),
+    which the tolerance allows beyond the tank's own."""
+    work = r.timeseries["motor_work"].to_numpy()
+    tol = tank_tolerance(r.timeseries["motor_torque"].to_numpy()) + 1e-12 * float(np.sum(np.abs(np.diff(work))))
+    worst = float(np.max(work))
+    return (-worst if math.isfinite(worst) else -math.inf), tol
+
+
+def _check_drawn(label: str, d: dict, measure=eq7) -> None:
+    r = drawn_run(label, d)
+    margin, tol = measure(r)
     target(-margin, label="passivity margin (negated)")
-    _seen_all["cases"] += 1
-    if margin < _seen_all["smallest_margin"]:
-        _seen_all["smallest_margin"] = margin
-        _seen_all["worst"] = dict(name=name, rate=rate, user=user, margin=margin, tolerance=tol)
-    STATS.with_name(STATS.stem + "-builtins.json").write_text(json.dumps(_seen_all, indent=1))
+    s = _tally(label)
+    if margin < s["smallest_margin"]:
+        s.update(smallest_margin=margin, worst=dict(margin=margin, tolerance=tol, scenario=d))
+    _write_drawn()
+    assert margin >= -tol, (margin, tol, d)
+
+
+@settings(deadline=None, max_examples=DRAWN)
+@example(S.builtin("crank-part1", 200.0, 4.0, {"kind": "random", "amplitude": 40.0, "bandwidth": 30.0, "seed": 1}))
+@given(S.part1())
+def test_drawn_part1_never_breaks_eq7_with_the_layer(d):
+    """Hypothesis, steered (target) towards the smallest margin: Part I through the loader, with drawn machines,
+    Hill surfaces, users (pushing, pulling, braking, oscillating up to 30 Hz) and gains (PVFC or dynamic damping,
+    M2, Ebar, gamma up to the rate's bound, rho), sampled from 2 kHz to 200 Hz with the layer: int F xd >=
+    -E(0) - tolerance in every case (Part I eq. 7)."""
+    _check_drawn("part1", d)
+
+
+@settings(deadline=None, max_examples=DRAWN)
+@example(S.builtin("crank-part2", 1000.0, 4.0, {"kind": "random", "amplitude": 40.0, "bandwidth": 10.0, "seed": 1}))
+@given(S.part2())
+def test_drawn_part2_never_breaks_eq7_with_the_layer(d):
+    """The same for Part II's self-optimizing controller: drawn machines, Hill surfaces (and the projection's
+    bounds around them), adversaries and every gain of the controller (flywheel, energy, gamma, bounds, observer
+    and adaptation, training inside Theorem 1's band, supervisor, a small basis); eq. 7 to the tolerance."""
+    _check_drawn("part2", d)
+
+
+@settings(deadline=None, max_examples=DRAWN)
+@example(S.builtin("kapadia-sec6", 1000.0, 4.0, {"kind": "damper", "c": 2.0}))
+@given(S.rise())
+def test_drawn_rise_never_breaks_eq7_with_the_layer(d):
+    """The same for the RISE controller, whose own Theorem 2 covers only a user with tau >= 0 (docs/rise.md):
+    drawn inertias, exponential Hill users or adversaries, ks and beta (above eq. 21's bound, or reported only),
+    the extremum search's parameters or a constant set-point; eq. 7 to the tolerance."""
+    _check_drawn("rise", d)
+
+
+@settings(deadline=None, max_examples=DRAWN)
+@example(S.builtin("elbow-icl", 1000.0, 20.0))
+@given(S.icl())
+def test_drawn_elbows_motor_never_gives_energy_with_the_layer(d):
+    """The ICL elbow assists by design; with the layer its motor's net work never exceeds the tank it started
+    with, 0, whatever the drawn arm, muscle (strength, fatigue, stimulator), curl and gains (k1-k4, k_m, alpha,
+    Gamma_e, Gamma_m, initial estimates, stacks, window)."""
+    _check_drawn("icl", d, motor_net_work)
+
+
+@pytest.mark.parametrize(
+    ("label", "strategy", "measure"),
+    [("rise", S.rise(passivity="off"), eq7), ("icl", S.icl(passivity="off"), motor_net_work)],
+)
+def test_without_the_layer_drawn_cases_break_eq7(label, strategy, measure):
+    """The layer is what holds eq. 7 above: searching the drawn scenarios without it (target() towards the most
+    negative margin) finds cases the loader accepts that break it beyond the tolerance (RISE's Theorem 2 covers
+    no user who pulls or brakes, docs/rise.md; the elbow's motor assists, docs/icl.md); the worst of them, with
+    the layer, keeps eq. 7."""
+    found = {"margin": math.inf}
+
+    @settings(deadline=None, max_examples=60, database=None)
+    @given(strategy)
+    def search(d):
+        margin, tol = measure(drawn_run(label + " without the layer", d))
+        target(-margin, label="passivity margin (negated)")
+        if margin < found["margin"]:
+            found.update(margin=margin, tolerance=tol, scenario=d)
+
+    search()
+    s = _tally(label + " without the layer")
+    s.update(smallest_margin=found["margin"], worst=dict(found))
+    _write_drawn()
+    assert found["margin"] < -found["tolerance"], found
+    d = copy.deepcopy(found["scenario"])
+    d["safety"]["passivity"] = "tank"
+    margin, tol = measure(smartgym.simulate(parse_scenario(d)))
     assert margin >= -tol, (margin, tol)
 
 
-@settings(deadline=None, max_examples=10)
-@given(
-    rate=st.sampled_from([2000.0, 1000.0, 500.0]),
-    effectiveness=st.floats(0.02, 0.08),
-    fatigue=st.floats(0.5, 1.0),
-)
-def test_the_layer_keeps_the_elbows_motor_from_giving_energy(rate, effectiveness, fatigue):
-    """The ICL elbow's motor assists by design; with the layer its net work never exceeds the tank it started
-    with, E_ctrl(0) = 0: int T qd <= 0, whatever the muscle (its strength and fatigue drawn)."""
-    d = copy.deepcopy(scenario("elbow-icl", duration=20.0).data)
-    d["simulation"]["control_rate"] = rate
-    d["simulation"]["substeps"] = int(math.ceil(2000.0 / rate))
-    d["controller"]["stack_interval"] = max(0.01, 1.0 / rate)
-    d["user"] = {"kind": "fes_muscle", "effectiveness": effectiveness, "pulse_width_max": 300.0,
-                 "fatigue": {"kind": "decay", "rate": 0.05, "floor": fatigue, "start": 5.0}}  # fmt: skip
-    d["controller"]["gain_condition"] = "report"
-    r = smartgym.simulate(parse_scenario(d))
-    work = r.timeseries["motor_work"].to_numpy()
-    assert r.summary["safety"]["tank_min"] >= -1e-9
-    assert np.max(work) <= 1e-6 * max(1.0, float(np.max(np.abs(work))))
+def braking_pvfc(**safety) -> dict:
+    """A Part I case the strategy drew (strategies.part1, rounded): PVFC at 2 kHz with gamma = 10.5, half the
+    rate's bound (4 gamma Ebar / rate = 0.25, build.MAX_RATE_STEP), the flywheel started at the crank's speed,
+    far below its desired one, and a user who brakes (c = 4.3 N m s/rad)."""
+    d = S.builtin("crank-part1", 2000.0, 4.0, {"kind": "damper", "c": 4.3}, passivity="off")
+    d["machine"].update(inertia=1.5, x0=1.5, xdot0=2.5)
+    d["objective"] = {"rho": 1.7}
+    hill = {"kind": "hill", "a": {"cos": [12.6, -0.6, 2.8]}, "b": {"cos": [4.0, -0.4]}}
+    d["controller"] = {"kind": "pvfc", "flywheel_inertia": 0.3, "energy": 12.1, "flywheel_v0": 2.5, "gamma": 10.5,
+                       "hill": hill}  # fmt: skip
+    d["safety"].update(safety)
+    return d
+
+
+def test_a_drawn_pvfc_breaks_eq7_sampled_or_clipped_without_the_layer():
+    """The PVFC of braking_pvfc, which the loader accepts, is passive in continuous time (Part I Theorem 1: margin
+    > 0) but not sampled: without the layer it gives the braking user more than it held, by 0.1 J with a torque
+    limit it never reaches (1 kN m), and by 9.7 J with the drawn one (30 N m), which clips it: its virtual
+    flywheel keeps the energy of the torque it asked for, not of the torque applied. With the layer eq. 7 holds
+    in both, to the tolerance."""
+    d = braking_pvfc()
+    c = copy.deepcopy(d)
+    c["simulation"]["mode"] = "continuous"
+    del c["safety"]
+    assert eq7(smartgym.simulate(parse_scenario(c)))[0] > 0.0
+    for limit, broken in ((1e3, -0.05), (30.0, -5.0)):
+        r = smartgym.simulate(parse_scenario(braking_pvfc(torque_limit=limit)))
+        assert (r.summary["safety"]["torque_clipped_samples"] > 0) == (limit == 30.0)
+        assert eq7(r)[0] < broken
+        margin, tol = eq7(smartgym.simulate(parse_scenario(braking_pvfc(torque_limit=limit, passivity="tank"))))
+        assert margin >= -tol, (limit, margin, tol)
+
+
+@given(amplitude=st.floats(0.5, 40.0), frequency=st.floats(0.1, 30.0), seed=st.integers(0, 10**6))
+def test_the_drawn_sine_user_oscillates_at_the_drawn_frequency(amplitude, frequency, seed):
+    """strategies.sine_user, a random user of one component: amplitude sin(2 pi f t + phi), so periodic with
+    period 1/f and bounded by the amplitude."""
+    user = smartgym.build.build_user(S.sine_user(amplitude, frequency, seed), 0, Path("."))
+    t = np.linspace(0.0, 2.0, 97)
+    now = np.array([user.force(ti, 0.0, 0.0) for ti in t])
+    later = np.array([user.force(ti + 1.0 / frequency, 0.0, 0.0) for ti in t])
+    np.testing.assert_allclose(later, now, atol=1e-6 * amplitude)
+    quarter = np.array([user.force(ti + 0.25 / frequency, 0.0, 0.0) for ti in t])
+    np.testing.assert_allclose(np.hypot(now, quarter), amplitude, rtol=1e-6)  # sin^2 + cos^2 = 1
+
+
+@pytest.mark.parametrize("label", list(S.CONTROLLERS))
+def test_the_strategies_draw_what_the_loader_accepts(label):
+    """tests/strategies.py draws inside the region the loader accepts (its conditions computed from the drawn
+    machine and user): at least 80% of the draws load, so the property tests above are not mostly rejections."""
+    seen = {"tried": 0, "refused": []}
+
+    @settings(deadline=None, max_examples=100, database=None)
+    @given(S.CONTROLLERS[label]())
+    def load(d):
+        seen["tried"] += 1
+        try:
+            smartgym.build.build(parse_scenario(d))
+        except ScenarioError as err:
+            seen["refused"].append(str(err))
+
+    load()
+    assert len(seen["refused"]) <= 0.2 * seen["tried"], seen["refused"][:3]
