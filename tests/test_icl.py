@@ -221,6 +221,27 @@ def test_stimulator_range_is_kept_and_counted():
     assert r.summary["stacks"]["fes"]["identity_residual"] < 1e-9
 
 
+def test_a_zero_true_parameter_has_a_defined_relative_error():
+    """An elbow without gravity's torque or passive stiffness (mgl = k_e1 = 0, so -k_e1 k_e2 = 0 too), which the
+    schema admits (found by tests/strategies.icl): the relative estimate error of a zero parameter is the limit of
+    |e - t|/|t|, 0 for an exact estimate and infinite otherwise, in the summary and Fig. 4, with no division by
+    zero (it warned, and 0/0 counted as within 5%), nor an overflow for a subnormal one."""
+    import warnings
+
+    from smartgym.results.figures_icl import icl_estimate_errors
+    from smartgym.results.summary_icl import relative_errors
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        errors = relative_errors(np.array([1.0, 0.0, 0.5, 1.0]), np.array([2.0, 0.0, 0.0, 1e-310]))
+        assert errors.tolist() == [0.5, 0.0, math.inf, math.inf]
+        r = smartgym.simulate(scenario("machine.mgl=0", "machine.k_e1=0", "simulation.duration=12"))
+        assert icl_estimate_errors(r) is not None
+    motor = r.summary["parameter_estimates"]["motor"]
+    assert motor["true"][1] == motor["true"][2] == 0.0 and motor["true"][4] == 0.0  # -k_e1 k_e2 = -0.0
+    assert motor["relative_error"][1] == math.inf and motor["within_5_percent_from"] is None
+
+
 def test_sampled_mode_runs_the_same_controller():
     """The sampled loop (zero-order hold at 1 kHz, the controller's integrals from its samples) tracks as well
     as the continuous one to 1e-3 deg RMS, and eq. 27 holds to the rectangle rule's error, O(dt)."""

@@ -12,6 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from smartgym.results.figures import _col, _envelope, _section, figure
+from smartgym.results.summary_icl import relative_errors
 
 if TYPE_CHECKING:
     from smartgym.results.result import Result
@@ -143,7 +144,7 @@ def icl_estimate_errors(result: Result) -> Figure | None:
         if truth is None:
             return None
         for i in range(5):
-            err = np.abs(_col(result, f"theta_{which}_{i}") - truth[i]) / abs(truth[i])
+            err = relative_errors(_col(result, f"theta_{which}_{i}"), truth[i])
             ax.semilogy(*_envelope(t, np.maximum(err, 1e-12)), color="k", lw=1.0, ls=STYLES[i], label=NAMES[i])
         ax.axhline(0.05, color="0.4", lw=0.8, ls=":")
         ax.set_ylabel(label + " error")

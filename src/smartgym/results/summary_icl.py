@@ -52,8 +52,16 @@ def estimate_history(df, which: str) -> np.ndarray:
 
 
 def relative_errors(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """|estimate - truth| / |truth|, elementwise (the truth has no zero entry: eq. 9's parameters)."""
-    return np.abs(estimate - truth) / np.abs(truth)
+    """|estimate - truth| / |truth|, elementwise. A true parameter may be 0 (an elbow without gravity's torque,
+    mgl = 0, or without passive stiffness, k_e1 = 0, or damping): its relative error is then 0 for an exact
+    estimate and infinite for any other, the limit of the ratio (so "within 5%" means exact there)."""
+    estimate, truth = np.broadcast_arrays(np.asarray(estimate, float), np.asarray(truth, float))
+    off = np.abs(estimate - truth)
+    scale = np.abs(truth)
+    out = np.where(off == 0.0, 0.0, np.inf)
+    with np.errstate(over="ignore"):  # a subnormal truth: the ratio overflows to inf, its value
+        np.divide(off, scale, out=out, where=scale > 0.0)
+    return out
 
 
 def converged_from(t: np.ndarray, history: np.ndarray, truth: np.ndarray, within: float = WITHIN):
