@@ -133,3 +133,21 @@ def test_theorem2_holds_for_a_field_that_varies_in_time():
     live = en > ERROR_FLOOR
     assert np.all(en[live] <= en[0] * np.exp(-0.5 * zeta * t[live]) * (1 + 1e-6))
     assert en[-1] < 1e-6 * en[0]
+
+
+def test_theorem1_summary_from_a_subnormal_start():
+    """A PVFC run from rest but for a subnormal speed (xdot0 = 1e-155 with the flywheel at rest, which the schema
+    admits; tests/strategies.part1 drew such floats): relative to its initial energy of about 1e-311 J the energy
+    drift overflows. The summary says inf, as numpy did, but without numpy's RuntimeWarning."""
+    import warnings
+
+    import smartgym
+    from smartgym.scenarios import builtin_path, load_scenario
+
+    sets = ["controller.kind=pvfc", "machine.xdot0=1e-155", "controller.flywheel_v0=0", "simulation.duration=1"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        r = smartgym.simulate(load_scenario(builtin_path("crank-part1"), sets))
+    t1 = r.summary["theorem1"]
+    assert 0.0 < r.summary["passivity"]["initial_stored_energy"] < 1e-300
+    assert t1["energy_drift_relative"] == math.inf

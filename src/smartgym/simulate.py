@@ -223,9 +223,12 @@ def theorem1(df: pd.DataFrame, c) -> dict:
     e1 = df["xdot"].to_numpy() - beta * df["v_desired"].to_numpy()
     e2 = df["flywheel_velocity"].to_numpy() - beta * df["flywheel_v_desired"].to_numpy()
     e_beta = np.hypot(e1, e2)
+    # in Python floats: relative to an initial energy of a few 1e-310 J (a start from rest but for a subnormal
+    # speed) the drift overflows to inf, which numpy's scalars would warn about
+    drift, k0 = float(np.max(np.abs(kappa - kappa[0]))), float(kappa[0])
     return {
         "beta": beta,
-        "energy_drift_relative": float(np.max(np.abs(kappa - kappa[0])) / kappa[0]) if kappa[0] > 0 else 0.0,
+        "energy_drift_relative": drift / k0 if k0 > 0 else 0.0,
         "e_beta_initial": float(e_beta[0]),
         "e_beta_final": float(e_beta[-1]),
     }
