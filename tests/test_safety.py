@@ -455,6 +455,38 @@ def test_a_drawn_pvfc_breaks_eq7_sampled_or_clipped_without_the_layer():
         assert margin >= -tol, (limit, margin, tol)
 
 
+def pushing_pvfc(rate: float, **safety) -> dict:
+    """Another Part I case the strategy drew (strategies.part1 with gamma = 0, rounded): PVFC with no convergence
+    gain, so only the skew-symmetric coupling G exchanges energy between the crank and its flywheel (Part I eqs.
+    19-21) and the loader's rate check (4 gamma Ebar = 0) has nothing to refuse, against a user who pushes and
+    pulls with 26 N m, slowly (a sinusoid below 1 Hz)."""
+    user = {"kind": "random", "amplitude": 26.0, "bandwidth": 0.76, "components": 1, "seed": 2}
+    d = S.builtin("crank-part1", rate, 2.5, user, passivity="off")
+    d["machine"].update(inertia={"cos": [0.56, -0.07], "sin": [0.0, -0.12]}, x0=4.6, xdot0=0.0)
+    hill = {"kind": "hill", "a": {"cos": [13.8, -0.3, -0.8], "sin": [-0.7]}, "b": {"cos": [6.0]}}
+    d["controller"] = {"kind": "pvfc", "flywheel_inertia": 0.22, "energy_margin": 0.05, "flywheel_v0": -1.0,
+                       "gamma": 0.0, "hill": hill}  # fmt: skip
+    d["safety"].update(safety)
+    return d
+
+
+@pytest.mark.parametrize("rate", [2000.0, 500.0])
+def test_pvfc_without_a_gain_breaks_eq7_sampled_without_the_layer(rate):
+    """The PVFC of pushing_pvfc, passive in continuous time (margin > 0), is not passive sampled, even at 2 kHz
+    and with a torque limit it never reaches: without the layer the user gets 4.4 J (2 kHz) and 21 J (500 Hz)
+    more than the machine held, because each period the coupling's torque is held while the strong user changes
+    the crank's speed. With the layer eq. 7 holds."""
+    c = pushing_pvfc(rate)
+    c["simulation"]["mode"] = "continuous"
+    del c["safety"]
+    assert eq7(smartgym.simulate(parse_scenario(c)))[0] > 0.0
+    r = smartgym.simulate(parse_scenario(pushing_pvfc(rate, torque_limit=1e4)))
+    assert r.summary["safety"]["torque_clipped_samples"] == 0 and r.summary["safety"]["events"] == []
+    assert eq7(r)[0] < -1.0
+    margin, tol = eq7(smartgym.simulate(parse_scenario(pushing_pvfc(rate, torque_limit=1e4, passivity="tank"))))
+    assert margin >= -tol, (margin, tol)
+
+
 @given(amplitude=st.floats(0.5, 40.0), frequency=st.floats(0.1, 30.0), seed=st.integers(0, 10**6))
 def test_the_drawn_sine_user_oscillates_at_the_drawn_frequency(amplitude, frequency, seed):
     """strategies.sine_user, a random user of one component: amplitude sin(2 pi f t + phi), so periodic with
