@@ -527,3 +527,20 @@ def test_the_strategies_draw_what_the_loader_accepts(label):
 
     load()
     assert len(seen["refused"]) <= 0.2 * seen["tried"], seen["refused"][:3]
+
+
+def test_the_anti_windup_keeps_eq7_when_the_actuator_clips():
+    """The PVFC of braking_pvfc in continuous time, its actuator limited to 30 N m (machine.torque_limit), which
+    clips it. Part I eq. 7 needs the flywheel to gain only what the machine gave up: driven by the torque asked
+    for, it booked the clipped difference as energy it never received and gave the braking user 9.5 J more than
+    the machine held (measured before the anti-windup). Driven by the applied torque (velocity_field_kernels.
+    dynamic_damping), eq. 7 holds to the integrator's tolerance, with no passivity layer."""
+    d = braking_pvfc()
+    d["simulation"]["mode"] = "continuous"
+    del d["safety"]
+    d["machine"]["torque_limit"] = 30.0
+    r = smartgym.simulate(parse_scenario(d))
+    torque = r.timeseries["motor_torque"].to_numpy()
+    assert np.mean(np.abs(torque) >= 30.0 * (1 - 1e-12)) > 0.005  # the limit binds (on 1.4% of the samples)
+    margin, tol = eq7(r)
+    assert margin >= -tol, (margin, tol)

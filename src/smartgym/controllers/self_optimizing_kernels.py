@@ -71,7 +71,7 @@ from smartgym.circle.packed import periodic_eval
 from smartgym.controllers.velocity_field_kernels import damping_outputs, dynamic_damping
 from smartgym.engine.closed_loop import linear_rk4_weights, sampled_steps, split_steps
 from smartgym.engine.plant import N_PLANT, closed_loop_rhs, closed_loop_stage_rhs
-from smartgym.machines.kernels import INERTIA_OFFSET
+from smartgym.machines.kernels import INERTIA_OFFSET, TORQUE_LIMIT
 
 SELF_OPTIMIZING = 2
 
@@ -351,7 +351,8 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
 
     # Dynamic damping (Part I eqs. 30-35 with B of eq. 32 built on F_d_hat: Part II eq. 16).
     M, dM = periodic_eval(cp, mo + INERTIA_OFFSET, ang)
-    torque, dv2, V2, D11, _, D22 = dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, cp[INV2E], cp[GAMMA])
+    lim = cp[mo + TORQUE_LIMIT]  # the actuator's, as the controller knows it (the anti-windup)
+    torque, dv2, V2, D11, _, D22 = dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, cp[INV2E], cp[GAMMA], lim)
     dy[o + S_V2] = dv2
 
     # Force observer (eq. 12, corrected): F_f = lambda M xd - w, w' = -lambda w + lambda r.

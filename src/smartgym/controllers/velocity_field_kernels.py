@@ -31,7 +31,7 @@ from smartgym._jit import kernel
 from smartgym.circle.packed import periodic_eval
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps
 from smartgym.engine.plant import closed_loop_rhs
-from smartgym.machines.kernels import INERTIA_OFFSET
+from smartgym.machines.kernels import INERTIA_OFFSET, TORQUE_LIMIT
 from smartgym.references.kernels import reference_eval
 from smartgym.users.kernels import hill_force
 
@@ -59,10 +59,19 @@ def damping_outputs(out, full, torque, V, V2, D11, D22, xd, v2, M, M2):
 
 
 @kernel(inline=True)
-def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma):
+def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma, lim):
     """The dynamic damping law of eq. 35 in scalars (module docstring): returns the torque T, the
     flywheel's dv2/dt, V_d2 and the entries D11, D12 (= -D21), D22 of D = -G - gamma R + B (eq. 34).
-    Part II's adaptive controller calls it with its estimate F_d_hat in place of F_d (Part II eq. 16)."""
+    Part II's adaptive controller calls it with its estimate F_d_hat in place of F_d (Part II eq. 16).
+
+    Anti-windup for the actuator's torque limit ``lim`` (N m, ``inf`` for none), which the papers do not have:
+    eq. 35 keeps ``T xd + M2 v2 v2dot = -v_a^T B v_a`` (the coupling is skew), the energy the flywheel gains
+    is what the machine gave up. With T clipped to ``T_a``, the machine exchanges ``T_a xd`` instead, and a
+    flywheel left to eq. 35 would book the difference ``(T_a - T) xd`` as energy it never received (measured:
+    a braking PVFC clipped at 30 N m gave its user 9.5 J more than the machine held). So the torque returned is
+    ``T_a`` and the flywheel is driven by it: ``M2 v2 v2dot = -v_a^T B v_a - T_a xd``, which keeps eq. 35's
+    balance, hence Part I eq. 7, with the applied torque. Below the limit nothing changes. Where v2 is nearly 0
+    (never in a run that keeps eq. 13's energy condition, for V_d2 > 0) the correction is left out."""
     V2, V2x, V2t = flywheel_field(M, dM, V, Vx, Vt, M2, Ebar)
     P1 = M * V
     P2 = M2 * V2
@@ -76,7 +85,13 @@ def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma):
     D12 = -(G12 + gamma * R12) + c * M2 * V2
     torque = -(D11 * xd + D12 * v2)
     inv_M2 = 1.0 / M2  # a constant: the division leaves the chain through the velocities
-    return torque, (D12 * xd - D22 * v2) * inv_M2, V2, D11, D12, D22
+    dv2 = (D12 * xd - D22 * v2) * inv_M2
+    if torque > lim or torque < -lim:
+        applied = lim if torque > lim else -lim
+        if abs(v2) > 1e-12 * V2:
+            dv2 -= (applied - torque) * xd * inv_M2 / v2
+        torque = applied
+    return torque, dv2, V2, D11, D12, D22
 
 
 @kernel
@@ -125,7 +140,8 @@ def velocity_field_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     V, Vx, Vt = reference_eval(cp, ro, t, ang)
     # PVFC alone (eq. 19) is the dynamic damping law without its damping B, i.e. with F_d = 0.
     Fd = hill_force(cp, ho, ang, V) if kind == DYNAMIC_DAMPING else 0.0
-    torque, dv2, V2, D11, D12, D22 = dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, cp[7], gamma)
+    lim = cp[mo + TORQUE_LIMIT]  # the actuator's, as the controller knows it (the anti-windup)
+    torque, dv2, V2, D11, D12, D22 = dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, cp[7], gamma, lim)
     dy[o] = dv2
 
     if not damping_outputs(out, full, torque, V, V2, D11, D22, xd, v2, M, M2):
