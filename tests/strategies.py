@@ -15,7 +15,8 @@ drawn values (``smartgym.build``, the designs' checks in ``smartgym.controllers`
   of control periods shorter than half a curl, and a stack interval of at least one period (``icl.design``).
 
 A draw the loader refuses anyway is the caller's to count and reject (``hypothesis.assume``). The continuous mode
-is ``mode="continuous"`` (no ``[safety]`` table; the PVFC rate is then checked against the integration step).
+is ``mode="continuous"`` (``[safety]`` then holds only the passivity layer, when asked for; the PVFC rate is then
+checked against the integration step).
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ def fraction(lo: float = 0.0, hi: float = 1.0):
 def apply_simulation(d: dict, name: str, rate: float, duration: float, mode: str, passivity: str) -> None:
     """Sampled (or continuous) at ``rate``, the plant integrated at 0.5 ms or finer (its energy error, which the
     tests allow, stays small), no record decimation; in the sampled mode the supervisor with the passivity
-    layer ``passivity`` ("tank" or "off")."""
+    layer ``passivity`` ("tank" or "off"); in the continuous mode that layer alone."""
     duration = round(duration * rate) / rate  # a whole number of control periods (build._check_time)
     d["simulation"].update(mode=mode, duration=duration, control_rate=rate, substeps=int(math.ceil(2000.0 / rate)))
     d["simulation"].pop("output_rate", None)
@@ -79,6 +80,8 @@ def apply_simulation(d: dict, name: str, rate: float, duration: float, mode: str
     d["faults"] = []
     if mode == "sampled":
         d["safety"] = dict(SAFETY[name], watchdog_timeout=WATCHDOG, passivity=passivity)
+    elif passivity == "tank":
+        d["safety"] = {"torque_limit": SAFETY[name]["torque_limit"], "passivity": "tank"}  # engine.safety.tank_torque
 
 
 def _step(d: dict) -> float:

@@ -402,6 +402,31 @@ def test_drawn_elbows_motor_never_gives_energy_with_the_layer(d):
     _check_drawn("icl", d, motor_net_work)
 
 
+DRAWN_CONTINUOUS = max(60, settings.default.max_examples // 4)
+
+
+@pytest.mark.parametrize(
+    ("label", "strategy", "measure"),
+    [
+        ("part1-continuous", S.part1(mode="continuous"), eq7),
+        ("part2-continuous", S.part2(mode="continuous"), eq7),
+        ("rise-continuous", S.rise(mode="continuous"), eq7),
+        ("icl-continuous", S.icl(mode="continuous"), motor_net_work),
+    ],
+)
+def test_drawn_scenarios_never_break_eq7_with_the_continuous_layer(label, strategy, measure):
+    """The drawn scenarios of the four tests above (machines, Hill surfaces, adversaries, every gain) in the
+    continuous mode with its passivity layer (engine.safety.tank_torque): eq. 7 to the integrator's tolerance
+    (the ICL elbow: its motor's net work never exceeds 0), steered by target() towards the smallest margin."""
+
+    @settings(deadline=None, max_examples=DRAWN_CONTINUOUS)
+    @given(strategy)
+    def check(d):
+        _check_drawn(label, d, measure)
+
+    check()
+
+
 @pytest.mark.parametrize(
     ("label", "strategy", "measure"),
     [("rise", S.rise(passivity="off"), eq7), ("icl", S.icl(passivity="off"), motor_net_work)],
