@@ -33,7 +33,7 @@ from smartgym.circle import PeriodicFunction
 from smartgym.controllers.rise import ConstantSetpoint
 from smartgym.scenarios import builtin_path, load_scenario
 
-#: the supervisor of the drawn runs, per built-in (as tests/test_safety.SAFETY): limits above what a run needs,
+#: the supervisor of the drawn runs and of tests/test_safety.py, per built-in: limits above what a run needs,
 #: a sensor range that covers every drawn user, and a 5 ms watchdog
 SAFETY = {
     "crank-part1": dict(torque_limit=30.0, velocity_limit=30.0, force_range=60.0),
@@ -185,6 +185,18 @@ def adversaries(force_range: float, speed: float):
     )
 
 
+@st.composite
+def crank_run(draw, name: str, mode: str, passivity: str):
+    """(scenario, rate, inertia, Hill surface) of a drawn crank run of built-in ``name``: the rate and a short
+    duration (:func:`apply_simulation`), the crank's inertia and initial state, and a Hill surface."""
+    d = base(name)
+    rate = draw(st.sampled_from(RATES))
+    apply_simulation(d, name, rate, draw(st.sampled_from([2.0, 3.0, 4.0])), mode, passivity)
+    inertia = draw(crank_inertia())
+    d["machine"] = crank_machine(inertia, draw(st.floats(0.0, 2 * math.pi)), draw(st.floats(0.0, 3.0)))
+    return d, rate, inertia, draw(hill_surface())
+
+
 def _values(spec) -> np.ndarray:
     return PeriodicFunction.from_spec(spec)(GRID)
 
@@ -197,12 +209,7 @@ def part1(
     """Part I (crank-part1): the crank, a Hill surface (the user's, or, for an adversary, the one the controller
     assumes), and the velocity field controller's gains: kind (PVFC or dynamic damping), flywheel inertia M2,
     the energy Ebar (given, or chosen with a drawn margin), gamma within the rate's bound, rho, flywheel_v0."""
-    d = base("crank-part1")
-    rate = draw(st.sampled_from(RATES))
-    apply_simulation(d, "crank-part1", rate, draw(st.sampled_from([2.0, 3.0, 4.0])), mode, passivity)
-    inertia = draw(crank_inertia())
-    d["machine"] = crank_machine(inertia, draw(st.floats(0.0, 2 * math.pi)), draw(st.floats(0.0, 3.0)))
-    hill = draw(hill_surface())
+    d, rate, inertia, hill = draw(crank_run("crank-part1", mode, passivity))
     rho = draw(st.floats(0.5, 2.0))
     v = rho / (rho + 1.0) * _values(hill["a"]) / _values(hill["b"])  # V* (Part I eq. 6)
     user = draw(st.one_of(st.just(None), adversaries(SAFETY["crank-part1"]["force_range"], float(v.max()))))
@@ -237,12 +244,7 @@ def part2(draw, mode: str = "sampled", passivity: str = "tank") -> dict:
     gains: M2, Ebar (or its margin), gamma within the rate's bound, the bounds a_min, b_min, b_max (f_min), the
     observer rate, forgetting and adaptation gain, the training levels inside Theorem 1's band, turns and filter
     rate, the supervisor's rule, threshold, gamma1, seed, spline and dwell, and a small basis."""
-    d = base("crank-part2")
-    rate = draw(st.sampled_from(RATES))
-    apply_simulation(d, "crank-part2", rate, draw(st.sampled_from([2.0, 3.0, 4.0])), mode, passivity)
-    inertia = draw(crank_inertia())
-    d["machine"] = crank_machine(inertia, draw(st.floats(0.0, 2 * math.pi)), draw(st.floats(0.0, 3.0)))
-    hill = draw(hill_surface())
+    d, rate, inertia, hill = draw(crank_run("crank-part2", mode, passivity))
     a, b = _values(hill["a"]), _values(hill["b"])
     bounds = {"a_min": float(a.min()) * draw(fraction(0.5, 1.0)), "b_min": float(b.min()) * draw(fraction(0.5, 0.99))}
     bounds["b_max"] = max(float(b.max()), bounds["b_min"]) * draw(fraction(1.01, 1.5))

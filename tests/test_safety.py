@@ -30,14 +30,10 @@ from smartgym.results.summary import passivity
 from smartgym.scenarios import ScenarioError, builtin_path, load_scenario, parse_scenario
 from smartgym.users import DamperUser, RandomUser
 
-#: a supervisor for each built-in controller: limits above what its scenario needs, a 5 ms watchdog
-SAFETY = {
-    "crank-part1": dict(torque_limit=30.0, velocity_limit=30.0, force_range=60.0),
-    "crank-part2": dict(torque_limit=30.0, velocity_limit=30.0, force_range=60.0),
-    "kapadia-sec6": dict(torque_limit=60.0, velocity_limit=60.0, force_range=40.0),
-    "elbow-icl": dict(torque_limit=10.0, velocity_limit=6.0, force_range=20.0),
-}
-WATCHDOG = 0.005
+#: a supervisor for each built-in controller (the drawn runs' too): limits above what its scenario needs, a 5 ms
+#: watchdog
+SAFETY = S.SAFETY
+WATCHDOG = S.WATCHDOG
 START = 2.0
 DT = 1e-3
 ENCODER = 2 * math.pi / 4096  # a 12-bit encoder
