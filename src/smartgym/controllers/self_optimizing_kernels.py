@@ -156,7 +156,7 @@ def grid_scratch_offset(cp, n):
 @kernel(inline=True)
 def harmonics_offset(cp, n):
     """Offset in ``out`` of the basis's harmonics at the law's x (:func:`~smartgym.circle.basis_kernels.
-    basis_harmonics`, N slots), the last part of the scratch (:func:`scratch_offsets`)."""
+    basis_harmonics`, N slots), after the warm-start memories (:func:`scratch_offsets`)."""
     _rs, _wo, mo, msz = scratch_offsets(cp, n)
     return mo + 2 * N_MEMORIES * msz
 
