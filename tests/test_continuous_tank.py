@@ -69,7 +69,9 @@ def crank_tolerance(result) -> float:
 def elbow_ledger_error(result) -> float:
     """The elbow's integrator energy error, max |E_stored(t) - E_stored(0) - int tau_m qd - int tau_e qd +
     E_diss| (smartgym.engine.elbow_loop: its stored energy has potential terms too)."""
-    stored, supplied, work, diss = columns(result, "stored_energy", "supplied_energy", "motor_work", "dissipated_energy")
+    stored, supplied, work, diss = columns(
+        result, "stored_energy", "supplied_energy", "motor_work", "dissipated_energy"
+    )
     return float(np.max(np.abs(stored - stored[0] - supplied - work + diss)))
 
 
@@ -117,9 +119,12 @@ def test_the_layer_costs_nothing_on_hill_users(name, duration):
     off = smartgym.simulate(scenario(name, duration, layer=False))
     on = smartgym.simulate(scenario(name, duration))
     np.testing.assert_array_equal(on.timeseries["motor_torque"].to_numpy(), off.timeseries["motor_torque"].to_numpy())
-    stored = on.timeseries["stored_energy"].to_numpy() - 0.5 * build(on.scenario).loop.machine.inertia(
-        on.timeseries["x"].to_numpy()
-    ) * on.timeseries["xdot"].to_numpy() ** 2
+    stored = (
+        on.timeseries["stored_energy"].to_numpy()
+        - 0.5
+        * build(on.scenario).loop.machine.inertia(on.timeseries["x"].to_numpy())
+        * on.timeseries["xdot"].to_numpy() ** 2
+    )
     assert on.timeseries["tank_energy"].iloc[0] == pytest.approx(stored[0], rel=1e-12)  # E0 = E_ctrl(0)
 
 

@@ -253,8 +253,10 @@ def test_adversarial_users_never_break_eq7_with_the_layer(kind, gamma, rate, use
         # samples, in the table's order, is named
         (lambda d: d["simulation"].update(mode="continuous"), "safety.velocity_limit"),
         (
-            lambda d: (d["simulation"].update(mode="continuous"),
-                       d.update(safety=dict(torque_limit=30.0, passivity="tank", watchdog_timeout=0.005))),
+            lambda d: (
+                d["simulation"].update(mode="continuous"),
+                d.update(safety=dict(torque_limit=30.0, passivity="tank", watchdog_timeout=0.005)),
+            ),
             "safety.watchdog_timeout",
         ),  # fmt: skip
         (lambda d: d["safety"].update(tank_threshold=0.1), "safety.tank_threshold"),  # the continuous layer's

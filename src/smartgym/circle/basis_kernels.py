@@ -762,6 +762,22 @@ def _warm_start(bp, o, work, slk, ldp, layer, mem):
     return npas
 
 
+@kernel(inline=True)
+def _tangent_cone_projection(bp, o, theta, to, s, so, work, wo, layer, mem):
+    """``s[so:so+N]`` projected onto the tangent cone of the candidate facets, those whose slack in
+    ``work[wo:wo+2G]`` is within ``layer`` (Lawson-Hanson NNLS, :func:`_facet_nnls`); True if s changed."""
+    n = int(bp[o + 1])
+    res = wo + 2 * int(bp[o + 2])
+    fv = res + n + 1
+    for i in range(n):
+        work[fv + i] = s[so + i]
+    if _facet_nnls(bp, o, theta, to, work, wo, False, layer, mem) == 0:
+        return False
+    for i in range(n):
+        s[so + i] = work[res + i]
+    return True
+
+
 @kernel
 def project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem):
     """Projection operator of Part II eq. 21 for one parameter block, in place on ``s[so:so+N]``.
@@ -811,16 +827,7 @@ def project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem):
         return False
     if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) > layer:
         return False
-    g = int(bp[o + 2])
-    res = wo + 2 * g
-    fv = res + n + 1
-    for i in range(n):
-        work[fv + i] = s[so + i]
-    if _facet_nnls(bp, o, theta, to, work, wo, False, layer, mem) == 0:
-        return False
-    for i in range(n):
-        s[so + i] = work[res + i]
-    return True
+    return _tangent_cone_projection(bp, o, theta, to, s, so, work, wo, layer, mem)
 
 
 @kernel
@@ -850,7 +857,6 @@ def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st
     if int(bp[o]) != FOURIER_BASIS:
         return project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem)
     g = int(bp[o + 2])
-    n = int(bp[o + 1])
     c = theta[to] * INV_SQRT_2PI
     m, r = fourier_margin(bp, o, theta, to)
     layer = _boundary_layer(c, r)
@@ -875,15 +881,7 @@ def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st
             work[wo + a] = math.inf
         for e in range(count):
             work[wo + int(work[cm + 1 + e])] = 0.0
-    res = wo + 2 * g
-    fv = res + n + 1
-    for i in range(n):
-        work[fv + i] = s[so + i]
-    if _facet_nnls(bp, o, theta, to, work, wo, False, layer, mem) == 0:
-        return False
-    for i in range(n):
-        s[so + i] = work[res + i]
-    return True
+    return _tangent_cone_projection(bp, o, theta, to, s, so, work, wo, layer, mem)
 
 
 @kernel

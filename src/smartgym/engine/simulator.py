@@ -98,8 +98,10 @@ def run(
         raise ValueError("injected faults act on samples: they need mode='sampled'")
     if safety is not None and mode != "sampled" and not set(safety) <= set(CONTINUOUS_SAFETY_KEYS):
         extra = sorted(set(safety) - set(CONTINUOUS_SAFETY_KEYS))
-        raise ValueError(f"the safety settings {extra} act on samples: they need mode='sampled' (the continuous "
-                         f"mode takes {list(CONTINUOUS_SAFETY_KEYS)})")
+        raise ValueError(
+            f"the safety settings {extra} act on samples: they need mode='sampled' (the continuous "
+            f"mode takes {list(CONTINUOUS_SAFETY_KEYS)})"
+        )
     ctrl = loop.controller
     mp, up, cp = loop.machine.pack(), loop.user.pack(), ctrl.pack()
     if safety is not None and mode == "continuous":
