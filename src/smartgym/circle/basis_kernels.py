@@ -140,6 +140,22 @@ def basis_harmonics(bp, o, ang, tab, too):
 
 
 @kernel(inline=True)
+def _harmonic_terms(theta, to, n, i, k, ck, sk, v, dv):
+    """Harmonic k of a Fourier combination (functions i and i + 1, cos kx and sin kx, when both exist) added to
+    the running sums (v, dv) of the value and the slope, both without the 1/sqrt(pi) scale: the one loop body of
+    :func:`basis_combination` and :func:`basis_combination_tab`, which differ only in where cos kx and sin kx
+    come from."""
+    a = theta[to + i]
+    v += a * ck
+    dv -= k * a * sk
+    if i + 1 < n:
+        b = theta[to + i + 1]
+        v += b * sk
+        dv += k * b * ck
+    return v, dv
+
+
+@kernel(inline=True)
 def basis_values_tab(bp, o, ang, tab, too, out, oo):
     """:func:`basis_values` from the harmonics of :func:`basis_harmonics` at the same x (bit for bit the same)."""
     n = int(bp[o + 1])
@@ -163,15 +179,7 @@ def basis_combination_tab(bp, o, ang, tab, too, theta, to):
     i = 1
     k = 1.0
     while i < n:
-        ck = tab[too + i - 1]
-        sk = tab[too + i]
-        a = theta[to + i]
-        v += a * ck
-        dv -= k * a * sk
-        if i + 1 < n:
-            b = theta[to + i + 1]
-            v += b * sk
-            dv += k * b * ck
+        v, dv = _harmonic_terms(theta, to, n, i, k, tab[too + i - 1], tab[too + i], v, dv)
         i += 2
         k += 1.0
     return theta[to] * INV_SQRT_2PI + INV_SQRT_PI * v, INV_SQRT_PI * dv
@@ -237,13 +245,7 @@ def basis_combination(bp, o, ang, theta, to):
         k = 1.0
         while i < n:
             ck, sk = ck * c1 - sk * s1, sk * c1 + ck * s1
-            a = theta[to + i]
-            v += a * ck
-            dv -= k * a * sk
-            if i + 1 < n:
-                b = theta[to + i + 1]
-                v += b * sk
-                dv += k * b * ck
+            v, dv = _harmonic_terms(theta, to, n, i, k, ck, sk, v, dv)
             i += 2
             k += 1.0
         return theta[to] * INV_SQRT_2PI + INV_SQRT_PI * v, INV_SQRT_PI * dv
