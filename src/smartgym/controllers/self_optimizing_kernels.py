@@ -422,6 +422,19 @@ def self_optimizing_stage_rhs(st, h, t, e, y, base, dy, mp, up, cp, q, out, full
 
 
 @kernel(inline=True)
+def grid_estimates(cp, j, theta, to):
+    """(a, b) of the estimate ``theta[to:to + 2N]`` (a's N coefficients, then b's) at the g1 grid point x_j, from
+    the harmonics packed with the grid (:func:`grid_harmonics`)."""
+    nb = int(cp[NB])
+    bo = int(cp[BASIS_O])
+    ang = grid_angle(cp, j)
+    go = grid_harmonics(cp, j)
+    a, _ = basis_combination_tab(cp, bo, ang, cp, go, theta, to)
+    b, _ = basis_combination_tab(cp, bo, ang, cp, go, theta, to + nb)
+    return a, b
+
+
+@kernel(inline=True)
 def _band_gain(cp, peak):
     """rho/(rho+1), lowered so that the commanded field's peak ``gain * max a/b`` stays below 98% of Theorem 1's
     band V_d < (a_min - F_min)/b_max."""
@@ -434,14 +447,9 @@ def _band_gain(cp, peak):
 def commanded_gain(cp, theta, to):
     """rho/(rho+1), lowered so that gain a/b stays below 98% of Theorem 1's band V_d < (a_min - F_min)/b_max
     (the field the supervisor would command for this estimate)."""
-    nb = int(cp[NB])
-    bo = int(cp[BASIS_O])
     peak = 0.0
     for j in range(G1_GRID):
-        ang = grid_angle(cp, j)
-        go = grid_harmonics(cp, j)
-        a, _ = basis_combination_tab(cp, bo, ang, cp, go, theta, to)
-        b, _ = basis_combination_tab(cp, bo, ang, cp, go, theta, to + nb)
+        a, b = grid_estimates(cp, j, theta, to)
         peak = max(peak, a / b)
     return _band_gain(cp, peak)
 
@@ -454,14 +462,10 @@ def optimality_gap(cp, q, y, tho, out, go_):
     The estimates on the grid are evaluated once, into ``out[go_:go_ + 2 G1_GRID]``, for both the gain and the
     gap."""
     nb = int(cp[NB])
-    bo = int(cp[BASIS_O])
     r = cp[RHO]
     peak = 0.0
     for j in range(G1_GRID):
-        ang = grid_angle(cp, j)
-        go = grid_harmonics(cp, j)
-        a, _ = basis_combination_tab(cp, bo, ang, cp, go, y, tho)
-        b, _ = basis_combination_tab(cp, bo, ang, cp, go, y, tho + nb)
+        a, b = grid_estimates(cp, j, y, tho)
         out[go_ + j] = a
         out[go_ + G1_GRID + j] = b
         peak = max(peak, a / b)
@@ -484,14 +488,9 @@ def optimality_gap(cp, q, y, tho, out, go_):
 def cache_commanded_grid(cp, q):
     """V*_k on the g1 grid, from the snapshot in q, into ``q[Q_HEADER + 4N:]``: the commanded field is frozen
     between transitions, so :func:`optimality_gap` reads it instead of evaluating it every time."""
-    nb = int(cp[NB])
-    bo = int(cp[BASIS_O])
-    vo = Q_HEADER + 4 * nb
+    vo = Q_HEADER + 4 * int(cp[NB])
     for j in range(G1_GRID):
-        ang = grid_angle(cp, j)
-        go = grid_harmonics(cp, j)
-        sa, _ = basis_combination_tab(cp, bo, ang, cp, go, q, Q_HEADER)
-        sb, _ = basis_combination_tab(cp, bo, ang, cp, go, q, Q_HEADER + nb)
+        sa, sb = grid_estimates(cp, j, q, Q_HEADER)
         q[vo + j] = q[Q_GAIN] * sa / sb
 
 
