@@ -301,19 +301,22 @@ def supervise(io, t, dt, xm, xdm, fm, fresh):
 def _scheduled(io, t):
     """The explicit operator actions at their times: a reset takes the safe state to ready (zero torque), a
     start takes ready to run; neither does anything in another state."""
+    _operator_action(io, t, S_RESET_I, N_RESETS, O_RESETS, SAFE, READY, RESET)
+    _operator_action(io, t, S_START_I, N_STARTS, O_STARTS, READY, RUN, START)
+
+
+@kernel(inline=True)
+def _operator_action(io, t, counter, count, times, before, after, cause):
+    """The next of the scheduled actions (times at ``io[io[times]:]``, ``io[count]`` of them, the next one's
+    index at the state's ``counter`` slot), once its time has come: it takes state ``before`` to ``after`` and is
+    logged with ``cause``; in any other state it does nothing."""
     st = int(io[O_STATE])
-    i = int(io[st + S_RESET_I])
-    if i < int(io[N_RESETS]) and t >= io[int(io[O_RESETS]) + i]:
-        io[st + S_RESET_I] = i + 1
-        if io[st + S_MODE] == SAFE:
-            io[st + S_MODE] = READY
-            _log(io, t, RESET)
-    i = int(io[st + S_START_I])
-    if i < int(io[N_STARTS]) and t >= io[int(io[O_STARTS]) + i]:
-        io[st + S_START_I] = i + 1
-        if io[st + S_MODE] == READY:
-            io[st + S_MODE] = RUN
-            _log(io, t, START)
+    i = int(io[st + counter])
+    if i < int(io[count]) and t >= io[int(io[times]) + i]:
+        io[st + counter] = i + 1
+        if io[st + S_MODE] == before:
+            io[st + S_MODE] = after
+            _log(io, t, cause)
 
 
 @kernel
