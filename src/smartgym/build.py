@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from smartgym.circle import PeriodicFunction
 from smartgym.circle.basis import PeriodicBasis
 from smartgym.controllers import DesignError, VelocityFieldController
@@ -439,8 +441,6 @@ def _inertia_and_passive_torque(machine, v_max: float) -> tuple[float, float]:
     if isinstance(machine, ElbowMachine):
         passive = machine.mgl + abs(machine.k_e1) * 2.0 * math.pi + (machine.b_v + machine.b_d) * v_max
         return machine.inertia, passive
-    import numpy as np
-
     c = 0.5 * np.abs(machine.inertia.derivative(np.linspace(0.0, 2.0 * math.pi, 256, endpoint=False)))
     return machine.inertia_bounds()[0], float(np.max(c)) * v_max * v_max
 
