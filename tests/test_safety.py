@@ -196,12 +196,15 @@ def test_the_passivity_layer_matters():
 def test_the_layer_costs_nothing_on_a_hill_user(rate):
     """Dynamic damping with its Hill user, sampled from 2 kHz to 50 Hz: the controller absorbs the user's power,
     so the tank fills, and the layer, whose worst case counts the motor's own share of the acceleration exactly,
-    changes no torque: the same run with and without it."""
+    changes no torque: the same run behind the same supervisor with and without it. (Without any supervisor the
+    first sample differs: a supervisor sends no torque before two consecutive samples agree.)"""
     from conftest import dd_loop
 
-    off = run(dd_loop(), 10.0, mode="sampled", control_rate=rate)
+    off = run(dd_loop(), 10.0, mode="sampled", control_rate=rate, safety=layer(rate, passivity="off"))
     on = run(dd_loop(), 10.0, mode="sampled", control_rate=rate, safety=layer(rate))
     np.testing.assert_array_equal(on.column("motor_torque"), off.column("motor_torque"))
+    bare = run(dd_loop(), 10.0, mode="sampled", control_rate=rate).column("motor_torque")
+    assert on.column("motor_torque")[0] == 0.0 != bare[0]
 
 
 STATS = Path(os.environ.get("SMARTGYM_RELIABILITY_STATS", "/tmp/smartgym-reliability.json"))

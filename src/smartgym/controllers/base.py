@@ -15,7 +15,7 @@ class Controller:
     ``initial_state(x0, xdot0)`` its continuous state
     z(0), ``output_columns`` the names of its own recorded signals, ``initial_discrete_state()`` its
     discrete state q(0), and, for controllers with events (a supervisor), ``next_event(q)``: the time of
-    the next event (``inf`` when none), and ``on_event(t, y, q)``: the transition at that time, which
+    the next event (``inf`` when none), and ``on_event(t, y, q, measured)``: the transition at that time, which
     may change q and the controller's part of y. It sees only the controller's own state, as on a machine.
     """
 
@@ -34,12 +34,15 @@ class Controller:
     def initial_discrete_state(self) -> np.ndarray:
         return np.zeros(1)
 
-    def on_start(self, y: np.ndarray, q: np.ndarray) -> None:
-        """Complete the discrete state from the initial state y(0), before the first step (nothing by
-        default; e.g. a buffer of past samples that starts with the sample at t = 0)."""
+    def on_start(self, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
+        """Complete the discrete state before the first step, from the controller's initial state in y(0) and
+        the first ``measured`` (position, velocity): the supervised sample at t = 0 in the sampled mode, the
+        initial state itself in the continuous mode (nothing by default; e.g. a buffer of past samples that
+        starts with the sample at t = 0). The plant's part of y is the simulated truth: not to be read."""
 
     def next_event(self, q: np.ndarray) -> float:
         return math.inf
 
-    def on_event(self, t: float, y: np.ndarray, q: np.ndarray) -> None:
-        """No events by default."""
+    def on_event(self, t: float, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
+        """An event at t, with the ``measured`` (position, velocity) at t (as :meth:`on_start`); none by
+        default."""

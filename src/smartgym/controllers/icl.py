@@ -192,17 +192,18 @@ class IclSwitchedController(Controller):
         k.refresh_estimator(cp, q, lay["est_m"], lay["stack_m"], 0, self.k4, k.GAMMA_M)
         return q
 
-    def on_start(self, y: np.ndarray, q: np.ndarray) -> None:
-        """The ring buffer of the first phase starts with the sample at t = 0."""
-        k.push_sample(self.pack(), q, y, N_PLANT)
+    def on_start(self, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
+        """The ring buffer of the first phase starts with the sample measured at t = 0."""
+        k.push_sample(self.pack(), q, y, N_PLANT, measured[0], measured[1])
 
     def next_event(self, q: np.ndarray) -> float:
         return float(q[k.Q_NEXT])
 
-    def on_event(self, t: float, y: np.ndarray, q: np.ndarray) -> None:
-        """Eqs. 6-7: the sign of qd_d changes at t; the other subsystem takes over."""
+    def on_event(self, t: float, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
+        """Eqs. 6-7: the sign of qd_d changes at t; the other subsystem takes over, its ring buffer started with
+        the sample measured at t."""
         active = k.FES if self.trajectory.flexing(t) else k.MOTOR
-        k.icl_switch(self.pack(), q, t, y, N_PLANT, active)
+        k.icl_switch(self.pack(), q, t, y, N_PLANT, active, measured[0], measured[1])
 
     # -- what a run can be asked ---------------------------------------------------------------------------
     def theorem1(self, b_m_min: float) -> Theorem1Gains:

@@ -288,14 +288,15 @@ def offer_to_stack(cp, q, oe, ostack, count_slot, replaced_slot, gain, og):
 
 
 @kernel
-def push_sample(cp, q, y, o):
-    """Append the sample of (qd, q, Icos, Iq, IUe, IUm) now to the ring buffer of the current phase."""
+def push_sample(cp, q, y, o, x, xd):
+    """Append the sample of (qd, q, Icos, Iq, IUe, IUm) now to the ring buffer of the current phase: the
+    measured velocity and position (``xd``, ``x``), and the controller's own integrals."""
     ring = int(cp[O_RING])
     cap = int(cp[NW]) + 1
     head = (int(q[Q_RING_HEAD]) + 1) % cap
     row = ring + head * RING_WIDTH
-    q[row] = y[1]
-    q[row + 1] = y[0]
+    q[row] = xd
+    q[row + 1] = x
     q[row + 2] = y[o + S_ICOS]
     q[row + 3] = y[o + S_IQ]
     q[row + 4] = y[o + S_IUE]
@@ -305,7 +306,7 @@ def push_sample(cp, q, y, o):
 
 
 @kernel
-def icl_update(cp, q, t, y, o, out):
+def icl_update(cp, q, t, y, o, out, x, xd):
     """Once per control period, at its end t: the estimators' exponential step, the ring buffer, and a
     stack candidate when the window lies in the current phase (module docstring)."""
     fes = q[Q_ACTIVE] == FES
@@ -320,7 +321,7 @@ def icl_update(cp, q, t, y, o, out):
     for i in range(P):
         y[o + S_AE + i] = 0.0
         y[o + S_AM + i] = 0.0
-    push_sample(cp, q, y, o)
+    push_sample(cp, q, y, o, x, xd)
     q[Q_K] += 1.0
     cap = int(cp[NW]) + 1
     if q[Q_RING_N] >= cap and int(q[Q_K]) % int(cp[EVERY]) == 0:
@@ -348,7 +349,7 @@ def icl_update(cp, q, t, y, o, out):
 
 
 @kernel
-def icl_switch(cp, q, t, y, o, active):
+def icl_switch(cp, q, t, y, o, active, x, xd):
     """The switching event of eqs. 6-7 at t: the new active subsystem, the phase's start, the ring buffer
     emptied and started with the sample at t, and the next switch (the next half-period instant)."""
     q[Q_ACTIVE] = active
@@ -357,7 +358,7 @@ def icl_switch(cp, q, t, y, o, active):
     q[Q_NEXT] = (math.floor(t / half + 1e-9) + 1.0) * half
     q[Q_RING_N] = 0.0
     q[Q_RING_HEAD] = -1.0
-    push_sample(cp, q, y, o)
+    push_sample(cp, q, y, o, x, xd)
     q[Q_SWITCHES] += 1.0
 
 

@@ -115,8 +115,9 @@ def rise_rhs(t, y, dy, mp, up, cp, q, out, full):
 
 
 @kernel
-def rise_update(cp, q, t, y, o, out):
-    """Once per control period: advance the online search (Sec. V) at the sample time t."""
+def rise_update(cp, q, t, y, o, out, x, xd):
+    """Once per control period: advance the online search (Sec. V) at the sample time t, on the measured
+    position x (the averaging window ends on a whole turn of the crank as the machine measured it)."""
     if cp[REF] != REF_SEARCH or q[Q_PHASE] == DONE:
         return
     if q[Q_PHASE] == SETTLING:
@@ -124,7 +125,7 @@ def rise_update(cp, q, t, y, o, out):
             q[Q_PHASE] = AVERAGING
             q[Q_T0] = t
             q[Q_IP0] = y[o + S_IP]
-            q[Q_X0] = y[0]
+            q[Q_X0] = x
             q[Q_XEND] = math.inf
         return
     elapsed = t - q[Q_T0]
@@ -132,10 +133,10 @@ def rise_update(cp, q, t, y, o, out):
         return
     if q[Q_XEND] == math.inf:
         # the window's length is reached: extend it to the next whole turn (if the crank turns at all)
-        turns = (y[0] - q[Q_X0]) / TWO_PI
+        turns = (x - q[Q_X0]) / TWO_PI
         q[Q_XEND] = q[Q_X0] + TWO_PI * math.ceil(turns) if turns > 0.0 else -math.inf
     # a crank that stalls cannot complete its turn: give up the extension after ten windows
-    if y[0] < q[Q_XEND] and elapsed < 10.0 * cp[AVERAGE]:
+    if x < q[Q_XEND] and elapsed < 10.0 * cp[AVERAGE]:
         return
     mean = (y[o + S_IP] - q[Q_IP0]) / elapsed
     k = int(q[Q_NEVAL])

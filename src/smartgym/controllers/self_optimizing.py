@@ -258,7 +258,7 @@ class SelfOptimizingController(Controller):
     def next_event(self, q: np.ndarray) -> float:
         return float(q[k.Q_NEXT])
 
-    def on_event(self, t: float, y: np.ndarray, q: np.ndarray) -> None:
+    def on_event(self, t: float, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
         """The transition at T_k (Sec. IV-B items 1-5 and IV-C)."""
         from smartgym.engine.plant import N_PLANT
 

@@ -525,7 +525,7 @@ def fill_grid_harmonics(cp):
 
 
 @kernel
-def self_optimizing_update(cp, q, t, y, o, out):
+def self_optimizing_update(cp, q, t, y, o, out, x, xd):
     """Once per control period: bring theta back into the bounds if the integrator overshot the
     projection, and sample g1 (eq. 34) for the supervisor's next transition."""
     n_basis = int(cp[NB])

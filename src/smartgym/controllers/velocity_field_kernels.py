@@ -101,7 +101,7 @@ def velocity_field_rhs(t, y, dy, mp, up, cp, q, out, full):
 
 
 @kernel
-def no_update(cp, q, t, y, o, out):
+def no_update(cp, q, t, y, o, out, x, xd):
     """The engine's per-period ``update`` for controllers that have none."""
 
 

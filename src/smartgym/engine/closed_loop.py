@@ -30,8 +30,11 @@ process for Part II). The family's kernels:
   into ``out`` (``out[0]`` torque, ``out[1]`` desired velocity, ``out[2]`` the power it dissipates,
   ``out[3]`` the energy it stores, then, when ``full``, its own columns, then its scratch); ``ang =
   angle(x)``; ``f_meas`` is the measured user force; ``q`` its discrete state, which the law only reads;
-- ``update(cp, q, t, y, o, out)``: once per control period, a discrete update of the controller's state
-  (e.g. restoring a projection's bounds after the integrator's overshoot).
+- ``update(cp, q, t, y, o, out, x, xd)``: once per control period, at its end t, a discrete update of the
+  controller's state (e.g. restoring a projection's bounds after the integrator's overshoot, or storing a
+  sample in a history stack) on the measured position x and velocity xd at t: the supervised measurement in
+  the sampled mode, the state itself in the continuous mode (perfect sensors). An update reads the plant
+  only through x and xd, never from ``y[:N_PLANT]``, which is the simulated truth.
 
 The state is addressed by offset, not by slice: a slice costs an array header on every call.
 """
@@ -43,7 +46,17 @@ import math
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle
 from smartgym.engine.plant import N_PLANT
-from smartgym.engine.safety import actuate, actuator, book_applied, record_status, sense, supervise
+from smartgym.engine.safety import (
+    actuate,
+    actuator,
+    book_applied,
+    hold_sample,
+    pending,
+    record_status,
+    sense,
+    supervise,
+    take_sample,
+)
 from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy, saturate_torque
 from smartgym.users.kernels import time_part_from_sines, time_sinusoids, user_force, user_time_part
 
@@ -158,7 +171,7 @@ def recorded_steps(rhs, update, record, k0, k1, t0, dt, nsub, y, rec, mp, up, cp
                     # The first stage is the closed loop at the sample itself: record it for free.
                     record(rec, k, t, y, force, torque, out, mp, io)
             _rk4_combine(y, work, h, n)
-        update(cp, q, t + dt, y, N_PLANT, out)
+        update(cp, q, t + dt, y, N_PLANT, out, y[0], y[1])
     if final:
         t = t0 + k1 * dt
         force, torque = rhs(t, y, work[0], mp, up, cp, q, out, True)
@@ -271,7 +284,7 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
             _rk4_combine(y, work, h, n_rk)
             advance(cp, y, N_PLANT, out, h)
             e0 = e_end
-        update(cp, q, t + dt, y, N_PLANT, out)
+        update(cp, q, t + dt, y, N_PLANT, out, y[0], y[1])
     if final:
         t = t0 + k1 * dt
         force, torque = rhs(0, h, t, user_time_part(up, t), y, y, work[0], mp, up, cp, q, out, True)
@@ -332,23 +345,29 @@ def _controller_sample(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
 
 @kernel(inline=True)
 def sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
-    """Sampled-data loop: sense, supervise, compute, hold the torque, step the controller, integrate the plant.
+    """Sampled-data loop: sense, supervise, compute, hold the torque, step the controller, integrate the plant,
+    then sense the next sample and make the period's discrete update on what was measured.
 
     ``work`` is the scratch array of :func:`make_work`; ``io`` the sensors and the safety supervisor
-    (:mod:`smartgym.engine.safety`): the controller sees the supervised measurement (the true one plus the
-    torque sensor's noise and any injected fault), the plant and the ledger the true values; the actuator gets
-    the supervisor's torque. The controller's dissipation is booked at the rate it computes at each sample
-    (its own account); the sampled mode's departure from the continuous energy balance shows up as the ledger
-    residual."""
+    (:mod:`smartgym.engine.safety`): the controller, its update included, sees only the supervised measurement
+    (the true one plus the torque sensor's noise and any injected fault), the plant and the ledger the true
+    values; the actuator gets the supervisor's torque. Each sample is taken once, at the end of the period
+    before it (the first one when the loop starts without one): so the update at t + dt runs on the
+    measurement at t + dt, and a loop called with ``k0 == k1`` only takes the sample at ``t0 + k0 dt`` (the
+    run's first measurement, for :meth:`on_start`). The controller's dissipation is booked at the rate it
+    computes at each sample (its own account); the sampled mode's departure from the continuous energy balance
+    shows up as the ledger residual."""
     h = dt / nsub
     s1 = work[6]
     s2 = work[7]
     s3 = work[8]
     s4 = work[9]
     ys = work[10]
+    if not pending(io):
+        _measure(t0 + k0 * dt, dt, y, up, io)
     for k in range(k0, k1):
         t = t0 + k * dt
-        force, torque = _sample(law, update, True, t, dt, y, mp, up, cp, q, out, work, io)
+        force, torque = _sample(law, True, t, dt, y, mp, up, cp, q, out, work, io)
         _record(rec, k, t, y, force, torque, out, mp, io)
         y[4] += out[2] * dt
         for sub in range(nsub):
@@ -365,24 +384,35 @@ def sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out,
             _plant_rhs(ts + h, ys, s4, mp, up, torque)
             for i in range(4):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
+        t_next = t0 + (k + 1) * dt
+        xs, xds = _measure(t_next, dt, y, up, io)
+        update(cp, q, t_next, y, N_PLANT, out, xs, xds)
     if final:
-        # the last sample: measure and compute the torque, no update
+        # the last sample: the law on it, no update
         t = t0 + k1 * dt
-        force, torque = _sample(law, update, False, t, dt, y, mp, up, cp, q, out, work, io)
+        force, torque = _sample(law, False, t, dt, y, mp, up, cp, q, out, work, io)
         _record(rec, k1, t, y, force, torque, out, mp, io)
 
 
 @kernel(inline=True)
-def _sample(law, update, step, t, dt, y, mp, up, cp, q, out, work, io):
-    """One sample: the sensors and the supervisor, the law on the supervised measurement (its state stepped and
-    updated when ``step``), the supervisor's torque through the actuator. Returns (true force, applied torque)."""
+def _measure(t, dt, y, up, io):
+    """Take the sample at t: the user's true torque, the sensors and the supervisor (kept in io until the law
+    runs on it). Returns the supervised (position, velocity)."""
     force = user_force(up, t, angle(y[0]), y[1])
     xm, xdm, fm, fresh = sense(io, t, dt, y[0], y[1], force)
-    xs, xds, fs = supervise(io, t, dt, xm, xdm, fm, fresh)
+    xs, xds, _fs = supervise(io, t, dt, xm, xdm, fm, fresh)
+    hold_sample(io, force)
+    return xs, xds
+
+
+@kernel(inline=True)
+def _sample(law, step, t, dt, y, mp, up, cp, q, out, work, io):
+    """One sample, taken by :func:`_measure`: the law on the supervised measurement (its state stepped when
+    ``step``), the supervisor's torque through the actuator. Returns (true force, applied torque)."""
+    xs, xds, fs, force = take_sample(io)
     ang = angle(xs)
     if step:
         _controller_sample(law, cp, q, t, dt, ang, xds, fs, y, out, work)
-        update(cp, q, t + dt, y, N_PLANT, out)
     else:
         law(cp, q, t, ang, xds, fs, y, work[0], N_PLANT, out, True)
     torque = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, out[0], out[3])))

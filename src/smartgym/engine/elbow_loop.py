@@ -25,7 +25,17 @@ from __future__ import annotations
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import _controller_sample, write_row
 from smartgym.engine.plant import N_PLANT, port_torque
-from smartgym.engine.safety import actuate, actuator, book_applied, running, sense, supervise
+from smartgym.engine.safety import (
+    actuate,
+    actuator,
+    book_applied,
+    hold_sample,
+    pending,
+    running,
+    sense,
+    supervise,
+    take_sample,
+)
 from smartgym.machines.elbow_kernels import elbow_acceleration, elbow_dissipation, elbow_stored_energy
 from smartgym.machines.kernels import saturate_torque
 from smartgym.users.kernels import muscle_torque
@@ -65,14 +75,17 @@ def elbow_sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q
     """Sampled-data loop: sense and supervise q and qd (``io``, :mod:`smartgym.engine.safety`; the muscle's
     torque is not measured), run the law on them (its state advanced by one RK4 step with the measurements
     held), hold the supervisor's motor torque and the pulse width, integrate the plant with ``nsub`` RK4
-    steps, then the law's discrete update at t + dt. The supervisor acts on the motor; a fault also stops the
-    stimulation (the safe state sends no pulse)."""
+    steps, then sense the next sample and make the law's discrete update at t + dt on it (as
+    :func:`smartgym.engine.closed_loop.sampled_steps`: the update sees only what was measured). The supervisor
+    acts on the motor; a fault, or a measurement it cannot trust, also stops the stimulation (no pulse)."""
     h = dt / nsub
     s1 = work[6]
     s2 = work[7]
     s3 = work[8]
     s4 = work[9]
     ys = work[10]
+    if not pending(io):
+        _elbow_measure(t0 + k0 * dt, dt, y, io)
     for k in range(k0, k1):
         t = t0 + k * dt
         pulse, command = _elbow_sample(law, True, t, dt, y, mp, cp, q, out, work, io)
@@ -92,8 +105,10 @@ def elbow_sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q
             elbow_plant_derivatives(mp, up, ts + h, ys[0], ys[1], pulse, command, s4)
             for i in range(N_PLANT):
                 y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
-        # the discrete update at the end of the period, on the whole state at t + dt (as the continuous loop)
-        update(cp, q, t + dt, y, N_PLANT, out)
+        # the discrete update at the end of the period, on the measurement at t + dt
+        t_next = t0 + (k + 1) * dt
+        xs, xds = _elbow_measure(t_next, dt, y, io)
+        update(cp, q, t_next, y, N_PLANT, out, xs, xds)
     if final:
         t = t0 + k1 * dt
         pulse, command = _elbow_sample(law, False, t, dt, y, mp, cp, q, out, work, io)
@@ -102,11 +117,20 @@ def elbow_sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q
 
 
 @kernel(inline=True)
-def _elbow_sample(law, step, t, dt, y, mp, cp, q, out, work, io):
-    """One sample: sensors and supervisor on (q, qd), the law (its state stepped when ``step``), the
-    supervisor's motor torque through the actuator. Returns (pulse width, motor command)."""
+def _elbow_measure(t, dt, y, io):
+    """Take the sample at t: sensors and supervisor on (q, qd), kept in io until the law runs on it. Returns the
+    supervised (q, qd)."""
     xm, xdm, fm, fresh = sense(io, t, dt, y[0], y[1], 0.0)
-    xs, xds, _ = supervise(io, t, dt, xm, xdm, fm, fresh)
+    xs, xds, _fs = supervise(io, t, dt, xm, xdm, fm, fresh)
+    hold_sample(io, 0.0)
+    return xs, xds
+
+
+@kernel(inline=True)
+def _elbow_sample(law, step, t, dt, y, mp, cp, q, out, work, io):
+    """One sample, taken by :func:`_elbow_measure`: the law on the supervised (q, qd) (its state stepped when
+    ``step``), the supervisor's motor torque through the actuator. Returns (pulse width, motor command)."""
+    xs, xds, _fs, _f = take_sample(io)
     if step:
         _controller_sample(law, cp, q, t, dt, xs, xds, 0.0, y, out, work)
     else:

@@ -77,8 +77,9 @@ BAD_COMMAND = 9
 # state slots, from io[O_STATE]
 (S_MODE, S_CAUSE, S_LAST_STAMP, S_X, S_XD, S_F, S_HAVE, S_T_PREV, S_TANK, S_TANK_X, S_TANK_T, S_TANK_ON,
  S_N_EVENTS, S_RESET_I, S_START_I, S_STALE_ON, S_STALE_X, S_STALE_XD, S_STALE_F, S_DELAY_I, S_TANK_MIN,
- S_CLIPPED, S_T_BOOKED) = range(23)  # fmt: skip
-STATE_SIZE = 23
+ S_CLIPPED, S_T_BOOKED, S_FIRST_T, S_TRUSTED, S_CONFIRMED, S_PREV_OK, S_PREV_T, S_PREV_X, S_PREV_XD, S_DX,
+ S_TANK_W, S_PENDING, S_SENSED_F) = range(34)  # fmt: skip
+STATE_SIZE = 34
 LOG_WIDTH = 2  # time, cause
 
 
@@ -135,6 +136,7 @@ def make_io(
     if noise is not None:
         io[o_noise : o_noise + n_noise] = noise
     io[o_state + S_LAST_STAMP] = -inf
+    io[o_state + S_FIRST_T] = math.nan  # the time of the run's first sample, set when it is taken
     io[o_state + S_TANK] = math.nan  # filled at the first sample, from the controller's stored energy
     io[o_state + S_TANK_MIN] = math.nan
     return io
@@ -172,6 +174,13 @@ def sense(io, t, dt, x, xd, f):
     # the delay buffer keeps the last N_DELAY true samples (ring)
     nd = int(io[N_DELAY])
     if nd > 0:
+        if io[st + S_DELAY_I] == 0.0:
+            # the first sample: a delayed sensor has nothing older to show, so it shows this one until it has
+            for j in range(nd):
+                od = int(io[O_DELAY]) + 3 * j
+                io[od] = xm
+                io[od + 1] = xdm
+                io[od + 2] = fm
         i = int(io[st + S_DELAY_I]) % nd
         od = int(io[O_DELAY]) + 3 * i
         io[od] = xm
@@ -257,44 +266,82 @@ def _log(io, t, cause):
 @kernel
 def supervise(io, t, dt, xm, xdm, fm, fresh):
     """The supervisor's checks on a measurement (module docstring); returns the measurement the controller
-    gets: the fresh one, or the last plausible one when this one is lost or implausible."""
+    gets: the fresh one, or the last plausible one when this one is lost or implausible.
+
+    Nothing is trusted before it is checked, the first sample included. A sample is *accepted* (it becomes the
+    reference the next ones are checked against, and what the controller gets) when it is finite, within the
+    sensor's range and consistent with the last accepted one, if any. It is *trusted* (the actuator may act on
+    it: :func:`actuate`) only when, besides, it is consistent with the fresh sample of the period just before:
+    two consecutive samples that agree, velocity with velocity and position with the velocities. The first
+    sample, and the first after a lost or implausible one, is never trusted. When a sample disagrees with a
+    reference that no consecutive sample ever corroborated (the run's first one, say), either may be the
+    faulty one: the fault is declared and the new sample replaces the reference, so that a spike at t = 0
+    cannot become the value every later sample is judged by. The watchdog counts from the last accepted
+    sample, or from the run's first sample when none was ever accepted."""
     st = int(io[O_STATE])
     _scheduled(io, t)
+    if io[st + S_FIRST_T] != io[st + S_FIRST_T]:
+        io[st + S_FIRST_T] = t
     if io[ENABLED] == 0.0:
         io[st + S_X] = xm
         io[st + S_XD] = xdm
         io[st + S_F] = fm
+        io[st + S_TRUSTED] = 1.0 if fresh else 0.0
         return xm, xdm, fm
+    trusted = False
     if fresh:
-        ok = True
-        # the time since the last plausible sample: a lost sample, ridden through, stretches it
-        el = t - io[st + S_LAST_STAMP] if io[st + S_HAVE] == 1.0 else dt
         if not (math.isfinite(xm) and math.isfinite(xdm) and math.isfinite(fm)):
             _fault(io, t, NONFINITE)
-            ok = False
-        elif io[st + S_HAVE] == 1.0 and abs(xdm - io[st + S_XD]) > io[ACCEL_MAX] * el:
-            _fault(io, t, VELOCITY_JUMP)
-            ok = False
-        elif (
-            io[st + S_HAVE] == 1.0
-            and abs(xm - io[st + S_X] - 0.5 * (xdm + io[st + S_XD]) * el) > io[POSITION_TOLERANCE] * (el / dt) ** 2
-        ):
-            _fault(io, t, POSITION_JUMP)
-            ok = False
+            io[st + S_PREV_OK] = 0.0
         elif abs(fm) > io[FORCE_RANGE]:
             _fault(io, t, FORCE_OUT_OF_RANGE)
-            ok = False
-        if ok:
-            io[st + S_X] = xm
-            io[st + S_XD] = xdm
-            io[st + S_F] = fm
-            io[st + S_HAVE] = 1.0
-            io[st + S_LAST_STAMP] = t
-    elif io[st + S_HAVE] == 1.0 and t - io[st + S_LAST_STAMP] > io[WATCHDOG] + 1e-9 * dt:
-        _fault(io, t, WATCHDOG_EXPIRED)
+            io[st + S_PREV_OK] = 0.0
+        else:
+            # the fresh sample of the period just before, if it passed the checks a single sample can pass
+            consecutive = io[st + S_PREV_OK] == 1.0 and t - io[st + S_PREV_T] <= dt * (1.0 + 1e-9)
+            agrees = consecutive and _consistent(io, dt, xm, xdm, io[st + S_PREV_X], io[st + S_PREV_XD], 1.0)
+            ok = True
+            if io[st + S_HAVE] == 1.0:
+                # the time since the last accepted sample: a lost sample, ridden through, stretches it
+                el = (t - io[st + S_LAST_STAMP]) / dt
+                if abs(xdm - io[st + S_XD]) > io[ACCEL_MAX] * el * dt:
+                    _fault(io, t, VELOCITY_JUMP)
+                    ok = False
+                elif not _consistent(io, dt, xm, xdm, io[st + S_X], io[st + S_XD], el):
+                    _fault(io, t, POSITION_JUMP)
+                    ok = False
+            if ok or io[st + S_CONFIRMED] == 0.0:
+                io[st + S_X] = xm
+                io[st + S_XD] = xdm
+                io[st + S_F] = fm
+                io[st + S_HAVE] = 1.0
+                io[st + S_LAST_STAMP] = t
+                io[st + S_CONFIRMED] = 1.0 if ok and agrees else 0.0
+            trusted = ok and agrees
+            if trusted:
+                io[st + S_DX] = xm - io[st + S_PREV_X]
+            io[st + S_PREV_OK] = 1.0
+            io[st + S_PREV_T] = t
+            io[st + S_PREV_X] = xm
+            io[st + S_PREV_XD] = xdm
+    else:
+        io[st + S_PREV_OK] = 0.0
+        since = io[st + S_LAST_STAMP] if io[st + S_HAVE] == 1.0 else io[st + S_FIRST_T]
+        if t - since > io[WATCHDOG] + 1e-9 * dt:
+            _fault(io, t, WATCHDOG_EXPIRED)
     if io[st + S_HAVE] == 1.0 and abs(io[st + S_XD]) > io[VELOCITY_LIMIT]:
         _fault(io, t, OVERSPEED)
+        trusted = False
+    io[st + S_TRUSTED] = 1.0 if trusted else 0.0
     return io[st + S_X], io[st + S_XD], io[st + S_F]
+
+
+@kernel(inline=True)
+def _consistent(io, dt, x, xd, x_ref, xd_ref, periods):
+    """Whether the position moved as the two velocities allow over ``periods`` control periods: the trapezoid
+    rule, within the position tolerance (its error and the encoders' steps), stretched as the square of the
+    time elapsed."""
+    return abs(x - x_ref - 0.5 * (xd + xd_ref) * periods * dt) <= io[POSITION_TOLERANCE] * periods * periods
 
 
 @kernel
@@ -319,96 +366,181 @@ def _operator_action(io, t, counter, count, times, before, after, cause):
             _log(io, t, cause)
 
 
+@kernel(inline=True)
+def hold_sample(io, force):
+    """Keep the sample just taken (:func:`sense`, :func:`supervise`) for the law of the period it starts; ``force``
+    is the user's true torque at it, for the record."""
+    st = int(io[O_STATE])
+    io[st + S_PENDING] = 1.0
+    io[st + S_SENSED_F] = force
+
+
+@kernel(inline=True)
+def pending(io):
+    """Whether a sample has been taken that no law has run on yet."""
+    return io[int(io[O_STATE]) + S_PENDING] == 1.0
+
+
+@kernel(inline=True)
+def take_sample(io):
+    """The sample kept by :func:`hold_sample`, for the law: (position, velocity, user torque) supervised, and the
+    user's true torque."""
+    st = int(io[O_STATE])
+    io[st + S_PENDING] = 0.0
+    return io[st + S_X], io[st + S_XD], io[st + S_F], io[st + S_SENSED_F]
+
+
+def supervised(io: np.ndarray) -> tuple[float, float]:
+    """The supervised (position, velocity) of the last sample taken: what a controller's start or event sees in
+    the sampled mode."""
+    st = int(io[O_STATE])
+    return float(io[st + S_X]), float(io[st + S_XD])
+
+
 @kernel
 def running(io):
-    """Whether the controller's torque reaches the actuator (the run state)."""
-    return io[int(io[O_STATE]) + S_MODE] == RUN
+    """Whether the controller's commands reach the actuators: the run state, on a trusted measurement."""
+    st = int(io[O_STATE])
+    return io[st + S_MODE] == RUN and io[st + S_TRUSTED] == 1.0
 
 
 @kernel
 def actuate(io, t, dt, command, stored):
     """The torque the supervisor sends for the controller's ``command`` (module docstring): the state's torque,
     the rate and torque limits, then the passivity layer. ``stored`` is the controller's stored energy at this
-    sample (the tank's initial energy, at the first sample)."""
+    sample (the tank's initial energy, at the first sample).
+
+    A period whose measurement is not trusted (:func:`supervise`: the first sample, a lost, frozen or
+    implausible one) sends zero torque at once, in every state: nothing acts on what was not checked. The rate
+    limit applies between trusted samples."""
     st = int(io[O_STATE])
-    x = io[st + S_X]
-    xd = io[st + S_XD]
     if io[ENABLED] == 0.0:
         return command
     if not math.isfinite(command):
         _fault(io, t, BAD_COMMAND)
     mode = io[st + S_MODE]
-    if mode == RUN:
+    trusted = io[st + S_TRUSTED] == 1.0
+    lim = io[TORQUE_LIMIT]
+    dx = io[st + S_DX]  # the last period's displacement, between two trusted samples
+    if not trusted:
+        tq = 0.0
+    elif mode == RUN:
         tq = command
         r = io[RATE_LIMIT] * dt
         prev = io[st + S_T_PREV]
         tq = min(max(tq, prev - r), prev + r)
-    elif mode == SAFE and io[SAFE_STATE] == 1.0 and io[st + S_HAVE] == 1.0:
-        tq = -io[BRAKE_GAIN] * xd
+    elif mode == SAFE and io[SAFE_STATE] == 1.0:
+        tq = _brake(io, dt, dx, lim)
     else:
         tq = 0.0
-    lim = io[TORQUE_LIMIT]
     if abs(tq) > lim:
         tq = math.copysign(lim, tq)
         io[st + S_CLIPPED] += 1.0
     if io[PASSIVITY] == 1.0:
         half_q = 0.5 * io[ENCODER]
+        held = io[st + S_TANK_T]  # the torque applied over the period that ends now
         if io[st + S_TANK_ON] == 0.0:
             io[st + S_TANK_ON] = 1.0
             io[st + S_TANK] = max(stored, 0.0)
             io[st + S_TANK_MIN] = io[st + S_TANK]
             io[st + S_T_BOOKED] = 0.0
+            held = 0.0
         else:
-            # the last period's motor work, with the torque held and the measured displacement; an encoder of
-            # step q books it within q/2 |change of torque| (summation by parts), charged at once
-            held = io[st + S_TANK_T]
-            io[st + S_TANK] -= held * (x - io[st + S_TANK_X]) + half_q * abs(held - io[st + S_T_BOOKED])
-            io[st + S_T_BOOKED] = held
+            if trusted:
+                # the last period's motor work, with the torque held and the measured displacement (between two
+                # trusted samples: a torque other than zero was only sent on one); an encoder of step q books it
+                # within q/2 |change of torque| (summation by parts), charged at once
+                io[st + S_TANK] -= held * (io[st + S_X] - io[st + S_TANK_X]) + half_q * abs(held - io[st + S_T_BOOKED])
+                io[st + S_T_BOOKED] = held
+            else:
+                # the period's end was not measured (lost, frozen or implausible): book the worst it could have
+                # cost, which the tank could pay when its torque was sent; the booking starts again from zero torque
+                io[st + S_TANK] -= io[st + S_TANK_W]
+                io[st + S_T_BOOKED] = 0.0
             io[st + S_TANK_MIN] = min(io[st + S_TANK_MIN], io[st + S_TANK])
-        c = 0.5 * io[ACCEL_MAX] * dt * dt
+        c = io[ACCEL_MAX] * dt * dt
         dt2_inv_m = 0.5 * dt * dt * io[INV_INERTIA]
-        tq = _tank_limit(tq, io[st + S_TANK], xd * dt, c, half_q, io[st + S_T_BOOKED], lim, dt2_inv_m, io[FORCE_BOUND])
+        booked = io[st + S_T_BOOKED]
+        bound = io[FORCE_BOUND]
+        tank = io[st + S_TANK]
+        if trusted:
+            tq = _tank_limit(tq, tank, dx, held, c, half_q, booked, lim, dt2_inv_m, bound, _brake_margin(io, dt, lim))
+        else:
+            tq = 0.0
+        # what the tank is charged if the next period's end goes unmeasured: the worst for the torque sent, or for
+        # any torque between it and zero (the actuator may deliver less: the charge is convex in the torque)
+        io[st + S_TANK_W] = max(
+            _worst_charge(tq, dx, held, c, half_q, booked, dt2_inv_m, bound),
+            _worst_charge(0.0, dx, held, c, half_q, booked, dt2_inv_m, bound),
+        )
     io[st + S_T_PREV] = tq
     return tq
 
 
 @kernel(inline=True)
-def _worst_charge(tq, v_dt, c, half_q, prev, dt2_inv_m, bound):
+def _brake_margin(io, dt, lim):
+    """How far the displacement of a period can differ from the measured displacement of the period before,
+    whatever the torques within the limit: any motion within the acceleration bound over the two periods
+    (``dt^2 (lim + bound) / M_min``, or ``a_max dt^2`` when the inertia is not given), plus the position error
+    that two trusted samples can hide (the position tolerance: the trapezoid rule's error and the encoders'
+    steps). A displacement larger than this keeps its sign over the next period."""
+    inv_m = io[INV_INERTIA]
+    motion = dt * dt * (lim + io[FORCE_BOUND]) * inv_m if inv_m > 0.0 else io[ACCEL_MAX] * dt * dt
+    return motion + io[POSITION_TOLERANCE]
+
+
+@kernel(inline=True)
+def _brake(io, dt, dx, lim):
+    """The brake safe state: ``-brake_gain`` times the velocity the last trusted period measured, less the
+    dead band of :func:`_brake_margin`. Beyond the band the next period moves the same way, so the torque, held
+    against it, can only take energy out; within it, zero torque."""
+    band = _brake_margin(io, dt, lim)
+    excess = abs(dx) - band
+    if excess <= 0.0:
+        return 0.0
+    return -math.copysign(io[BRAKE_GAIN] * excess / dt, dx)
+
+
+@kernel(inline=True)
+def _worst_charge(tq, dx, held, c, half_q, prev, dt2_inv_m, bound):
     """The most the tank can be charged for holding ``tq`` over the next period: its booked work for any motion
     the machine can make, measured within one encoder step q, and the encoder's terms of the summation by parts,
     q/2 |tq - prev| for the change and q/2 |tq| in reserve for the last term.
 
-    The work is ``tq (v dt + a dt^2 / 2)`` at most, for the acceleration ``a = (tq + f) / M`` with every other
-    torque ``|f| <= bound`` (the user's range and the machine's own) and ``M >= M_min``: ``tq a <= (tq^2 + |tq|
-    bound) / M_min``, with ``dt2_inv_m = dt^2 / (2 M_min)``; the motor's own share of the acceleration is known,
-    so this is tighter than ``|tq| a_max dt^2 / 2``, which serves (``c``) when the machine's inertia is not
-    given."""
+    The prediction uses positions only, so that no velocity sensor is trusted: the next displacement differs
+    from the last measured one ``dx`` by ``int a(t_k + u) (dt - |u|) du`` over ``|u| <= dt``, the acceleration
+    ``a = (T + f) / M`` with ``T = tq`` ahead and ``T = held`` (the torque applied over the last period) behind,
+    every other torque ``|f| <= bound`` (the user's range and the machine's own) and ``M >= M_min``. So
+    ``tq (dx_next - dx) <= dt^2 / (2 M_min) (tq^2 + |tq| (|held| + 2 bound))``, with ``dt2_inv_m = dt^2 / (2
+    M_min)``; ``|tq| a_max dt^2`` (``c``) serves when the machine's inertia is not given. Plus one encoder step
+    of error on ``dx``."""
     if dt2_inv_m > 0.0:
-        motion = dt2_inv_m * (tq * tq + abs(tq) * bound)
+        motion = dt2_inv_m * (tq * tq + abs(tq) * (abs(held) + 2.0 * bound))
     else:
         motion = abs(tq) * c
-    return tq * v_dt + motion + abs(tq) * 2.0 * half_q + half_q * (abs(tq - prev) + abs(tq))
+    return tq * dx + motion + abs(tq) * 2.0 * half_q + half_q * (abs(tq - prev) + abs(tq))
 
 
 @kernel(inline=True)
-def _tank_limit(tq, tank, v_dt, c, half_q, prev, lim, dt2_inv_m, bound):
+def _tank_limit(tq, tank, dx, held, c, half_q, prev, lim, dt2_inv_m, bound, brake_margin):
     """The torque nearest ``tq`` on the segment from 0 to it whose worst charge the tank can pay. The charge is
     convex in the torque and zero torque is always payable (the previous period kept its reserve), so the
     payable part of the segment is an interval from 0, found by bisection. With a deficit (the acceleration
     bound failed), the passivity controller of Hannaford & Ryu: a brake, when the machine moves enough for
-    braking to dissipate surely, that takes the deficit out; else zero torque."""
+    braking to dissipate surely (beyond ``brake_margin``, :func:`_brake_margin`), that takes the deficit out;
+    else zero torque."""
     if tank < half_q * abs(prev):
-        margin = abs(v_dt) - c - 4.0 * half_q
+        margin = abs(dx) - brake_margin - 4.0 * half_q
         if margin <= 0.0:
             return 0.0
-        return -math.copysign(min(lim, (half_q * abs(prev) - tank) / margin), v_dt)
-    if _worst_charge(tq, v_dt, c, half_q, prev, dt2_inv_m, bound) <= tank:
+        return -math.copysign(min(lim, (half_q * abs(prev) - tank) / margin), dx)
+    if _worst_charge(tq, dx, held, c, half_q, prev, dt2_inv_m, bound) <= tank:
         return tq
     lo = 0.0
     hi = 1.0
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        if _worst_charge(mid * tq, v_dt, c, half_q, prev, dt2_inv_m, bound) <= tank:
+        if _worst_charge(mid * tq, dx, held, c, half_q, prev, dt2_inv_m, bound) <= tank:
             lo = mid
         else:
             hi = mid

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from smartgym.engine import closed_loop as cl
-from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, continuous_port, make_io
+from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, continuous_port, make_io, supervised
 from smartgym.machines import RotaryMachine
 from smartgym.users import User
 
@@ -108,7 +108,6 @@ def run(
         continuous_port(mp, safety, 1.0 / (control_rate * int(substeps)), loop.machine.inertia_bounds()[0])
     y = initial_state(loop, x0, xdot0)
     q = ctrl.initial_discrete_state()
-    ctrl.on_start(y, q)
     # the controller's outputs, then its scratch (a law may not allocate)
     n_out = 4 + len(ctrl.output_columns) + ctrl.scratch_size
     out = np.zeros(n_out)
@@ -122,6 +121,16 @@ def run(
     if torque_noise:
         noise = torque_noise * np.random.default_rng([seed, 1]).standard_normal(n_steps + 1)
     io = make_io(n_steps, dt, noise, safety, faults)
+    sampled = mode == "sampled"
+
+    def measured() -> tuple[float, float]:
+        # what the controller may see of the plant: the supervised sample in the sampled mode (the loop has
+        # just taken it), the state itself in the continuous mode
+        return supervised(io) if sampled else (float(y[0]), float(y[1]))
+
+    if sampled:
+        step(0, 0, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work, io, False)  # the sample at t = 0
+    ctrl.on_start(y, q, measured())
     chunk = n_steps if progress is None else max(1, n_steps // 100)
     if every > 1:
         # A decimated record: each chunk is recorded at full rate into a buffer, from which every
@@ -144,7 +153,7 @@ def run(
             rec[(k + first) // every : (k + first) // every + len(rows)] = rows
         k = k1
         if k == k_event and k < n_steps:
-            ctrl.on_event(k * dt, y, q)
+            ctrl.on_event(k * dt, y, q, measured())
         if progress is not None:
             progress(k / n_steps)
     return Trajectory(columns, rec, y.copy(), q.copy(), io)
