@@ -26,10 +26,10 @@ import math
 
 import numpy as np
 import pytest
-from test_safety import ENCODER, SAFETY, WATCHDOG, integration_error, scenario, tank_tolerance
 
 import smartgym
 from smartgym.build import build
+from test_safety import ENCODER, SAFETY, WATCHDOG, integration_error, scenario, tank_tolerance
 
 DURATION = 1.0
 DT = 1e-3
@@ -70,14 +70,34 @@ def fault_cases():
     # overlapping faults: the first one to become observable is the one detected (a spike at t = 0 with every
     # sample lost: no fresh sample ever comes, and the watchdog counts from the run's first sample)
     cases += [
-        ([dict(kind="spike", signal="position", start=0.0, duration=DT, size=0.2),
-          dict(kind="dropout", signal="all", start=0.0, duration=LONG)], WATCHDOG),  # fmt: skip
-        ([dict(kind="bias", signal="velocity", start=0.0, duration=LONG, size=5.0),
-          dict(kind="torque_saturation", signal="torque", start=0.0, duration=LONG, size=2.0)], DT),  # fmt: skip
-        ([dict(kind="stale", signal="all", start=MID, duration=LONG),
-          dict(kind="nan", signal="velocity", start=MID + 0.002, duration=DT)], MID + WATCHDOG),  # fmt: skip
-        ([dict(kind="delay", signal="all", start=0.0, duration=LONG, size=0.002),
-          dict(kind="bias", signal="velocity", start=MID, duration=LONG, size=5.0)], "any"),  # fmt: skip
+        (
+            [
+                dict(kind="spike", signal="position", start=0.0, duration=DT, size=0.2),
+                dict(kind="dropout", signal="all", start=0.0, duration=LONG),
+            ],
+            WATCHDOG,
+        ),  # fmt: skip
+        (
+            [
+                dict(kind="bias", signal="velocity", start=0.0, duration=LONG, size=5.0),
+                dict(kind="torque_saturation", signal="torque", start=0.0, duration=LONG, size=2.0),
+            ],
+            DT,
+        ),  # fmt: skip
+        (
+            [
+                dict(kind="stale", signal="all", start=MID, duration=LONG),
+                dict(kind="nan", signal="velocity", start=MID + 0.002, duration=DT),
+            ],
+            MID + WATCHDOG,
+        ),  # fmt: skip
+        (
+            [
+                dict(kind="delay", signal="all", start=0.0, duration=LONG, size=0.002),
+                dict(kind="bias", signal="velocity", start=MID, duration=LONG, size=5.0),
+            ],
+            "any",
+        ),  # fmt: skip
     ]
     return cases
 
@@ -140,7 +160,9 @@ def test_every_fault_schedule_from_the_first_sample(name, safe_state, passivity)
             brake_work.append(float(np.sum(work[safe])))
         # eq. 7 with the layer
         if passivity == "tank":
-            quantized = [f["size"] for f in faults if f["kind"] == "quantization" and f["signal"] in ("position", "all")]
+            quantized = [
+                f["size"] for f in faults if f["kind"] == "quantization" and f["signal"] in ("position", "all")
+            ]
             tol = tank_tolerance(torque, max(quantized + [0.0]))
             supplied, motor = col("supplied_energy"), col("motor_work")
             if name == "elbow-icl":

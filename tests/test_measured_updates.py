@@ -11,13 +11,13 @@ controller read the simulation's state, which no machine has.
 from __future__ import annotations
 
 import numpy as np
-from test_safety import scenario
 
 from smartgym.build import build
 from smartgym.controllers import icl_kernels as icl
 from smartgym.controllers import rise_kernels as rise
 from smartgym.engine import run
 from smartgym.engine.safety import events
+from test_safety import scenario
 
 OFFSET = 0.05  # rad
 
