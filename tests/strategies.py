@@ -9,7 +9,7 @@ drawn values (``smartgym.build``, the designs' checks in ``smartgym.controllers`
 - Part I and Part II, the PVFC coupling's rate: ``4 gamma Ebar / rate <= MAX_RATE_STEP`` (``build._check_step``),
   with Ebar = (1 + energy_margin) max 1/2 M V_d^2, or a given energy above that maximum (Part I eqs. 13-14);
 - Part II, Theorem 1's band: ``v_low < v_high < (a_min - f_min)/b_max`` (Part II Theorem 1), V_d there;
-- RISE, eq. 21: ``beta > zeta1 + zeta2 = J D (omega^3 max|g''| + omega^4 max|g'''|)`` for the drawn inertia J and
+- RISE, eq. 21: ``beta > zeta1 + zeta2 = J D (omega^2 max|g'| + omega^3 max|g''|)`` for the drawn inertia J and
   the largest set-point step D (``RiseController.theorem1``, docs/rise.md), or ``gain_condition = "report"``;
 - ICL, eq. 43: ``k2 > 1/(2 b_m,min k_m)`` for the drawn muscle's least effectiveness, a window of a whole number
   of control periods shorter than half a curl, and a stack interval of at least one period (``icl.design``).
@@ -282,18 +282,19 @@ def part2(draw, mode: str = "sampled", passivity: str = "tank") -> dict:
 
 # -- RISE ---------------------------------------------------------------------------------------------------
 _U = np.linspace(0.0, 40.0, 400001)
-#: max |g''| and max |g'''| of g(u) = u^3 exp(-u)/6, the four-lag filter's impulse response (docs/rise.md), on a
-#: grid ten times finer than rise_kernels.smoothing_derivative_bounds' own: so the bound drawn here is never
-#: below the loader's
+#: max |g'| and max |g''| of g(u) = u^3 exp(-u)/6, the four-lag filter's impulse response (docs/rise.md), on a
+#: grid: at most the closed forms rise_kernels.smoothing_derivative_bounds gives the loader (1e-9 relative below
+#: them), so that a beta drawn 1% above this bound is above the loader's
+G1 = float(np.max(np.abs((0.5 * _U**2 - _U**3 / 6.0) * np.exp(-_U))))
 G2 = float(np.max(np.abs((_U - _U**2 + _U**3 / 6.0) * np.exp(-_U))))
-G3 = float(np.max(np.abs((1.0 - 3.0 * _U + 1.5 * _U**2 - _U**3 / 6.0) * np.exp(-_U))))
 
 
 def rise_beta_bound(inertia: float, step: float, smoothing: float) -> float:
     """zeta1 + zeta2 of eq. 21 for J <= inertia and set-point steps up to ``step`` through the four lags of time
-    constant ``smoothing`` (docs/rise.md: D omega^3 max|g''| and D omega^4 max|g'''|, times J)."""
+    constant ``smoothing`` (docs/rise.md: ``N_d = -J qd_d''``, so D omega^2 max|g'| and D omega^3 max|g''|,
+    times J)."""
     w = 1.0 / smoothing
-    return inertia * step * (w**3 * G2 + w**4 * G3)
+    return inertia * step * (w**2 * G1 + w**3 * G2)
 
 
 @st.composite

@@ -8,9 +8,11 @@ to it) nor of the user (tau is measured): the scenario's machine and user are on
 What the guarantees cover (Sec. IV, Appendices I-II), and what they do not:
 
 - Theorem 1 (tracking, qd -> qd_d) holds semi-globally (ks large enough for the initial error, eq. 46)
-  when ``beta1 > zeta1 + zeta2`` (eq. 21), zeta1 and zeta2 bounding |N_d| and its derivative (eq. 17), with
-  ``N_d = -J qd_d'''`` (eq. 14 reads ``-J qdd_d``: the third derivative is meant, from eq. 13 at e = 0).
-  :meth:`RiseController.theorem1` evaluates these bounds for the set-point filter and a given J.
+  when ``beta1 > zeta1 + zeta2`` (eq. 21), zeta1 and zeta2 bounding |N_d| and its derivative (eq. 17). Since
+  ``e = qd - qd_d`` is a velocity error, J rdot holds the third derivative of q_d (eq. 7), which is the
+  second of the desired velocity qd_d: ``N_d = -J qd_d''`` (eq. 13 at e = edot = 0, eq. 14). So zeta1 bounds
+  ``J |qd_d''|`` and zeta2 ``J |qd_d'''|``. :meth:`RiseController.theorem1` evaluates them for the set-point
+  filter and a given J.
 - Theorem 2 (passivity, eq. 4) rests on ``tau >= 0`` (eq. 2), ``qd_d > 0`` and ``e in L1``: then
   ``int tau qd = int tau qd_d + int tau e >= -tau_max ||e||_1``. It covers a user who pushes forward, never
   one who brakes or pulls back: with tau < 0 the user can extract energy, and this controller, which
@@ -56,8 +58,9 @@ class ConstantSetpoint:
 
 @dataclass(frozen=True)
 class Theorem1Check:
-    """Eq. 21 for the set-point filter: ``beta1 > zeta1 + zeta2`` with ``zeta1 >= J max|qd_d'''|`` and
-    ``zeta2 >= J max|qd_d''''|`` (eqs. 14, 17) over set-point steps of at most ``max_step`` rad/s."""
+    """Eq. 21 for the set-point filter: ``beta1 > zeta1 + zeta2`` with ``zeta1 = J max|qd_d''|`` and
+    ``zeta2 = J max|qd_d'''|`` (eqs. 14, 17: ``N_d = -J qd_d''``, qd_d the desired velocity) over set-point
+    steps of at most ``max_step`` rad/s."""
 
     inertia: float
     max_step: float
@@ -168,8 +171,8 @@ class RiseController(Controller):
             step = max(abs(hi - xdot0), abs(lo - xdot0), hi - lo)
         else:
             step = abs(self.reference.value - xdot0)
-        d3, d4 = k.smoothing_derivative_bounds(self.omega, 20001)
-        return Theorem1Check(float(inertia), float(step), inertia * step * d3, inertia * step * d4, self.beta)
+        d2, d3 = k.smoothing_derivative_bounds(self.omega)
+        return Theorem1Check(float(inertia), float(step), inertia * step * d2, inertia * step * d3, self.beta)
 
     def evaluations(self, q: np.ndarray) -> list[dict]:
         """The experiments of the search so far, from the discrete state: each set-point and its measured

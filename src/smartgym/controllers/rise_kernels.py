@@ -9,8 +9,8 @@ so that ``T(t0) = 0``. Its two integrals are the controller's continuous state, 
 
 The desired velocity qd_d is a set-point ``s`` (from the search, or constant) through four first-order lags
 of rate omega (``qd_d = omega^4 / (s + omega)^4 s``): a step of s then gives a qd_d whose first three
-derivatives are continuous and whose fourth is bounded, the assumption under eq. 5 (qd_d and its
-derivatives bounded, which bound N_d and its derivative, eq. 17).
+derivatives are continuous and whose fourth is bounded. Eq. 5 assumes qd_d and its first two derivatives
+bounded; eq. 17 needs the second and third bounded (``N_d = -J qd_d''``, eq. 14, and its derivative).
 
 The search (Sec. V, after Zhang, Dawson, Dixon & Xian 2006) runs in the discrete state q, advanced once per
 control period by :func:`rise_update`, as it would at a fixed rate on a machine: hold a set-point, wait
@@ -155,19 +155,24 @@ def rise_update(cp, q, t, y, o, out):
 
 
 @kernel
-def smoothing_derivative_bounds(omega, n):
-    """(max |d^3/dt^3|, max |d^4/dt^4|) of the response of ``omega^4/(s + omega)^4`` to a unit step, by sampling
-    ``n`` points of its closed form: the step response is ``1 - exp(-u) sum_{k<4} u^k/k!`` with ``u = omega t``,
-    whose derivative is ``omega g(u)``, ``g = u^3 exp(-u) / 6``; so d^3/dt^3 = omega^3 g''(u) and
-    d^4/dt^4 = omega^4 g'''(u), with ``g'' = (u - u^2 + u^3/6) e^-u`` and ``g''' = (1 - 3u + 3u^2/2 - u^3/6) e^-u``."""
-    m3 = 0.0
-    m4 = 0.0
-    for i in range(n):
-        u = 40.0 * i / (n - 1)
-        ex = math.exp(-u)
-        m3 = max(m3, abs((u - u * u + u**3 / 6.0) * ex))
-        m4 = max(m4, abs((1.0 - 3.0 * u + 1.5 * u * u - u**3 / 6.0) * ex))
-    return omega**3 * m3, omega**4 * m4
+def smoothing_derivative_bounds(omega):
+    """(max |d^2/dt^2|, max |d^3/dt^3|) of the response of ``omega^4/(s + omega)^4`` to a unit step, in closed
+    form: zeta1/(J D) and zeta2/(J D) of eq. 17 for a set-point step of size D. With ``e = qd - qd_d`` (eq. 5),
+    ``N_d = -J qd_d''`` (eq. 13 at e = edot = 0, eq. 14: the desired velocity's second derivative, i.e. the
+    third derivative of q_d), so zeta1 bounds the second derivative of qd_d and zeta2 its third.
+
+    The step response is ``1 - exp(-u) sum_{k<4} u^k/k!`` with ``u = omega t``, whose time derivative is
+    ``omega g(u)``, ``g = u^3 e^-u / 6``; so d^2/dt^2 = omega^2 g'(u) and d^3/dt^3 = omega^3 g''(u), with
+    ``g' = u^2 (3 - u) e^-u / 6`` and ``g'' = u (1 - u + u^2/6) e^-u``. |g'| is largest where g'' = 0, at
+    ``u = 3 - sqrt 3`` (the other root, 3 + sqrt 3, gives 0.057): ``(2 sqrt 3 - 3) e^(sqrt 3 - 3) = 0.13060``.
+    |g''| is largest where ``g''' = (1 - 3u + 3u^2/2 - u^3/6) e^-u`` vanishes, at the smallest root of
+    ``u^3 - 9u^2 + 18u - 6``, ``u = 3 + 2 sqrt 3 cos(acos(1/sqrt 3)/3 + 2 pi/3) = 0.41577`` (the other roots
+    give 0.097 and 0.015): 0.16818."""
+    r3 = math.sqrt(3.0)
+    m2 = (2.0 * r3 - 3.0) * math.exp(r3 - 3.0)
+    u = 3.0 + 2.0 * r3 * math.cos(math.acos(1.0 / r3) / 3.0 + 2.0 * math.pi / 3.0)
+    m3 = u * (1.0 - u + u * u / 6.0) * math.exp(-u)
+    return omega**2 * m2, omega**3 * m3
 
 
 # -- the engine's loops for this family (smartgym.engine.closed_loop): compiled with its kernels, cached --
