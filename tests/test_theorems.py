@@ -23,10 +23,29 @@ MACHINES = {
         P.table(np.linspace(0, 2 * np.pi, 8, endpoint=False), [0.35, 0.42, 0.5, 0.44, 0.38, 0.31, 0.28, 0.3])
     ),
 }
-USERS = {
-    "strong": hill_user(),
-    "weak, shifted": hill_user((8.0, 2.0), (-1.5,), (2.0, 0.4)),
+#: (a cos coefficients, a sin coefficients, b cos coefficients) of the affine Hill users F = a(x) - b(x) xd
+USER_COEFFICIENTS = {
+    "strong": ((20.0, 4.0), (2.0,), (4.0, 0.5)),
+    "weak, shifted": ((8.0, 2.0), (-1.5,), (2.0, 0.4)),
 }
+USERS = {name: hill_user(*c) for name, c in USER_COEFFICIENTS.items()}
+_X = np.linspace(0.0, 2.0 * np.pi, 2**18, endpoint=False)
+
+
+def _fourier(cos, sin=()):
+    return sum(c * np.cos(k * _X) for k, c in enumerate(cos)) + sum(c * np.sin((k + 1) * _X) for k, c in enumerate(sin))
+
+
+def paper_zeta(machine, coefficients, margin=0.25):
+    """Part I Theorem 2's rate zeta = P_min / Ebar for the power-optimal field of an affine Hill user, from the
+    paper and not from the controller: with rho = 1, V_d = a/(2b) (eq. 6) and F_d = a - b V_d = a/2, so
+    F_d V_d = a^2/(4b) and P_min = min_x a^2/(4b) (Assumption 1); Ebar = (1 + margin) max_x 1/2 M V_d^2 (eqs.
+    13-14, with the controller's default margin 0.25). The extremes are taken on 2^18 points (the controller's
+    1024-point grid is within 1e-5 relative of them: curvature times (pi/1024)^2/2)."""
+    a_cos, a_sin, b_cos = coefficients
+    a, b = _fourier(a_cos, a_sin), _fourier(b_cos)
+    v = a / (2.0 * b)
+    return float(np.min(a * a / (4.0 * b))) / ((1.0 + margin) * float(np.max(0.5 * machine.inertia(_X) * v * v)))
 
 
 @pytest.mark.parametrize("xdot0,v2_0", [(0.5, 1.0), (3.0, 0.2), (-0.5, 2.0)])
@@ -49,14 +68,15 @@ def test_theorem1_energy_is_conserved_and_va_converges_to_beta_Va(xdot0, v2_0):
 
 
 @pytest.mark.parametrize("machine", MACHINES.values(), ids=MACHINES.keys())
-@pytest.mark.parametrize("user", USERS.values(), ids=USERS.keys())
+@pytest.mark.parametrize("user", USERS.keys())
 @pytest.mark.parametrize("xdot0", [0.5, 4.0])
 def test_theorem2_error_decays_at_least_at_zeta_over_two(machine, user, xdot0):
     """Theorem 2.3 with zeta = P_min/Ebar (the statement; NOTES.md erratum on the proof's 'zeta = P_min'):
-    ||e(t)||_Ma <= ||e(0)||_Ma exp(-zeta t / 2) for a user on the assumed Hill surface."""
-    loop = dd_loop(machine=machine, user=user)
+    ||e(t)||_Ma <= ||e(0)||_Ma exp(-zeta t / 2) for a user on the assumed Hill surface, with the controller's
+    zeta equal to the paper's for this machine and user (:func:`paper_zeta`)."""
+    loop = dd_loop(machine=machine, user=USERS[user])
     zeta = loop.controller.zeta
-    assert zeta == pytest.approx(loop.controller.assumption1.p_min / loop.controller.energy)
+    assert zeta == pytest.approx(paper_zeta(machine, USER_COEFFICIENTS[user]), rel=1e-5)
     tr = run(loop, 12.0, x0=0.0, xdot0=xdot0)
     t, en = tr.column("t"), tr.column("error_norm")
     live = en > ERROR_FLOOR
@@ -92,11 +112,14 @@ def test_assumption1_is_checked_when_the_controller_is_designed():
     assert e.value.key == "controller.energy"
 
 
-def test_energy_is_chosen_with_the_stated_margin():
-    """Ebar = (1 + margin) max_x 1/2 M V_d^2 when not given."""
-    c = dd_loop(energy_margin=0.5).controller
-    x = np.linspace(0, 2 * np.pi, 1024, endpoint=False)
-    assert c.energy == pytest.approx(1.5 * np.max(0.5 * c.machine.inertia(x) * c.field(x) ** 2))
+@pytest.mark.parametrize(("m_cos", "m_sin"), [(0.08, 0.03), (0.15, -0.05), (0.0, 0.1)])
+def test_energy_is_chosen_with_the_stated_margin(m_cos, m_sin):
+    """Ebar = (1 + margin) max_x 1/2 M V_d^2 (Part I eqs. 13-14), analytic for a constant field V on the crank
+    M(x) = 0.5 + m_c cos x + m_s sin x: max M = 0.5 + sqrt(m_c^2 + m_s^2), at x = atan2(m_s, m_c), mostly between
+    two points of the controller's 1024-point grid (which loses at most sqrt(m_c^2 + m_s^2) (pi/1024)^2 / 2 =
+    5e-7 relative). With margin 0.5 and V = 2 rad/s: Ebar = 1.5 (0.5 + sqrt(m_c^2 + m_s^2)) 2."""
+    c = dd_loop(machine=crank((0.5, m_cos), (m_sin,)), field=ConstantField(2.0), energy_margin=0.5).controller
+    assert c.energy == pytest.approx(1.5 * 0.5 * (0.5 + math.hypot(m_cos, m_sin)) * 2.0**2, rel=1e-5)
 
 
 def _modulated_loop(kind, user=None):
