@@ -2,12 +2,15 @@
 
 Short runs, no timing: each independent implementation of the Part I loop of ``crank-part1`` (written
 from the paper, not from smartgym's kernels) must follow smartgym's trajectory. The fixed-step RK4
-peers take the same steps, so they agree to rounding; the adaptive RK45 ones to their tolerance.
+peers take the same steps, so they agree to rounding; the adaptive RK45 ones to their tolerance. Agreement
+alone would also pass if both copied the same mistake, so the model the peers and smartgym share is checked
+against values derived from the scenario's file and Part I, and the numpy peer against Theorem 2.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import math
 from pathlib import Path
 
 import numpy as np
@@ -48,19 +51,49 @@ def reference(plan):
     return traj.column("t"), traj.column("x"), traj.column("xdot"), traj.column("flywheel_velocity")
 
 
-def test_peers_model_the_scenario(peers, plan):
-    """The numbers the peers hard-code are the scenario's (benchmark and scenario cannot drift apart)."""
+#: the scenario's Part I model, from crank-part1.toml: M = 0.5 + 0.08 cos x + 0.03 sin x, a = 20 + 4 cos x + 2 sin x,
+#: b = 4 + 0.5 cos x, M2 = 1; evaluated here on 2^18 points for the extremes of Part I's Assumption 1
+_X = np.linspace(0.0, 2.0 * np.pi, 2**18, endpoint=False)
+_M = 0.5 + 0.08 * np.cos(_X) + 0.03 * np.sin(_X)
+_A = 20.0 + 4.0 * np.cos(_X) + 2.0 * np.sin(_X)
+_B = 4.0 + 0.5 * np.cos(_X)
+EBAR = 1.25 * float(np.max(0.5 * _M * (_A / (2.0 * _B)) ** 2))  # eqs. 13-14 with the scenario's margin 0.25
+P_MIN = float(np.min(_A * _A / (4.0 * _B)))  # F_d V_d = (a/2)(a/2b) on the optimal field (eq. 6, Assumption 1)
+
+
+def test_peers_and_smartgym_model_the_paper_scenario(peers, plan):
+    """Reference values from crank-part1.toml and Part I, derived here, for the peers and for smartgym: M(0) = 0.58
+    and M(pi/2) = 0.53 kg m^2; V_d = a/(2b) (eq. 6, rho = 1) = 24/9 rad/s at x = 0 and 22/8 at pi/2; Ebar =
+    1.25 max_x 1/2 M V_d^2 (eqs. 13-14), here on 2^18 points, to 1e-5 (the peers and smartgym take it on 1024
+    points); v2(0) = V_d2(0) = sqrt((2 Ebar - M(0) V_d(0)^2) / M2) (eq. 14, the flywheel started on its field)."""
     c = plan.loop.controller
-    assert plan.mode == "continuous" and plan.control_rate == peers.RATE and plan.substeps == 1
-    assert plan.duration == peers.DURATION
-    assert (plan.x0, plan.xdot0) == (peers.X0, peers.XD0)
-    assert c.kind == "dynamic_damping"
-    assert (c.flywheel_inertia, c.gamma) == (peers.M2, peers.GAMMA)
-    assert peers.EBAR == pytest.approx(c.energy, rel=1e-14)
-    assert peers.flywheel_v0() == pytest.approx(c.initial_state(plan.x0, plan.xdot0)[0], rel=1e-14)
-    x = np.linspace(0.0, 6.0, 13)
-    np.testing.assert_allclose(peers.inertia(x)[0], plan.loop.machine.inertia(x), rtol=1e-14)
-    np.testing.assert_allclose(peers.desired_velocity(x)[0], c.field(x), rtol=1e-14)
+    x = np.array([0.0, np.pi / 2])
+    for m in (peers.inertia(x)[0], plan.loop.machine.inertia(x)):
+        np.testing.assert_allclose(m, [0.58, 0.53], rtol=1e-14)
+    for v in (peers.desired_velocity(x)[0], c.field(x)):
+        np.testing.assert_allclose(v, [24.0 / 9.0, 22.0 / 8.0], rtol=1e-14)
+    assert peers.EBAR == pytest.approx(EBAR, rel=1e-5) and c.energy == pytest.approx(EBAR, rel=1e-5)
+    v2_0 = math.sqrt(2.0 * EBAR - 0.58 * (24.0 / 9.0) ** 2)
+    assert peers.flywheel_v0() == pytest.approx(v2_0, rel=1e-5)
+    assert c.initial_state(0.0, 1.0)[0] == pytest.approx(v2_0, rel=1e-5)
+
+
+def test_the_numpy_peer_meets_theorem_2(peers):
+    """The peer checked against the paper rather than against smartgym: Part I Theorem 2.3, ||e(t)||_Ma <=
+    ||e(0)||_Ma exp(-zeta t / 2) with zeta = P_min / Ebar (the statement; NOTES.md erratum), e = (xd - V_d(x),
+    v2 - V_d2(x)), Ma = diag(M, M2). From xd(0) = 1 rad/s, ||e(0)||_Ma = sqrt(0.58) (24/9 - 1) = 1.27, and
+    zeta = 16.89 / 2.800 = 6.03 1/s: after 2 s the bound is 0.24% of that."""
+    t, x, xdot, v2 = peers.plain_numpy_rk4(DURATION)
+    m = 0.5 + 0.08 * np.cos(x) + 0.03 * np.sin(x)
+    a, b = 20.0 + 4.0 * np.cos(x) + 2.0 * np.sin(x), 4.0 + 0.5 * np.cos(x)
+    vd = a / (2.0 * b)
+    vd2 = np.sqrt(2.0 * peers.EBAR - m * vd * vd)  # the peer's Ebar (the test above: the paper's to 1e-5)
+    err = np.sqrt(m * (xdot - vd) ** 2 + (v2 - vd2) ** 2)
+    assert err[0] == pytest.approx(math.sqrt(0.58) * (24.0 / 9.0 - 1.0), rel=1e-5)
+    zeta = P_MIN / peers.EBAR
+    assert zeta == pytest.approx(6.0324, abs=1e-4)
+    assert np.all(err <= err[0] * np.exp(-0.5 * zeta * t) * (1.0 + 1e-5))
+    assert err[-1] < 0.5 * err[0] * math.exp(-0.5 * zeta * t[-1])  # and the bound is not vacuous here
 
 
 def check(peer_result, reference, tol):
