@@ -532,3 +532,112 @@ def test_cli_on_random_overrides(name, overrides):
     for key, value in overrides:
         args += ["--set", f"{key}={value}"]
     _invoke_and_check(args, None, "cli-set")
+
+
+# -- nesting depth and names (issue 12, section 3) ----------------------------------------------------
+def _nested(depth: int, kind: str) -> str:
+    """A TOML value nesting ``depth`` arrays (``[[...]]``) or inline tables (``{a = {a = ... 1}}``)."""
+    if kind == "array":
+        return "[" * depth + "]" * depth
+    return "{a = " * depth + "1" + "}" * depth
+
+
+def _nested_dict(depth: int) -> dict:
+    node: object = 1
+    for _ in range(depth):
+        node = {"a": node}
+    return node
+
+
+@pytest.mark.parametrize("kind", ["array", "table"])
+@pytest.mark.parametrize("depth", [17, 600, 5000])
+def test_deep_nesting_is_refused_in_every_entry(kind, depth, tmp_path):
+    """Arrays or tables nested past the documented limit (docs/scenarios.md: 16 levels; the deepest schema
+    key is 5) are a one-line error from TOML text, a file, ``--set``, ``with_overrides`` and a dict, never
+    a RecursionError (tomllib recurses once per bracket and overflows near 600 levels)."""
+    from smartgym.scenarios.nesting import MAX_DEPTH
+
+    assert MAX_DEPTH == 16
+    text = f"deep = {_nested(depth, kind)}\n" + TEXTS["crank-part1"]
+    with pytest.raises(ScenarioError, match="nested more than 16 levels deep"):
+        parse_scenario(text)
+    path = tmp_path / "deep.toml"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ScenarioError, match=f"^{re.escape(str(path))}: line 1: .*nested more than 16"):
+        load_scenario(path)
+    base = load_scenario(builtin_path("crank-part1"))
+    with pytest.raises(ScenarioError, match=r"^--set user\.a: .*nested more than 16"):
+        base.with_overrides([f"user.a={_nested(depth, kind)}"])
+    with pytest.raises(ScenarioError, match=r"^user\.a\.a\.\.\.a\.a: .*nested more than 16"):
+        parse_scenario({**DOCS["crank-part1"], "user": {"a": _nested_dict(depth)}})
+    result = CliRunner().invoke(cli, ["validate", str(path)])
+    assert_refused(result, str(path), tmp_path / "out")
+    result = CliRunner().invoke(cli, ["validate", "crank-part1", "--set", f"user.a={_nested(depth, kind)}"])
+    assert_refused(result, "--set user.a", tmp_path / "out")
+
+
+def test_nesting_up_to_the_limit_reaches_the_schema():
+    """16 levels are not refused for their depth: the schema names the unknown key. Brackets inside strings
+    and comments do not nest."""
+    for kind in ("array", "table"):
+        with pytest.raises(ScenarioError, match="^deep: unknown key"):
+            parse_scenario(f"deep = {_nested(16, kind)}\n" + TEXTS["crank-part1"])
+    with pytest.raises(ScenarioError, match="^deep: unknown key"):
+        parse_scenario({**DOCS["crank-part1"], "deep": _nested_dict(16)})
+    brackets = "[" * 40
+    text = f'description = "{brackets}" # {brackets}\n' + TEXTS["crank-part1"].replace('description = "', "# ", 1)
+    assert parse_scenario(text).description == brackets
+
+
+def test_deep_dotted_keys_and_cycles_are_refused():
+    """Dotted keys nest without brackets (``a.b.c = 1``) and a dict may contain itself: both are refused by
+    depth, not by a RecursionError in deepcopy or validation."""
+    dotted = "deep." + ".".join(["a"] * 700) + " = 1\n"
+    with pytest.raises(ScenarioError, match=r"^deep\.a\.a\.\.\.a\.a: .*nested more than 16"):
+        parse_scenario(dotted + TEXTS["crank-part1"])
+    cyclic = copy.deepcopy(DOCS["crank-part1"])
+    cyclic["user"]["self"] = cyclic["user"]
+    with pytest.raises(ScenarioError, match="nested more than 16"):
+        parse_scenario(cyclic)
+
+
+@pytest.mark.parametrize(
+    ("name", "problem"),
+    [
+        ("a\x00b", "U+0000"),
+        ("line\nbreak", "U+000A"),
+        ("tab\there", "U+0009"),
+        ("escape\x1b[31m", "U+001B"),
+        ("del\x7f", "U+007F"),
+        ("c1\x85", "U+0085"),
+        ("sep\u2028arator", "U+2028"),
+        ("bidi\u202eoverride", "U+202E"),
+        ("a/b", "'/'"),
+        ("..\\up", "'\\\\'"),
+        ("..", "parent or itself"),
+        (".", "parent or itself"),
+        (" \t", "must not be empty"),
+        ("x" * 101, "101 characters"),
+    ],
+)
+def test_name_must_be_a_printable_folder_name(name, problem, tmp_path):
+    """``name`` titles the figures and the terminal's progress line and becomes a folder (``smartgym-runs/
+    <name>``, a reproduction's run folder): control and format characters, path separators, ``.``/``..``
+    and names too long for a file name are refused, saying what a valid name is."""
+    doc = {**DOCS["crank-part1"], "name": name}
+    with pytest.raises(ScenarioError, match=r"^name: .*; give a name of 1 to 100 printable characters") as exc:
+        parse_scenario(doc)
+    assert problem in str(exc.value)
+    import tomli_w
+
+    path = tmp_path / "bad.toml"
+    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    with no_simulation():
+        result = CliRunner().invoke(cli, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert_refused(result, "name", tmp_path / "out")
+
+
+def test_printable_names_are_kept():
+    """Spaces, punctuation and non-ASCII letters are fine in a name (the CLI's folder name is sanitized)."""
+    for name in ("Part I, 30 s (PVFC)", "séance d'essai", "x" * 100, "a.b-c_d"):
+        assert parse_scenario({**DOCS["crank-part1"], "name": name}).name == name

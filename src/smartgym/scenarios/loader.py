@@ -17,6 +17,7 @@ from typing import Any
 
 import tomli_w
 
+from smartgym.scenarios.nesting import check_depth, check_text_depth
 from smartgym.scenarios.schema import ScenarioError, fail, validate, what
 
 __all__ = [
@@ -91,16 +92,19 @@ def parse_scenario(
     input in TOML syntax errors.
     """
     if isinstance(text_or_dict, str):
+        check_text_depth(text_or_dict, origin)  # before tomllib, which recurses once per bracket
         try:
             doc = tomllib.loads(text_or_dict)
         except ValueError as exc:  # TOMLDecodeError (its message carries the line), or a >4300-digit int
             fail(origin, f"invalid TOML: {exc}", "fix the syntax at that line")
     elif isinstance(text_or_dict, Mapping):
+        check_depth(text_or_dict)  # before deepcopy, which recurses once per level
         doc = copy.deepcopy(dict(text_or_dict))  # overrides must not touch the caller's dict
     else:
         fail(origin, f"expected TOML text or a dict, got {what(text_or_dict)}", "pass a str or a dict")
     for item in overrides:
         _apply_override(doc, item)
+    check_depth(doc)  # dotted keys and overrides nest without brackets; validate recurses
     base = Path(base_dir) if base_dir is not None else Path.cwd()
     data = validate(doc, base.resolve())
     return Scenario(data["name"], data["description"], data, None, base.resolve())
@@ -123,9 +127,10 @@ def load_scenario(path: str | Path, overrides: Iterable[str] = ()) -> Scenario:
     return replace(scenario, source=path.resolve())
 
 
-def _parse_value(text: str) -> Any:
+def _parse_value(text: str, key: str = "--set") -> Any:
     """An override's value as a TOML value (``30``, ``true``, ``[1, 2]``, ``{cos = [1]}``), else the bare
     string, so ``--set controller.kind=pvfc`` needs no quotes."""
+    check_text_depth(text, key)  # before tomllib, which recurses once per bracket
     try:
         parsed = tomllib.loads(f"v = {text}")
     except ValueError:
@@ -152,7 +157,7 @@ def _apply_override(doc: dict, item: str) -> None:
             fail(".".join(parts[:i]), f"is {what(node)}, not a table, in override {item!r}", hint)
     if not isinstance(node, dict):
         fail(".".join(parts[:-1]), f"is {what(node)}, not a table, in override {item!r}", hint)
-    node[parts[-1]] = _parse_value(value.strip())
+    node[parts[-1]] = _parse_value(value.strip(), f"--set {key.strip()}")
 
 
 # -- built-in scenarios ------------------------------------------------------------------------------

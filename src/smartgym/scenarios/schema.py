@@ -20,6 +20,7 @@ import difflib
 import json
 import math
 import re
+import unicodedata
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +40,7 @@ __all__ = [
     "Integer",
     "Kind",
     "KindTable",
+    "Name",
     "Number",
     "Periodic",
     "Ref",
@@ -262,6 +264,47 @@ class String(FieldType):
             fail(key, f"expected a string, got {what(value)}", "give " + self.describe())
         if self.nonempty and not value.strip():
             fail(key, "must not be empty", "give " + self.describe())
+        return value
+
+
+# Unicode categories a name may not hold: control (NUL, tab, newline, escape...), format (bidi overrides,
+# zero-width), surrogate, line and paragraph separators: they break a terminal line, a title or a file name.
+_NOT_IN_NAMES = ("Cc", "Cf", "Cs", "Zl", "Zp")
+
+
+@dataclass(frozen=True)
+class Name(FieldType):
+    """A scenario's name: it titles the figures and the report, labels the terminal's progress line and
+    becomes a folder name (``smartgym-runs/<name>``, a reproduction's run folders). So it is one line of
+    printable text (no control or format character: NUL, tab, newline, escape, U+2028...), one path
+    component (no ``/`` or ``\\``, not ``.`` or ``..``) and short enough for a file name."""
+
+    max_length: int = 100
+
+    def describe(self) -> str:
+        return f"a name of 1 to {self.max_length} printable characters, without '/', '\\' or control characters"
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> str:
+        hint = "give " + self.describe()
+        if not isinstance(value, str):
+            fail(key, f"expected a string, got {what(value)}", hint)
+        if not value.strip():
+            fail(key, "must not be empty", hint)
+        bad = next((c for c in value if unicodedata.category(c) in _NOT_IN_NAMES), None)
+        if bad is not None:
+            where = f"at position {value.index(bad)}"
+            fail(
+                key,
+                f"holds U+{ord(bad):04X} ({unicodedata.category(bad)}, a control or format character) {where}",
+                hint,
+            )
+        for sep in ("/", "\\"):
+            if sep in value:
+                fail(key, f"holds {sep!r}, which would make it a path of folders", hint)
+        if value.strip(".") == "":
+            fail(key, f"{value!r} names a folder's parent or itself", hint)
+        if len(value) > self.max_length:
+            fail(key, f"is {len(value)} characters long, more than {self.max_length}", hint)
         return value
 
 
@@ -1053,7 +1096,7 @@ FAULT = Table(
 
 SCHEMA = Table(
     (
-        Field("name", String(nonempty=True), "", "Short name of the scenario (used in file and figure names)."),
+        Field("name", Name(), "", "Short name of the scenario (used in file, folder and figure names)."),
         Field("description", String(), "", "What the scenario shows.", ""),
         Field("simulation", SIMULATION, "", "How the session is simulated."),
         Field("machine", MACHINE, "", "The exercise machine."),
@@ -1166,11 +1209,15 @@ def _section(path: str, f: Field, done: set[str]) -> list[str]:
 
 def render_markdown(schema: Table = SCHEMA) -> str:
     """The schema as Markdown: one section per table (depth first), one sub-section per kind."""
+    from smartgym.scenarios.nesting import MAX_DEPTH  # nesting imports this module
+
     lines = [
         "# Scenario reference",
         "",
         "Generated from `smartgym.scenarios.schema`; do not edit by hand.",
         f"A periodic function is {Periodic.FORMS} (angles in rad).",
+        f"Arrays and tables nest at most {MAX_DEPTH} levels deep (`a = [1]` is 1 level, `[controller.bounds]` 2); "
+        "deeper input is refused before it is parsed.",
         "",
         "## Top level",
         "",
