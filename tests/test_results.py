@@ -366,3 +366,110 @@ def test_report_flags_broken_theorem2_bound():
 def test_report_robust_to_missing_summary_keys():
     page = render_report(dataclasses.replace(make_result(), summary={}), {})
     assert "<h1>synthetic run</h1>" in page
+
+
+# -- hidden folders of a save killed outright (issue 12, section 3) ----------------------------------
+_PAUSED_SAVE = """
+import os, sys, time
+from pathlib import Path
+sys.path.insert(0, sys.argv[3])
+from test_results import make_result
+import smartgym.results.save as save
+
+def paused(result, dpi):  # stands for a long figure: the data files are written, the PNGs are not
+    Path(sys.argv[2]).write_text(str(os.getpid()))
+    time.sleep(600)
+
+save.render_pngs = paused
+save.save_result(make_result(), sys.argv[1])
+"""
+
+
+def _hidden(parent: Path) -> list[str]:
+    return sorted(p.name for p in parent.iterdir() if p.name.startswith("."))
+
+
+def _paused_save(tmp_path: Path, outdir: Path) -> subprocess.Popen:
+    """A subprocess saving to ``outdir``, paused mid-save (its hidden folder holds the data files)."""
+    import os
+    import time
+
+    marker = tmp_path / "paused"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _PAUSED_SAVE, str(outdir), str(marker), str(Path(__file__).parent)], env=env
+    )
+    deadline = time.monotonic() + 120
+    while not marker.exists():
+        assert proc.poll() is None, "the paused save ended early"
+        assert time.monotonic() < deadline, "the save never reached its figures"
+        time.sleep(0.05)
+    return proc
+
+
+def test_save_killed_with_sigkill_is_cleaned_by_the_next_save(tmp_path):
+    """A real ``kill -9`` mid-save leaves the hidden folder (no clean-up can run); while its process lives a
+    concurrent save leaves it alone, once it is dead the next save in that folder removes it."""
+    import signal
+
+    runs = tmp_path / "runs"
+    proc = _paused_save(tmp_path, runs / "killed")
+    try:
+        [hidden] = _hidden(runs)
+        assert hidden.startswith(".killed.tmp-") and f"-{proc.pid}-" in hidden
+        assert {p.name for p in (runs / hidden).iterdir()} >= {"summary.json", "timeseries.parquet"}
+        save_result(make_result(), runs / "concurrent")  # the owner is alive: not stale
+        assert _hidden(runs) == [hidden]
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert _hidden(runs) == [hidden], "SIGKILL runs no clean-up: the hidden folder stays"
+    save_result(make_result(), runs / "later")
+    assert _hidden(runs) == []
+    assert sorted(p.name for p in runs.iterdir()) == ["concurrent", "later"]
+
+
+def test_stale_cleanup_touches_only_its_own_kind(tmp_path):
+    """Kept: another host's folder, a live pid's, one holding foreign files, a young one of the old naming,
+    a symlink. Removed: a dead pid's, an old-naming one older than a day. A previous output moved aside by
+    a save killed mid-swap is put back under its name."""
+    import os
+
+    from smartgym.results import save
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead_pid = int(dead.stdout)  # ran and exited: no such process now
+    host = save._host()
+    other_host = "0" * 8 if host != "0" * 8 else "1" * 8
+    parent = tmp_path / "runs"
+    made = {
+        f".a.tmp-{host}-{dead_pid}-0123abcd": "ours",
+        f".b.tmp-{other_host}-{dead_pid}-0123abcd": "ours",
+        f".c.tmp-{host}-{os.getppid()}-0123abcd": "ours",
+        f".d.tmp-{host}-{dead_pid}-0123abcd": "foreign",
+        ".e.tmp-0123abcd": "ours",
+        ".f.tmp-4567cdef": "ours",
+        f".g.old-{host}-{dead_pid}-0123abcd": "ours",
+        ".h.tmp-0123abcd-notours": "ours",
+    }
+    for name, content in made.items():
+        (parent / name).mkdir(parents=True)
+        (parent / name / ("summary.json" if content == "ours" else "notes.txt")).write_text("{}")
+    os.utime(parent / ".f.tmp-4567cdef", (0, 0))  # 1970: older than a day
+    (parent / f".i.tmp-{host}-{dead_pid}-0123abcd").symlink_to(parent / ".e.tmp-0123abcd")
+    removed = save.remove_stale_temporaries(parent)
+    assert sorted(p.name for p in removed) == sorted(
+        [f".a.tmp-{host}-{dead_pid}-0123abcd", ".f.tmp-4567cdef", f".g.old-{host}-{dead_pid}-0123abcd"]
+    )
+    assert sorted(p.name for p in parent.iterdir()) == sorted(
+        [
+            f".b.tmp-{other_host}-{dead_pid}-0123abcd",
+            f".c.tmp-{host}-{os.getppid()}-0123abcd",
+            f".d.tmp-{host}-{dead_pid}-0123abcd",
+            ".e.tmp-0123abcd",
+            ".h.tmp-0123abcd-notours",
+            f".i.tmp-{host}-{dead_pid}-0123abcd",
+            "g",
+        ]
+    )
+    assert (parent / "g" / "summary.json").read_text() == "{}"

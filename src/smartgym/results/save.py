@@ -5,14 +5,27 @@ The folder holds ``summary.json``, ``timeseries.parquet``, ``scenario.toml`` (th
 parent, so the final rename stays on one file system); only when every file is written is it renamed into
 place. A failure at any point removes the temporary folder and re-raises, so an interrupted or failed run
 never leaves a half-written folder, and an existing output folder is replaced only on success.
+
+A process killed outright (``kill -9``, a power cut) runs no clean-up: its hidden folder stays. So the hidden
+folders are named ``.<name>.tmp-<host>-<pid>-<random>`` (and ``.old-`` for a previous output moved aside
+during the swap), and every save first removes, in the folder it writes to, those of its own kind whose
+process is gone: same host (a shared file system may hold another machine's live save), a pid that no
+longer runs, and contents a save writes (nothing else is ever deleted). A live concurrent save is never
+touched; a previous output a killed save had moved aside is put back. Folders of the older naming
+(``.<name>.tmp-<random>``, no pid) are removed once a day old.
 """
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import json
 import os
+import re
 import secrets
 import shutil
+import socket
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -23,10 +36,77 @@ from smartgym.results.result import jsonable
 if TYPE_CHECKING:
     from smartgym.results.result import Result
 
-__all__ = ["save_result", "OUTPUT_FILES", "FIGURES_DIR", "is_output_folder"]
+__all__ = ["save_result", "OUTPUT_FILES", "FIGURES_DIR", "is_output_folder", "remove_stale_temporaries"]
 
 OUTPUT_FILES: tuple[str, ...] = ("summary.json", "timeseries.parquet", "scenario.toml", "report.html")
 FIGURES_DIR = "figures"
+
+#: ``.<name>.tmp-<host>-<pid>-<random>`` / ``.old-``: the hidden folders of a save in progress.
+_HIDDEN = re.compile(r"\.(?P<name>.+)\.(?P<kind>tmp|old)-(?P<host>[0-9a-f]{8})-(?P<pid>[0-9]+)-[0-9a-f]{8}")
+#: The naming before pids were embedded: ``.<name>.tmp-<random>``; removed only when older than a day.
+_LEGACY = re.compile(r"\.(?P<name>.+)\.(?:tmp|old)-[0-9a-f]{8}")
+LEGACY_AGE = 24 * 3600.0
+
+
+def _host() -> str:
+    """This machine, as 8 hex digits (a pid means something only on the host that issued it)."""
+    return hashlib.sha256(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:8]
+
+
+def _hidden_name(outdir: Path, kind: str) -> str:
+    return f".{outdir.name}.{kind}-{_host()}-{os.getpid()}-{secrets.token_hex(4)}"
+
+
+def _pid_alive(pid: int) -> bool:
+    """True unless no process ``pid`` exists (signal 0 checks without sending anything)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError as exc:  # EPERM: it exists, under another user
+        return exc.errno != errno.ESRCH
+    except OverflowError:  # no pid a save wrote: not ours to judge
+        return True
+    return True
+
+
+def remove_stale_temporaries(parent: str | Path) -> list[Path]:
+    """Remove the hidden folders that saves killed outright left in ``parent``; return what was removed.
+
+    Removed: a directory (not a symlink) named as a save names its hidden folders, made on this host by a
+    process that no longer runs, that holds only files a save writes. Of the older naming without a pid:
+    the same, once its last change is more than :data:`LEGACY_AGE` seconds old. Anything else is kept. A
+    previous output moved aside (``.old-``) by a save killed before it put the new one in place is renamed
+    back to its name instead, when that name is free.
+    """
+    parent = Path(parent)
+    removed: list[Path] = []
+    try:
+        entries = list(parent.iterdir())
+    except OSError:
+        return removed
+    host, now = _host(), time.time()
+    for entry in entries:
+        m = _HIDDEN.fullmatch(entry.name)
+        try:
+            if m is not None:
+                if m["host"] != host or _pid_alive(int(m["pid"])):
+                    continue
+            elif _LEGACY.fullmatch(entry.name) is None or now - entry.lstat().st_mtime < LEGACY_AGE:
+                continue
+            if entry.is_symlink() or not is_output_folder(entry):
+                continue
+            target = parent / (m["name"] if m is not None else "")
+            if m is not None and m["kind"] == "old" and not target.exists() and not target.is_symlink():
+                os.rename(entry, target)  # killed mid-swap: the previous output goes back, not away
+            else:
+                shutil.rmtree(entry)
+        except OSError:  # gone meanwhile (another save cleaned it), or not ours to remove
+            continue
+        removed.append(entry)
+    return removed
 
 
 def _foreign_entries(folder: Path) -> list[str]:
@@ -105,9 +185,10 @@ def save_result(result: Result, outdir: str | Path, overwrite: bool = True, dpi:
     parent = outdir.parent
     _check_target(outdir, overwrite)
     parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(parent)
 
     # Not tempfile.mkdtemp: its 0700 mode would stick to the output folder; mkdir honours the umask.
-    tmp = parent / f".{outdir.name}.tmp-{secrets.token_hex(4)}"
+    tmp = parent / _hidden_name(outdir, "tmp")
     tmp.mkdir()
     try:
         _write_contents(result, tmp, dpi)
@@ -115,7 +196,7 @@ def save_result(result: Result, outdir: str | Path, overwrite: bool = True, dpi:
         _check_target(outdir, overwrite)
         if outdir.exists():
             # A non-empty directory cannot be renamed over: move the old one aside, swap, then delete it.
-            old = parent / f".{outdir.name}.old-{secrets.token_hex(4)}"
+            old = parent / _hidden_name(outdir, "old")
             os.rename(outdir, old)
             try:
                 os.rename(tmp, outdir)
