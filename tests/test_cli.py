@@ -350,3 +350,84 @@ def test_python_m_smartgym(tmp_path):
     res = subprocess.run([sys.executable, "-m", "smartgym", "validate", str(bad)], capture_output=True, text=True)
     assert res.returncode == 2
     assert res.stderr.startswith("error: controller.gamm") and "Traceback" not in res.stderr
+
+
+# -- Ctrl-C (issue 12, section 3) -------------------------------------------------------------------
+_INTERRUPTIBLE = """
+import sys, time
+from pathlib import Path
+import smartgym, smartgym.cli
+
+marker, stage = Path(sys.argv[1]), sys.argv[2]
+if stage == "simulate":  # mark the first progress tick: the engine is stepping
+    real = smartgym.simulate
+    def simulate(scenario, progress=None):
+        def tick(f):
+            marker.touch()
+            if progress is not None:
+                progress(f)
+        return real(scenario, progress=tick)
+    smartgym.simulate = simulate
+else:  # pause in the figures: the save's hidden folder holds the data files
+    import smartgym.results.save as save
+    def paused(result, dpi):
+        marker.touch()
+        time.sleep(600)
+    save.render_pngs = paused
+sys.argv = ["smartgym", *sys.argv[3:]]
+smartgym.cli.main()
+"""
+
+
+def _interrupt(tmp_path: Path, stage: str, *args: str) -> subprocess.CompletedProcess:
+    """Run the CLI in a subprocess, send it a real SIGINT once it reaches ``stage``, and collect it."""
+    import os
+    import signal
+    import time
+
+    marker = tmp_path / f"{stage}.started"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "SMARTGYM_PURE_PYTHON": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _INTERRUPTIBLE, str(marker), stage, *args],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 300
+    while not marker.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "never reached the stage"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+
+
+def test_ctrl_c_during_a_long_simulation_exits_130(tmp_path):
+    """A real SIGINT to a 300 s run mid-simulation: exit 130 (128 + SIGINT, the shells' convention; 1 is an
+    internal error), one ``interrupted`` line, no traceback, no output folder."""
+    out = tmp_path / "out"
+    proc = _interrupt(tmp_path, "simulate", "run", "crank-part1", "--set", "simulation.duration=300", "--out", "out")
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
+    assert proc.stderr.startswith("interrupted (Ctrl-C)")
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["simulate.started"]
+
+
+def test_ctrl_c_during_a_save_keeps_the_previous_output(tmp_path, runner, monkeypatch):
+    """A real SIGINT while the figures are drawn: exit 130, the hidden folder removed, the previous output
+    of that folder untouched."""
+    monkeypatch.chdir(tmp_path)
+    first = runner.invoke(cli, ["run", "crank-part1", *SHORT, "--out", "out"])
+    assert first.exit_code == 0, first.output
+    before = {p.relative_to(tmp_path): p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()}
+    proc = _interrupt(tmp_path, "save", "run", "crank-part1", "--set", "simulation.duration=2", "--out", "out")
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr.startswith("interrupted (Ctrl-C)") and len(proc.stderr.strip().splitlines()) == 1
+    after = {p.relative_to(tmp_path): p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()}
+    assert after == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "save.started"]

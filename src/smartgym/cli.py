@@ -2,7 +2,9 @@
 
 Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
 one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
-output folder written. An unexpected internal error keeps its traceback (exit status 1). A progress bar is
+output folder written. An unexpected internal error keeps its traceback (exit status 1). Ctrl-C (SIGINT)
+is one ``interrupted`` line and exit status 130 (128 + SIGINT, the shells' convention); a save it stops is
+undone, so no half-written folder is left. A progress bar is
 drawn on stderr for runs that take more than about a second, and only when stderr is a terminal.
 """
 
@@ -70,8 +72,27 @@ class _Command(_OneLineUsageErrors, click.Command):
     pass
 
 
+class Interrupted(click.ClickException):
+    """Ctrl-C: one line, exit status 130 (not click's "Aborted!" and 1, the code of an internal error)."""
+
+    exit_code = 130
+
+    def __init__(self) -> None:
+        super().__init__("interrupted (Ctrl-C); nothing half-written is left: a save in progress was undone")
+
+    def show(self, file: Any = None) -> None:
+        newline = "\n" if _isatty(sys.stderr) else ""  # after the terminal's ^C
+        click.echo(f"{newline}{self.format_message()}", err=True)
+
+
 class _Group(_OneLineUsageErrors, click.Group):
     command_class = _Command
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            raise Interrupted() from None
 
     def resolve_command(self, ctx, args):
         try:
