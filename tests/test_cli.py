@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -90,13 +91,13 @@ def test_version(runner):
 def test_validate_builtin(runner):
     result = runner.invoke(cli, ["validate", DEFAULT_SCENARIO])
     assert result.exit_code == 0, result.output
-    assert result.stdout.strip() == f"ok: {DEFAULT_SCENARIO}"
+    assert result.stdout.splitlines()[0] == f"ok: {DEFAULT_SCENARIO}"
 
 
 def test_validate_file(runner, tmp_path):
     result = runner.invoke(cli, ["validate", str(write(tmp_path, "good.toml", GOOD))])
     assert result.exit_code == 0, result.output
-    assert result.stdout.strip() == "ok: tiny-crank"
+    assert result.stdout.splitlines()[0] == "ok: tiny-crank"
 
 
 BAD_FILES = {
@@ -431,3 +432,89 @@ def test_ctrl_c_during_a_save_keeps_the_previous_output(tmp_path, runner, monkey
     after = {p.relative_to(tmp_path): p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()}
     assert after == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "save.started"]
+
+
+# -- what validate checked, and the texts of list and reproduce (issue 12, section 3) -------------------
+ANALYTIC = """
+name = "analytic"
+
+[simulation]
+duration = 1.0
+control_rate = 1000.0
+
+[machine]
+kind = "constant_inertia"
+inertia = 0.5
+
+[user]
+kind = "hill"
+a = 20.0
+b = 2.0
+
+[reference]
+kind = "constant"
+value = 4.0
+
+[controller]
+kind = "dynamic_damping"
+flywheel_inertia = 1.0
+gamma = 1.0
+energy_margin = 0.25
+"""
+
+
+def test_validate_prints_the_assumptions_it_checked(runner, tmp_path):
+    """Part I with a constant field and inertia, so every bound is analytic: V_d = 4 rad/s; Assumption 1.3's
+    P_min = (a - b V) V = (20 - 8) 4 = 48 W; eqs. 13-14: max 1/2 M V^2 = 4 J, and Ebar = (1 + 0.25) 4 = 5 J
+    (the design's margin, docstring of VelocityFieldController.design); eq. 29's rate 4 gamma Ebar = 20 1/s
+    times the step 1 ms = 0.02 against 0.5."""
+    result = runner.invoke(cli, ["validate", str(write(tmp_path, "a.toml", ANALYTIC))])
+    assert result.exit_code == 0, result.output
+    lines = result.stdout.splitlines()
+    assert lines[:2] == ["ok: analytic", "checked (value, bound, margin):"]
+    assert lines[2:] == [
+        "  Part I Assumption 1.2, V_d > 0 on the circle: 4 rad/s > 0 rad/s, margin 4 rad/s; holds",
+        "  Part I Assumption 1.3, min_x F_d V_d = P_min > 0: 48 W > 0 W, margin 48 W; holds",
+        "  Part I eqs. 13-14, Ebar > max_x 1/2 M V_d^2: 5 J > 4 J, margin 1 J, 25% of the bound; holds",
+        "  PVFC coupling rate resolved by the step, 4 gamma Ebar x step (step 0.001 s): 0.02 < 0.5, margin 0.48, "
+        "96% of the bound; holds",
+    ]
+
+
+def test_validate_prints_each_papers_condition(runner):
+    """Part II Theorem 1's band with crank-part2's bounds (a_min 28, b_max 4.4, F_min = 0.05 a_min = 1.4 N m:
+    (28 - 1.4)/4.4 = 6.045 rad/s against v_high = 6); Kapadia eq. 21 with kapadia-sec6's beta = 2; Allen
+    eq. 43 with elbow-icl's alpha = 1 against 1/2 and k2 = 25."""
+    part2 = runner.invoke(cli, ["validate", "crank-part2"]).stdout
+    assert "Part II Theorem 1, V_high < (a_min - F_min)/b_max (F_min = 1.4 N m): 6 rad/s < 6.045 rad/s" in part2
+    rise = runner.invoke(cli, ["validate", "kapadia-sec6"]).stdout
+    assert re.search(r"Kapadia Theorem 1 \(eq\. 21\), beta1 \+ beta2 > zeta1 \+ zeta2 .*: 2 N m/s > ", rise), rise
+    icl = runner.invoke(cli, ["validate", "elbow-icl"]).stdout
+    assert "Allen Theorem 1 (eq. 43), alpha > 1/2: 1 > 0.5, margin 0.5, 100% of the bound; holds" in icl
+    assert re.search(r"Allen Theorem 1 \(eq\. 43\), k2 > 1/\(2 c_b\) .*: 25 > ", icl), icl
+
+
+def test_list_describes_the_product_not_its_history(runner):
+    """No reproduction is described by the issue that asked for it."""
+    result = runner.invoke(cli, ["list"])
+    assert result.exit_code == 0
+    assert "sampled-passivity" in result.output
+    assert re.search(r"\bissues?\b", result.output, re.IGNORECASE) is None, result.output
+
+
+def test_part2_ensemble_detail_is_a_sentence():
+    """The seeds that trained more in the second half are named in words (the detail read "for seeds none")."""
+    from smartgym.reproductions.li_horowitz_part2 import _ensemble_checks
+
+    def summary(first, second):
+        return {
+            "supervisor": {"training_phases_first_half": first, "training_phases_second_half": second},
+            "estimate_errors": {"a": 0.001, "b": 0.001},
+        }
+
+    none = _ensemble_checks([(1, summary(3, 1)), (2, summary(2, 2))])[0]["detail"]
+    assert none.endswith("in the second; no seed trained more in the second half than in the first"), none
+    some = _ensemble_checks([(1, summary(3, 1)), (5, summary(1, 2)), (7, summary(0, 4))])[0]["detail"]
+    assert some.endswith("seeds 5, 7 trained more in the second half than in the first"), some
+    one = _ensemble_checks([(5, summary(1, 2))])[0]["detail"]
+    assert one.endswith("seed 5 trained more in the second half than in the first"), one

@@ -47,6 +47,31 @@ from smartgym.users import (
 
 
 @dataclass(frozen=True)
+class AssumptionCheck:
+    """One assumption of the controller's paper as :func:`build` checked it: ``value`` against ``bound``.
+
+    ``relation`` is ``">"`` (the assumption is value > bound) or ``"<"``; ``margin`` is how far inside the
+    assumption the value lies (negative: it does not hold). ``refused`` says whether a failure refuses the
+    scenario (False for a sufficient condition reported only, ``controller.gain_condition = "report"``).
+    """
+
+    name: str
+    value: float
+    relation: str
+    bound: float
+    unit: str = ""
+    refused: bool = True
+
+    @property
+    def margin(self) -> float:
+        return self.value - self.bound if self.relation == ">" else self.bound - self.value
+
+    @property
+    def holds(self) -> bool:
+        return self.margin > 0.0
+
+
+@dataclass(frozen=True)
 class Plan:
     """Everything a run needs: the closed loop, the objective and the time settings."""
 
@@ -63,6 +88,7 @@ class Plan:
     record_every: int = 1
     safety: dict | None = None  # the supervisor's settings (engine.safety.make_io), None: no supervisor
     faults: tuple = ()
+    assumptions: tuple[AssumptionCheck, ...] = ()  # what build checked, with its margins (smartgym validate)
 
 
 def build_machine(d: dict) -> RotaryMachine | ElbowMachine:
@@ -186,35 +212,73 @@ def build_rise(scenario: Scenario, rho: float) -> RiseController:
     return RiseController.design(float(c["ks"]), float(c["beta"]), reference, rho)
 
 
-def _check_gain_conditions(scenario: Scenario, plan_machine, user, controller, xdot0: float) -> None:
+def _check_gain_conditions(
+    scenario: Scenario, plan_machine, user, controller, xdot0: float
+) -> tuple[AssumptionCheck, ...]:
     """Theorem 1's gain conditions where they need the simulated truth: Kapadia et al. eq. 21 for the machine's
-    inertia (on a real machine, an upper bound of J), Allen et al. eq. 43 for the muscle's B_m = b_m k_m."""
+    inertia (on a real machine, an upper bound of J), Allen et al. eq. 43 for the muscle's B_m = b_m k_m.
+    Refused when they fail and ``controller.gain_condition = "refuse"``; returned either way."""
 
-    if scenario.get("controller.gain_condition", "report") != "refuse":
-        return
+    refuse = scenario.get("controller.gain_condition", "report") == "refuse"
     fix = "or set controller.gain_condition = 'report' (the condition is sufficient, not necessary)"
     if controller.kind == "rise":
         inertia = plan_machine.inertia_bounds()[1]
         t1 = controller.theorem1(inertia, xdot0)
-        if not t1.holds:
-            need = t1.zeta1 + t1.zeta2
+        need = t1.zeta1 + t1.zeta2
+        if refuse and not t1.holds:
             raise ScenarioError(
                 "controller.beta",
                 f"Theorem 1's gain condition (eq. 21) fails: beta = {t1.beta:.4g} <= zeta1 + zeta2 = {need:.4g} N m/s "
                 f"for J <= {inertia:g} kg m^2 and set-point steps up to {t1.max_step:g} rad/s",
                 f"give beta > {need:.4g}, smooth the set-point more (reference.smoothing), {fix}",
             )
-    elif controller.kind == "icl_switched":
+        name = (
+            f"Kapadia Theorem 1 (eq. 21), beta1 + beta2 > zeta1 + zeta2 = {t1.zeta1:.4g} + {t1.zeta2:.4g}, "
+            f"for J <= {inertia:g} kg m^2 and set-point steps <= {t1.max_step:g} rad/s"
+        )
+        return (AssumptionCheck(name, t1.beta, ">", need, "N m/s", refuse),)
+    if controller.kind == "icl_switched":
         b_min = user.least_effectiveness(float(scenario.get("simulation.duration")))
         t1 = controller.theorem1(b_min * controller.k_m)
-        if not t1.holds:
-            need = 1.0 / (2.0 * t1.b_min)
+        need = 1.0 / (2.0 * t1.b_min)
+        if refuse and not t1.holds:
             raise ScenarioError(
                 "controller.k2",
                 f"Theorem 1's gain condition (eq. 43) fails: k2 = {t1.k2:g} <= 1/(2 c_b) = {need:.4g} for the muscle's "
                 f"B_m = b_m k_m = {t1.b_min:.4g}",
                 f"give k2 > {need:.4g}, {fix}",
             )
+        return (
+            AssumptionCheck("Allen Theorem 1 (eq. 43), alpha > 1/2", t1.alpha, ">", 0.5, "", refuse),
+            AssumptionCheck(
+                f"Allen Theorem 1 (eq. 43), k2 > 1/(2 c_b) for c_b = b_m k_m = {t1.b_min:.4g}",
+                t1.k2,
+                ">",
+                need,
+                "",
+                refuse,
+            ),
+        )
+    return ()
+
+
+def _design_assumptions(controller) -> tuple[AssumptionCheck, ...]:
+    """What the controller's design checked (it refuses a design that breaks them), with the values it found."""
+    a1 = getattr(controller, "assumption1", None)
+    if controller.kind in ("pvfc", "dynamic_damping") and a1 is not None:
+        checks = [AssumptionCheck("Part I Assumption 1.2, V_d > 0 on the circle", a1.v_min, ">", 0.0, "rad/s")]
+        if controller.kind == "dynamic_damping":
+            checks.append(AssumptionCheck("Part I Assumption 1.3, min_x F_d V_d = P_min > 0", a1.p_min, ">", 0.0, "W"))
+        checks.append(
+            AssumptionCheck("Part I eqs. 13-14, Ebar > max_x 1/2 M V_d^2", controller.energy, ">", a1.kinetic_max, "J")
+        )
+        return tuple(checks)
+    if controller.kind == "self_optimizing":
+        b = controller.bounds
+        band = (b.a_min - controller.f_min) / b.b_max  # the band the design checked v_high against
+        name = f"Part II Theorem 1, V_high < (a_min - F_min)/b_max (F_min = {controller.f_min:.3g} N m)"
+        return (AssumptionCheck(name, controller.training.v_high, "<", band, "rad/s"),)
+    return ()
 
 
 #: the kinds that make up the switched FES/motor elbow (Allen, Stubbs & Dixon): all or none
@@ -304,9 +368,10 @@ def build(scenario: Scenario) -> Plan:
     except DesignError as err:
         raise ScenarioError(_design_key(scenario, err.key), str(err).split(": ", 1)[1]) from None
     _check_time(float(sim["duration"]), float(sim["control_rate"]), len(BASE_COLUMNS) + len(controller.output_columns))
-    _check_gain_conditions(scenario, machine, user, controller, float(m0.get("xdot0", 0.0)))
+    assumptions = _design_assumptions(controller)
+    assumptions += _check_gain_conditions(scenario, machine, user, controller, float(m0.get("xdot0", 0.0)))
     if hasattr(controller, "gamma"):
-        _check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"])
+        assumptions += (_check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"]),)
     noise = float(sim.get("torque_noise", 0.0))
     if noise and elbow:
         raise ScenarioError(
@@ -337,6 +402,7 @@ def build(scenario: Scenario) -> Plan:
         record_every,
         safety,
         faults,
+        assumptions,
     )
 
 
@@ -496,7 +562,7 @@ def _check_time(duration: float, rate: float, columns: int) -> None:
 MAX_RATE_STEP = 0.5
 
 
-def _check_step(controller, rate: float, substeps: int, mode: str) -> None:
+def _check_step(controller, rate: float, substeps: int, mode: str) -> AssumptionCheck:
     """The PVFC coupling converges at up to ``4 gamma Ebar`` 1/s (Part I eq. 29); the step must resolve it."""
     fastest = 4.0 * controller.gamma * controller.energy
     step = 1.0 / (rate * (substeps if mode == "continuous" else 1))
@@ -520,6 +586,12 @@ def _check_step(controller, rate: float, substeps: int, mode: str) -> None:
             f"(rate x step = {fastest * step:.3g} > {MAX_RATE_STEP})",
             fix,
         )
+    return AssumptionCheck(
+        f"PVFC coupling rate resolved by the step, 4 gamma Ebar x step (step {step:.3g} s)",
+        fastest * step,
+        "<",
+        MAX_RATE_STEP,
+    )
 
 
 #: the key of the velocity a reference of each kind gives, named when the design refuses "reference"

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import difflib
 import functools
+import math
 import os
 import re
 import sys
@@ -440,26 +441,27 @@ def validate(scenario: str, overrides: tuple[str, ...]) -> None:
     loaded = _load(scenario, overrides)
     plan = build(loaded)
     click.echo(f"ok: {loaded.name}")
-    controller = plan.loop.controller
-    if getattr(controller, "kind", "") == "rise":
-        # Kapadia et al. eq. 21, for the simulated machine's inertia (on a real machine: an upper bound of J)
-        inertia = plan.loop.machine.inertia_bounds()[1]
-        t1 = controller.theorem1(inertia, plan.xdot0)
-        verdict = "holds" if t1.holds else "does not hold (it is sufficient, not necessary)"
-        click.echo(
-            f"Theorem 1 gain condition (eq. 21), beta1 + beta2 > zeta1 + zeta2: {t1.beta:.4g} vs {t1.zeta1:.4g} + "
-            f"{t1.zeta2:.4g}, {verdict}; for J <= {inertia:g} kg m^2 and set-point steps <= {t1.max_step:g} rad/s"
-        )
-    if getattr(controller, "kind", "") == "icl_switched":
-        # Allen et al. eq. 43, for the simulated muscle (on a real one: a lower bound c_b of b_m k_m)
-        muscle = plan.loop.user
-        b_min = muscle.least_effectiveness(plan.duration) * controller.k_m
-        t1 = controller.theorem1(b_min)
-        verdict = "holds" if t1.holds else "does not hold (it is sufficient, not necessary)"
-        click.echo(
-            f"Theorem 1 gain conditions (eq. 43), alpha > 1/2 and k2 > 1/(2 c_b): alpha = {t1.alpha:g}, k2 = "
-            f"{t1.k2:g} vs {1.0 / (2.0 * b_min):.4g}, {verdict}; for c_b = b_m k_m = {b_min:.4g}"
-        )
+    if plan.assumptions:
+        click.echo("checked (value, bound, margin):")
+    for line in _assumption_lines(plan.assumptions):
+        click.echo(f"  {line}")
+
+
+def _assumption_lines(assumptions: Iterable[Any]) -> list[str]:
+    """One line per assumption build checked: the paper's condition, the value, the bound and the margin."""
+    lines = []
+    for a in assumptions:
+        unit = f" {a.unit}" if a.unit else ""
+        rel = f"{a.margin / abs(a.bound):.0%} of the bound" if a.bound and math.isfinite(a.bound) else ""
+        margin = f"margin {a.margin:.4g}{unit}" + (f", {rel}" if rel else "")
+        if a.holds:
+            verdict = "holds"
+        elif a.refused:
+            verdict = "DOES NOT HOLD"  # never reached: build refuses it
+        else:
+            verdict = "does not hold (a sufficient condition, not a necessary one: gain_condition = 'report')"
+        lines.append(f"{a.name}: {a.value:.4g}{unit} {a.relation} {a.bound:.4g}{unit}, {margin}; {verdict}")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> None:

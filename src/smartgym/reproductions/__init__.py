@@ -49,8 +49,8 @@ REPRODUCTIONS: dict[str, Reproduction] = {
         ),
         Reproduction(
             "sampled-passivity",
-            "Issue 6: passivity of every controller sampled from 2 kHz to 50 Hz, with an encoder, with and without "
-            "the passivity layer",
+            "Sampled control: passivity of every controller sampled from 2 kHz to 50 Hz, with an encoder, with and "
+            "without the passivity layer",
             sampled_passivity.reproduce,
         ),
     )

@@ -3,7 +3,7 @@
 The paper's run (built-in ``kapadia-sec6``): J = 1 kg m^2, tau = 16 exp(-0.1 qd), ks = 5, beta1 + beta2 = 2,
 rho = 1, zero initial conditions; Figs. 1-5. Its claims, checked as numbers: the desired velocity settles at
 the optimum rho/a = 10 rad/s (Fig. 2, eq. 25), the velocity error goes to zero (Fig. 3, Theorem 1), and the
-machine stays passive (Theorem 2). Beyond the paper (issue 4): the controller does not know J (the same
+machine stays passive (Theorem 2). Beyond the paper: the controller does not know J (the same
 design on machines of 0.3 and 3 kg m^2); the search is the truth's optimum for any user, not only the
 exponential one (an affine Hill user: rho/(rho+1) a/b; a position-dependent one: the set-point of the
 largest average power; rho = 2: 2/a); and what the passivity guarantee does not cover, a user who brakes.
@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 from smartgym.reproductions.common import check, paper_figures, run_all, variant, write_index
 
 BASE = "kapadia-sec6"
-TOLERANCE = 0.01  # the issue's 1% on the final set-point
+TOLERANCE = 0.01  # the acceptance tolerance: 1% on the final set-point
 PAPER_FIGURES = (
     ("fig1_user_torque", "rise_user_torque"),
     ("fig2_desired_velocity", "rise_desired_velocity"),

@@ -43,7 +43,7 @@ PAPER_FIGURES = (
     ("fig8_optimal_velocity", "optimal_velocity"),
     ("supervisor", "supervisor"),
 )
-TOLERANCE = 0.02  # the issue's 2% on a, b and on the velocity against V*
+TOLERANCE = 0.02  # the acceptance tolerance: 2% on a, b and on the velocity against V*
 
 
 def scenarios() -> list:
@@ -126,6 +126,14 @@ def _experiment_checks(r) -> list[dict]:
     ]
 
 
+def _more_in_second(seeds: list[int]) -> str:
+    """Which seeds trained more in the second half than in the first, as a sentence."""
+    if not seeds:
+        return "no seed trained more in the second half than in the first"
+    which = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {', '.join(map(str, seeds))}"
+    return f"{which} trained more in the second half than in the first"
+
+
 def _ensemble_checks(ensemble: list) -> list[dict]:
     first = sum(_halves(s)[0] for _, s in ensemble)
     second = sum(_halves(s)[1] for _, s in ensemble)
@@ -136,8 +144,7 @@ def _ensemble_checks(ensemble: list) -> list[dict]:
         check(
             f"{len(ensemble)} more seeds: training becomes rarer, in total over the seeds (Theorem 2, eq. 36)",
             second < first,
-            f"{first} training phases in the first halves, {second} in the second; more in the second half "
-            f"for seeds {worse or 'none'}",
+            f"{first} training phases in the first halves, {second} in the second; {_more_in_second(worse)}",
         ),
         check(
             f"{len(ensemble)} more seeds: a_hat and b_hat within 2% of the truth at the end of every run",
