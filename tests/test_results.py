@@ -473,3 +473,87 @@ def test_stale_cleanup_touches_only_its_own_kind(tmp_path):
         ]
     )
     assert (parent / "g" / "summary.json").read_text() == "{}"
+
+
+# -- figures of runs with non-finite data (issue 12, section 1) -------------------------------------
+def _with_nonfinite(result: Result, whole: str | None = None) -> Result:
+    """``result`` with +inf at the first sample (a fault at t = 0), NaN in the middle and -inf at the end of
+    every float column but time, and the column ``whole`` entirely NaN."""
+    df = result.timeseries.copy()
+    n = len(df)
+    for name in df.columns:
+        if name != "t" and df[name].dtype.kind == "f":
+            values = df[name].to_numpy(copy=True)
+            values[[0, n // 3, n - 1]] = [np.inf, np.nan, -np.inf]
+            if name == whole:
+                values[:] = np.nan
+            df[name] = values
+    return dataclasses.replace(result, timeseries=df)
+
+
+@pytest.fixture(scope="module")
+def short_runs() -> dict[str, Result]:
+    """Half a second of every built-in: each family's figures, on the columns its engine writes."""
+    import smartgym
+    from smartgym.scenarios import builtin_names, builtin_path, load_scenario
+
+    return {
+        name: smartgym.simulate(load_scenario(builtin_path(name), ["simulation.duration=0.5"]))
+        for name in builtin_names()
+    }
+
+
+@pytest.mark.parametrize("whole", [None, "xdot"])
+def test_every_figure_draws_a_run_with_nonfinite_values(short_runs, whole):
+    """NaN and infinities anywhere (at t = 0 too, where a sensor fault made the tracking figure raise "axis
+    limits cannot be NaN or Inf") never make a figure raise: every figure of the clean run is drawn from the
+    dirty one too, as a valid PNG that says on its face that values were left out."""
+    for name, clean in short_runs.items():
+        drawn = set(figures.render_figures(clean))
+        dirty = _with_nonfinite(clean, whole)
+        rendered = figures.render_figures(dirty)
+        assert set(rendered) >= drawn, (name, drawn - set(rendered))
+        for fig_name, fig in rendered.items():
+            notes = [t.get_text() for t in fig.texts] + [t.get_text() for ax in fig.axes for t in ax.texts]
+            assert any("non-finite values (NaN/inf) left out" in text for text in notes), (name, fig_name)
+        pngs = figures.render_pngs(dirty)
+        assert set(pngs) == set(rendered)
+        assert all(png.startswith(PNG_SIGNATURE) for png in pngs.values())
+
+
+def test_tracking_error_masks_nonfinite_samples():
+    """The tracking figure's limits come from the finite samples only: +inf at t = 0 and NaN later leave
+    gaps, and the y range still frames the synthetic run's error (|e1| <= 0.5 + 1.5 + 1e-3, make_result)."""
+    fig = figures.render_figures(_with_nonfinite(make_result()), ["tracking_error"])["tracking_error"]
+    lo, hi = fig.axes[0].get_ylim()
+    assert math.isfinite(lo) and math.isfinite(hi) and hi <= 3.0 * 2.01
+    figures.figure_to_png(fig)
+
+
+def test_a_figure_failing_on_nonfinite_data_says_so(monkeypatch):
+    """Should a figure still raise on non-finite data, it is replaced by one naming the figure and the
+    values; on finite data the same error is raised (a bug must not hide behind a placeholder)."""
+
+    def fragile(result):
+        if not np.isfinite(result.timeseries["xdot"]).all():
+            raise ValueError("cannot draw this")
+        return figures._new_figure()[0]
+
+    spec = figures.REGISTRY["torques"]
+    monkeypatch.setitem(figures.REGISTRY, "torques", dataclasses.replace(spec, func=fragile))
+    fig = figures.render_figures(_with_nonfinite(make_result()), ["torques"])["torques"]
+    text = " ".join(t.get_text() for ax in fig.axes for t in ax.texts)
+    assert "torques: not drawn" in text and "xdot" in text and "cannot draw this" in text
+
+    def broken(result):
+        raise ValueError("a bug")
+
+    monkeypatch.setitem(figures.REGISTRY, "torques", dataclasses.replace(spec, func=broken))
+    with pytest.raises(ValueError, match="a bug"):
+        figures.render_figures(make_result(), ["torques"])
+
+
+def test_save_of_a_run_with_nonfinite_values(tmp_path):
+    """The whole folder is written: figures drawn, NaN/inf as null in summary.json."""
+    outdir = save_result(_with_nonfinite(make_result()), tmp_path / "out")
+    assert len(list((outdir / FIGURES_DIR).glob("*.png"))) == len(figures.render_figures(make_result()))

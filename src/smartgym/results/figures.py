@@ -20,6 +20,7 @@ global figure state leaks between runs.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 from collections.abc import Callable, Iterable, Mapping
@@ -139,12 +140,26 @@ def selected_names(result: Result) -> list[str]:
 
 
 def render_figures(result: Result, names: Iterable[str] | None = None) -> dict[str, Figure]:
-    """Draw the selected figures, skipping those whose data is absent (function returned ``None``)."""
+    """Draw the selected figures, skipping those whose data is absent (function returned ``None``).
+
+    A run whose data holds NaN or infinities (a run stopped on a non-finite state, a faulty sensor) is still
+    drawn: every infinity becomes NaN, which a line leaves out as a gap, and each figure says on its face
+    how many values were left out. Should a figure still fail on such data, it is replaced by one that says
+    so; on finite data an error is a bug and is raised.
+    """
+    masked, bad = _mask_nonfinite(result)
     out: dict[str, Figure] = {}
     with matplotlib.rc_context(STYLE):
         for name in selected_names(result) if names is None else names:
-            fig = REGISTRY[name].func(result)
+            try:
+                fig = REGISTRY[name].func(masked)
+            except Exception as exc:
+                if not bad:
+                    raise
+                fig = _not_drawn(name, bad, exc)
             if fig is not None:
+                if bad:
+                    _note_nonfinite(fig, bad)
                 out[name] = fig
     return out
 
@@ -161,10 +176,73 @@ def figure_to_png(fig: Figure, dpi: int = DPI) -> bytes:
 
 def render_pngs(result: Result, dpi: int = DPI) -> dict[str, bytes]:
     """Draw the selected figures and encode each as PNG, in report order."""
-    return {name: figure_to_png(fig, dpi) for name, fig in render_figures(result).items()}
+    bad = _mask_nonfinite(result)[1]
+    pngs = {}
+    for name, fig in render_figures(result).items():
+        try:
+            pngs[name] = figure_to_png(fig, dpi)
+        except Exception as exc:  # drawing, not building, failed on the non-finite data
+            if not bad:
+                raise
+            with matplotlib.rc_context(STYLE):
+                pngs[name] = figure_to_png(_not_drawn(name, bad, exc), dpi)
+    return pngs
 
 
 # --------------------------------------------------------------------------------------------------- helpers
+
+
+def _mask_nonfinite(result: Result) -> tuple[Result, dict[str, int]]:
+    """``result`` with every infinity of its float columns and fields replaced by NaN, and the number of
+    non-finite values per column or field (empty: all finite, ``result`` itself is returned)."""
+    bad: dict[str, int] = {}
+    columns = {}
+    df = result.timeseries
+    for name in df.columns:
+        if df[name].dtype.kind != "f":
+            continue
+        values = df[name].to_numpy()
+        nonfinite = ~np.isfinite(values)
+        if nonfinite.any():
+            bad[str(name)] = int(nonfinite.sum())
+            columns[name] = np.where(nonfinite, np.nan, values)
+    fields = {}
+    for name, value in (result.fields or {}).items():
+        values = np.asarray(value)
+        if values.dtype.kind != "f":
+            continue
+        nonfinite = ~np.isfinite(values)
+        if nonfinite.any():
+            bad[f"fields.{name}"] = int(nonfinite.sum())
+            fields[name] = np.where(nonfinite, np.nan, values)
+    if not bad:
+        return result, bad
+    masked = dataclasses.replace(
+        result, timeseries=df.assign(**{str(k): v for k, v in columns.items()}), fields={**result.fields, **fields}
+    )
+    return masked, bad
+
+
+def _nonfinite_text(bad: Mapping[str, int]) -> str:
+    shown = ", ".join(f"{name} {n}" for name, n in sorted(bad.items(), key=lambda item: -item[1])[:4])
+    more = f" and {len(bad) - 4} more" if len(bad) > 4 else ""
+    return f"non-finite values (NaN/inf) left out: {shown}{more}"
+
+
+def _note_nonfinite(fig: Figure, bad: Mapping[str, int]) -> None:
+    """Say on the figure that some of the run's values were not drawn."""
+    fig.text(0.005, 0.005, _nonfinite_text(bad), fontsize=6.5, color="0.25", ha="left", va="bottom")
+
+
+def _not_drawn(name: str, bad: Mapping[str, int], exc: BaseException) -> Figure:
+    """A figure that says why ``name`` could not be drawn from a run with non-finite values."""
+    fig = Figure(layout="constrained")
+    ax = fig.add_subplot()
+    ax.set_axis_off()
+    reason = " ".join(str(exc).split())[:90]
+    ax.text(0.5, 0.5, f"{name}: not drawn\n{_nonfinite_text(bad)}\n({type(exc).__name__}: {reason})",
+            ha="center", va="center", fontsize=8.5, wrap=True, transform=ax.transAxes)  # fmt: skip
+    return fig
 
 
 def _new_figure() -> tuple[Figure, Any]:
@@ -301,17 +379,20 @@ def tracking_error(result: Result) -> Figure | None:
                 return None
             e1 = xdot - v_d
         err, label, unit = np.abs(e1), r"$|e_1| = |\dot x - V_d|$", "rad/s"
-    err = np.maximum(np.nan_to_num(np.abs(err), nan=LOG_FLOOR), LOG_FLOOR)
+    finite = np.isfinite(err)
+    if not finite.any():
+        raise ValueError("the tracking error has no finite value")  # render_figures draws why instead
+    err = np.where(finite, np.maximum(np.abs(err), LOG_FLOOR), np.nan)  # NaN: a gap in the line
 
     fig, ax = _new_figure()
     ax.semilogy(*_envelope(t, err), color="k", lw=1.2, ls="-", label=label)
-    zeta, e0 = _finite(_section(result, "theorem2").get("zeta")), float(err[0])
+    zeta, e0 = _finite(_section(result, "theorem2").get("zeta")), float(err[np.argmax(finite)])
     if zeta is not None and e0 > LOG_FLOOR:
         bound = np.maximum(e0 * np.exp(-0.5 * zeta * (t - t[0])), LOG_FLOOR)
         ax.semilogy(t, bound, color="0.35", lw=1.5, ls="--",
                     label=rf"Theorem 2 bound, rate $\zeta/2$ = {0.5 * zeta:.3g} 1/s")  # fmt: skip
     # Frame the data, not the bound: the bound may fall many decades below the run's error floor.
-    ax.set_ylim(max(LOG_FLOOR, 0.3 * float(err.min())), 3.0 * max(float(err.max()), e0))
+    ax.set_ylim(max(LOG_FLOOR, 0.3 * float(np.nanmin(err))), 3.0 * max(float(np.nanmax(err)), e0))
     # A fast decay reaches round-off within seconds of a long run: show the decay, not the floor.
     settled = np.nonzero(err < max(1e-9, 1e-9 * e0))[0]
     t_end = t[-1] if not len(settled) else min(t[-1], t[0] + 2.0 * (t[settled[0]] - t[0]))
