@@ -161,10 +161,11 @@ def test_run_writes_a_valid_folder(runner, in_tmp):
 
 
 def test_run_file_default_folder_is_the_scenario_name(runner, in_tmp):
-    path = write(in_tmp, "good.toml", GOOD.replace('"tiny-crank"', '"my crank/../v2"'))
+    # a name with a path separator is refused at loading (test_bad_input); other odd characters are replaced
+    path = write(in_tmp, "good.toml", GOOD.replace('"tiny-crank"', '".my crank: v2 (é)"'))
     result = runner.invoke(cli, ["run", str(path)])
     assert result.exit_code == 0, (result.output, result.exception)
-    assert [p.name for p in (in_tmp / "smartgym-runs").iterdir()] == ["my_crank_.._v2"]
+    assert [p.name for p in (in_tmp / "smartgym-runs").iterdir()] == ["my_crank_v2"]
 
 
 def test_failed_validation_writes_nothing(runner, in_tmp):
@@ -347,7 +348,7 @@ def test_python_m_smartgym(tmp_path):
         [sys.executable, "-m", "smartgym", "validate", DEFAULT_SCENARIO], capture_output=True, text=True
     )
     assert ok.returncode == 0, ok.stderr
-    assert ok.stdout.strip() == f"ok: {DEFAULT_SCENARIO}" and ok.stderr == ""
+    assert ok.stdout.splitlines()[0] == f"ok: {DEFAULT_SCENARIO}" and ok.stderr == ""
     res = subprocess.run([sys.executable, "-m", "smartgym", "validate", str(bad)], capture_output=True, text=True)
     assert res.returncode == 2
     assert res.stderr.startswith("error: controller.gamm") and "Traceback" not in res.stderr
@@ -518,3 +519,27 @@ def test_part2_ensemble_detail_is_a_sentence():
     assert some.endswith("seeds 5, 7 trained more in the second half than in the first"), some
     one = _ensemble_checks([(5, summary(1, 2))])[0]["detail"]
     assert one.endswith("seed 5 trained more in the second half than in the first"), one
+
+
+def test_crank_safety_says_the_supervisor_stopped_the_controller(runner, in_tmp):
+    """The shipped crank-safety freezes its sensors at 8 s and the watchdog stops the controller within one
+    period plus the 5 ms timeout (8.005 s, its TOML): Theorem 2 assumes a running controller, so the line
+    says it does not apply after the stop instead of "bound VIOLATED"; the report and the figure say so too."""
+    result = runner.invoke(cli, ["run", "crank-safety", "--set", "simulation.duration=9", "--out", "out"])
+    assert result.exit_code == 0, result.output
+    assert "VIOLATED" not in result.stdout
+    line = next(x for x in result.stdout.splitlines() if "Theorem 2" in x)
+    assert "not applicable after t = 8.005 s: the supervisor stopped the controller (watchdog" in line, line
+    report = (in_tmp / "out" / "report.html").read_text(encoding="utf-8")
+    assert "not applicable after t = 8.005 s" in report and "bound holds" not in report
+
+
+def test_theorem_lines_without_a_stop_keep_their_verdict():
+    """Without a stop (or with the operator's reset and start only) the verdict is printed as before."""
+    t2 = {"measured_rate": 0.4, "bound_rate": 3.0, "bound_holds": False}
+    events = [{"time": 10.0, "cause": "reset"}, {"time": 11.0, "cause": "start"}]
+    lines = cli_module._summary_lines({"theorem2": t2, "safety": {"events": events, "final_state": "run"}})
+    assert lines[-1].endswith("(Theorem 2, bound VIOLATED)")
+    stopped = [{"time": 2.5, "cause": "implausible velocity"}, *events]
+    lines = cli_module._summary_lines({"theorem2": t2, "safety": {"events": stopped, "final_state": "run"}})
+    assert "not applicable after t = 2.5 s: the supervisor stopped the controller (implausible velocity)" in lines[-1]

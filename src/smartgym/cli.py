@@ -25,6 +25,7 @@ from typing import Any, TextIO
 import click
 
 import smartgym
+from smartgym.results.summary_safety import first_stop, not_applicable
 from smartgym.scenarios import Scenario, ScenarioError, builtin_description, builtin_names, builtin_path
 from smartgym.scenarios import load_scenario as _load_file
 
@@ -280,8 +281,14 @@ def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
     tracking = summary.get("tracking")
     if isinstance(tracking, Mapping) and "e1_rms_final" in tracking:
         lines.append(f"tracking error e1, rms over the final window: {_fmt(tracking['e1_rms_final'])} rad/s")
+    stop = first_stop(summary)  # the theorems assume a controller that runs throughout
     t2 = summary.get("theorem2")
-    if isinstance(t2, Mapping):
+    if isinstance(t2, Mapping) and stop is not None:
+        lines.append(
+            f"Theorem 2 (error decay >= {_fmt(t2.get('bound_rate'))} 1/s): {not_applicable(stop)}; "
+            f"measured over the whole run: {_fmt(t2.get('measured_rate'))} 1/s"
+        )
+    elif isinstance(t2, Mapping):
         holds = "holds" if t2.get("bound_holds") else "VIOLATED"
         lines.append(
             f"error decay rate: {_fmt(t2.get('measured_rate'))} 1/s measured, "
@@ -289,9 +296,10 @@ def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
         )
     t1 = summary.get("theorem1")
     if isinstance(t1, Mapping):
+        after = f"; {not_applicable(stop)}" if stop is not None else ""
         lines.append(
             f"Theorem 1: beta {_fmt(t1.get('beta'))}, e_beta final {_fmt(t1.get('e_beta_final'))}, "
-            f"relative energy drift {_fmt(t1.get('energy_drift_relative'))}"
+            f"relative energy drift {_fmt(t1.get('energy_drift_relative'))}{after}"
         )
     return lines
 

@@ -275,6 +275,14 @@ def _finite(value: Any) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def _stop_time(result: Result) -> float | None:
+    """When the safety supervisor first stopped the controller (summary["safety"]["events"]), or None."""
+    from smartgym.results.summary_safety import first_stop  # it imports the engine; figures need not
+
+    stop = first_stop(result.summary) if isinstance(result.summary, Mapping) else None
+    return None if stop is None else _finite(stop.get("time"))
+
+
 def _envelope(t: np.ndarray, y: np.ndarray, buckets: int = ENVELOPE_BUCKETS) -> tuple[np.ndarray, np.ndarray]:
     """``(t, y)`` reduced to each bucket's min and max sample, in time order.
 
@@ -363,7 +371,8 @@ def velocity_field(result: Result) -> Figure | None:
     caption="""Velocity-field tracking error on a log scale: √(2W) with W = ½ eᵀM_a e (Li & Horowitz Part I
     eq. 37), or |e₁| = |ẋ − V_d| when the controller has no augmented error. The dashed line is the
     Theorem 2 bound |e(0)| exp(−ζt/2) with ζ = P_min/Ē: W decays at rate at least ζ, so |e| at rate ζ/2.
-    Values are floored at 1e−12 for the log axis.""",
+    Values are floored at 1e−12 for the log axis. When the safety supervisor stopped the controller, a dotted
+    vertical line marks the stop and the bound ends there: the theorem assumes a controller that runs.""",
 )
 def tracking_error(result: Result) -> Figure | None:
     """The tracking error against time with the Theorem 2 exponential bound."""
@@ -387,10 +396,14 @@ def tracking_error(result: Result) -> Figure | None:
     fig, ax = _new_figure()
     ax.semilogy(*_envelope(t, err), color="k", lw=1.2, ls="-", label=label)
     zeta, e0 = _finite(_section(result, "theorem2").get("zeta")), float(err[np.argmax(finite)])
+    stop = _stop_time(result)  # the bound covers a controller that runs: drawn up to the supervisor's stop
     if zeta is not None and e0 > LOG_FLOOR:
-        bound = np.maximum(e0 * np.exp(-0.5 * zeta * (t - t[0])), LOG_FLOOR)
-        ax.semilogy(t, bound, color="0.35", lw=1.5, ls="--",
+        running = t <= stop if stop is not None else np.ones(len(t), bool)
+        bound = np.maximum(e0 * np.exp(-0.5 * zeta * (t[running] - t[0])), LOG_FLOOR)
+        ax.semilogy(t[running], bound, color="0.35", lw=1.5, ls="--",
                     label=rf"Theorem 2 bound, rate $\zeta/2$ = {0.5 * zeta:.3g} 1/s")  # fmt: skip
+    if stop is not None:
+        ax.axvline(stop, color="0.5", lw=1.0, ls=":", label=f"supervisor stopped the controller ({stop:g} s)")
     # Frame the data, not the bound: the bound may fall many decades below the run's error floor.
     ax.set_ylim(max(LOG_FLOOR, 0.3 * float(np.nanmin(err))), 3.0 * max(float(np.nanmax(err)), e0))
     # A fast decay reaches round-off within seconds of a long run: show the decay, not the floor.

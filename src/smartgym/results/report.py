@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 from smartgym.results.figures import caption_of
 from smartgym.results.result import jsonable
+from smartgym.results.summary_safety import first_stop, not_applicable
 
 if TYPE_CHECKING:
     from smartgym.results.result import Result
@@ -158,20 +159,24 @@ def glance_items(summary: Mapping[str, Any]) -> list[GlanceItem]:
     bound_rate = theorem2.get("bound_rate")
     if bound_rate is None and isinstance(zeta, (int, float)) and not isinstance(zeta, bool):
         bound_rate = 0.5 * zeta  # W is quadratic in e: W decays at rate zeta, |e| at zeta/2
+    stop = first_stop(summary) if theorem2 else None  # Theorem 2 assumes a controller that runs throughout
+    if stop is not None:
+        items.append(GlanceItem("Theorem 2", not_applicable(stop)))
     if "measured_rate" in theorem2:
-        items.append(GlanceItem("Theorem 2: decay rate of |e|, measured", theorem2["measured_rate"], "1/s"))
+        label = "decay rate of |e|, measured" + (" over the whole run, stop included" if stop else "")
+        items.append(GlanceItem(f"Theorem 2: {label}", theorem2["measured_rate"], "1/s"))
     if bound_rate is not None:
         items.append(GlanceItem("Theorem 2: guaranteed rate of |e|, ζ/2", bound_rate, "1/s"))
     if zeta is not None:
         items.append(GlanceItem("Theorem 2: ζ = P_min/Ē (rate of W)", zeta, "1/s"))
-    if "bound_holds" in theorem2:
+    if "bound_holds" in theorem2 and stop is None:
         holds = theorem2["bound_holds"]
         items.append(GlanceItem("Theorem 2: bound holds", holds, warn=holds is False))
     for key, (label, unit) in _THEOREM2_KEYS.items():
         if key in theorem2:
             items.append(GlanceItem(label, theorem2[key], unit))
     for key, value in theorem2.items():
-        if key not in _THEOREM2_SHOWN and _is_scalar(value):
+        if key not in _THEOREM2_SHOWN and _is_scalar(value) and not (stop and key == "note"):  # said above
             items.append(GlanceItem(f"Theorem 2: {_label(key)}", value))
 
     for key, value in summary.items():

@@ -4,6 +4,8 @@ injected fault, when it was detected (:mod:`smartgym.engine.safety`)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -11,6 +13,30 @@ from smartgym.engine import safety as sf
 
 #: faults the supervisor sees through its watchdog (a NaN or a spike it sees at its first sample)
 BY_WATCHDOG = ("dropout", "stale")
+#: the operator's events; every other event is the supervisor stopping the controller
+OPERATOR_EVENTS = ("reset", "start")
+
+
+def first_stop(summary: Mapping[str, Any]) -> Mapping[str, Any] | None:
+    """The supervisor's first stop of the controller in a run's summary (its event, ``time`` and ``cause``),
+    or None when it never stopped it. The theorems' checks (Part I Theorems 1-2, ...) assume a controller
+    that runs throughout: after a stop they do not apply, and whoever prints them must say so."""
+    safety = summary.get("safety") if isinstance(summary, Mapping) else None
+    events = safety.get("events") if isinstance(safety, Mapping) else None
+    for event in events if isinstance(events, list) else []:
+        if isinstance(event, Mapping) and event.get("cause") not in OPERATOR_EVENTS and "time" in event:
+            return event
+    return None
+
+
+def not_applicable(stop: Mapping[str, Any]) -> str:
+    """What the theorems' lines say after a stop: when and why the supervisor stopped the controller."""
+    cause = str(stop.get("cause") or "a safety check")
+    try:
+        when = f"{float(stop['time']):g}"
+    except (TypeError, ValueError):
+        when = str(stop.get("time"))
+    return f"not applicable after t = {when} s: the supervisor stopped the controller ({cause})"
 
 
 def safety(plan, df, io: np.ndarray) -> dict:
@@ -34,7 +60,7 @@ def safety(plan, df, io: np.ndarray) -> dict:
         observable = _observable(f, s)
         row["observable_at"] = observable
         detected = next(
-            (e for e in out["events"] if e["time"] >= f["start"] - 1e-12 and e["cause"] not in ("reset", "start")),
+            (e for e in out["events"] if e["time"] >= f["start"] - 1e-12 and e["cause"] not in OPERATOR_EVENTS),
             None,
         )
         row["detected_at"] = None if detected is None else detected["time"]
