@@ -274,10 +274,8 @@ def _design_assumptions(controller) -> tuple[AssumptionCheck, ...]:
         )
         return tuple(checks)
     if controller.kind == "self_optimizing":
-        b = controller.bounds
-        band = (b.a_min - controller.f_min) / b.b_max  # the band the design checked v_high against
         name = f"Part II Theorem 1, V_high < (a_min - F_min)/b_max (F_min = {controller.f_min:.3g} N m)"
-        return (AssumptionCheck(name, controller.training.v_high, "<", band, "rad/s"),)
+        return (AssumptionCheck(name, controller.training.v_high, "<", controller.v_band, "rad/s"),)
     return ()
 
 
