@@ -2,7 +2,9 @@
 
 Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
 one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
-output folder written. An unexpected internal error keeps its traceback (exit status 1). A progress bar is
+output folder written. An unexpected internal error keeps its traceback (exit status 1). Ctrl-C (SIGINT)
+is one ``interrupted`` line and exit status 130 (128 + SIGINT, the shells' convention); a save it stops is
+undone, so no half-written folder is left. A progress bar is
 drawn on stderr for runs that take more than about a second, and only when stderr is a terminal.
 """
 
@@ -11,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import difflib
 import functools
+import math
 import os
 import re
 import sys
@@ -22,6 +25,7 @@ from typing import Any, TextIO
 import click
 
 import smartgym
+from smartgym.results.summary_safety import first_stop, not_applicable
 from smartgym.scenarios import Scenario, ScenarioError, builtin_description, builtin_names, builtin_path
 from smartgym.scenarios import load_scenario as _load_file
 
@@ -70,8 +74,27 @@ class _Command(_OneLineUsageErrors, click.Command):
     pass
 
 
+class Interrupted(click.ClickException):
+    """Ctrl-C: one line, exit status 130 (not click's "Aborted!" and 1, the code of an internal error)."""
+
+    exit_code = 130
+
+    def __init__(self) -> None:
+        super().__init__("interrupted (Ctrl-C); nothing half-written is left: a save in progress was undone")
+
+    def show(self, file: Any = None) -> None:
+        newline = "\n" if _isatty(sys.stderr) else ""  # after the terminal's ^C
+        click.echo(f"{newline}{self.format_message()}", err=True)
+
+
 class _Group(_OneLineUsageErrors, click.Group):
     command_class = _Command
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt:
+            raise Interrupted() from None
 
     def resolve_command(self, ctx, args):
         try:
@@ -258,8 +281,14 @@ def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
     tracking = summary.get("tracking")
     if isinstance(tracking, Mapping) and "e1_rms_final" in tracking:
         lines.append(f"tracking error e1, rms over the final window: {_fmt(tracking['e1_rms_final'])} rad/s")
+    stop = first_stop(summary)  # the theorems assume a controller that runs throughout
     t2 = summary.get("theorem2")
-    if isinstance(t2, Mapping):
+    if isinstance(t2, Mapping) and stop is not None:
+        lines.append(
+            f"Theorem 2 (error decay >= {_fmt(t2.get('bound_rate'))} 1/s): {not_applicable(stop)}; "
+            f"measured over the whole run: {_fmt(t2.get('measured_rate'))} 1/s"
+        )
+    elif isinstance(t2, Mapping):
         holds = "holds" if t2.get("bound_holds") else "VIOLATED"
         lines.append(
             f"error decay rate: {_fmt(t2.get('measured_rate'))} 1/s measured, "
@@ -267,9 +296,10 @@ def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
         )
     t1 = summary.get("theorem1")
     if isinstance(t1, Mapping):
+        after = f"; {not_applicable(stop)}" if stop is not None else ""
         lines.append(
             f"Theorem 1: beta {_fmt(t1.get('beta'))}, e_beta final {_fmt(t1.get('e_beta_final'))}, "
-            f"relative energy drift {_fmt(t1.get('energy_drift_relative'))}"
+            f"relative energy drift {_fmt(t1.get('energy_drift_relative'))}{after}"
         )
     return lines
 
@@ -419,26 +449,27 @@ def validate(scenario: str, overrides: tuple[str, ...]) -> None:
     loaded = _load(scenario, overrides)
     plan = build(loaded)
     click.echo(f"ok: {loaded.name}")
-    controller = plan.loop.controller
-    if getattr(controller, "kind", "") == "rise":
-        # Kapadia et al. eq. 21, for the simulated machine's inertia (on a real machine: an upper bound of J)
-        inertia = plan.loop.machine.inertia_bounds()[1]
-        t1 = controller.theorem1(inertia, plan.xdot0)
-        verdict = "holds" if t1.holds else "does not hold (it is sufficient, not necessary)"
-        click.echo(
-            f"Theorem 1 gain condition (eq. 21), beta1 + beta2 > zeta1 + zeta2: {t1.beta:.4g} vs {t1.zeta1:.4g} + "
-            f"{t1.zeta2:.4g}, {verdict}; for J <= {inertia:g} kg m^2 and set-point steps <= {t1.max_step:g} rad/s"
-        )
-    if getattr(controller, "kind", "") == "icl_switched":
-        # Allen et al. eq. 43, for the simulated muscle (on a real one: a lower bound c_b of b_m k_m)
-        muscle = plan.loop.user
-        b_min = muscle.least_effectiveness(plan.duration) * controller.k_m
-        t1 = controller.theorem1(b_min)
-        verdict = "holds" if t1.holds else "does not hold (it is sufficient, not necessary)"
-        click.echo(
-            f"Theorem 1 gain conditions (eq. 43), alpha > 1/2 and k2 > 1/(2 c_b): alpha = {t1.alpha:g}, k2 = "
-            f"{t1.k2:g} vs {1.0 / (2.0 * b_min):.4g}, {verdict}; for c_b = b_m k_m = {b_min:.4g}"
-        )
+    if plan.assumptions:
+        click.echo("checked (value, bound, margin):")
+    for line in _assumption_lines(plan.assumptions):
+        click.echo(f"  {line}")
+
+
+def _assumption_lines(assumptions: Iterable[Any]) -> list[str]:
+    """One line per assumption build checked: the paper's condition, the value, the bound and the margin."""
+    lines = []
+    for a in assumptions:
+        unit = f" {a.unit}" if a.unit else ""
+        rel = f"{a.margin / abs(a.bound):.0%} of the bound" if a.bound and math.isfinite(a.bound) else ""
+        margin = f"margin {a.margin:.4g}{unit}" + (f", {rel}" if rel else "")
+        if a.holds:
+            verdict = "holds"
+        elif a.refused:
+            verdict = "DOES NOT HOLD"  # never reached: build refuses it
+        else:
+            verdict = "does not hold (a sufficient condition, not a necessary one: gain_condition = 'report')"
+        lines.append(f"{a.name}: {a.value:.4g}{unit} {a.relation} {a.bound:.4g}{unit}, {margin}; {verdict}")
+    return lines
 
 
 def main(argv: list[str] | None = None) -> None:
