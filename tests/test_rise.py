@@ -247,11 +247,13 @@ def test_validate_prints_theorem1s_gain_condition():
     from smartgym.cli import cli
 
     out = CliRunner().invoke(cli, ["validate", "kapadia-sec6"])
-    assert out.exit_code == 0 and "Theorem 1 gain condition (eq. 21)" in out.output and " holds" in out.output
+    line = next(ln for ln in out.output.splitlines() if "Kapadia Theorem 1 (eq. 21)" in ln)
+    assert out.exit_code == 0 and line.endswith("; holds"), out.output
     out = CliRunner().invoke(
         cli, ["validate", "kapadia-sec6", "--set", "machine.inertia=3", "--set", "controller.gain_condition=report"]
     )
-    assert out.exit_code == 0 and "does not hold" in out.output
+    line = next(ln for ln in out.output.splitlines() if "Kapadia Theorem 1 (eq. 21)" in ln)
+    assert out.exit_code == 0 and "does not hold" in line, out.output
 
 
 def test_a_failing_gain_condition_is_refused_unless_reported():
