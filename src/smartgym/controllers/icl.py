@@ -222,8 +222,10 @@ class IclSwitchedController(Controller):
         return rows[:, : k.P].copy(), rows[:, k.P].copy()
 
     def stack_report(self, q: np.ndarray) -> dict:
-        """Counts of the stacks: entries, candidates offered, replacements kept, the first time each learning
-        switch could turn on (lambda_min >= threshold; None if never)."""
+        """Counts of the stacks: entries, candidates offered, replacements kept, copies of stored entries taken
+        (``reweighted``, :func:`~smartgym.controllers.icl_kernels.offer_to_stack`), lambda_min at the end (it never
+        decreases, so it is also the largest reached), the first time each learning switch could turn on
+        (lambda_min >= threshold; None if never)."""
         lay = self._layout()
 
         def first(slot):
@@ -231,10 +233,12 @@ class IclSwitchedController(Controller):
 
         return {
             "motor": {"entries": int(q[k.Q_NE]), "offered": int(q[k.Q_OFFERED_E]),
-                      "replaced": int(q[k.Q_REPLACED_E]), "lambda_min": float(q[lay["est_e"] + k.E_W]),
+                      "replaced": int(q[k.Q_REPLACED_E]), "reweighted": int(q[k.Q_REWEIGHTED_E]),
+                      "lambda_min": float(q[lay["est_e"] + k.E_W]),
                       "learning_from": first(k.Q_T_LEARN_E)},
             "fes": {"entries": int(q[k.Q_NM]), "offered": int(q[k.Q_OFFERED_M]),
-                    "replaced": int(q[k.Q_REPLACED_M]), "lambda_min": float(q[lay["est_m"] + k.E_W]),
+                    "replaced": int(q[k.Q_REPLACED_M]), "reweighted": int(q[k.Q_REWEIGHTED_M]),
+                    "lambda_min": float(q[lay["est_m"] + k.E_W]),
                     "learning_from": first(k.Q_T_LEARN_M)},
             "switches": int(q[k.Q_SWITCHES]),
             "threshold": self.eigen_threshold,

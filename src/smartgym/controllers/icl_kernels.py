@@ -32,11 +32,11 @@ integrals are continuous states; a ring buffer of their values (and of q, qd) at
 phase began gives each window's differences. Then ``Y theta = U`` exactly (eqs. 27-28) up to integration error.
 
 History stacks (size N each), filled only while their subsystem is active, with a candidate every
-``stack_interval``: appended while the stack has room; once it is full, the rule of Chowdhary & Johnson's
-singular-value-maximizing stack management (J. Guid. Control Dyn. 34(2), 2011), reduced to one trial: let v be
-the eigenvector of lambda_min(G); the candidate replaces the entry with the smallest ``(Y_j v)^2`` if its own
-``(Y v)^2`` is larger, and the replacement is kept only if lambda_min(G) grows. lambda_min never decreases once
-the stack is full, so a learning switch that has turned on (eqs. 21-22) stays on.
+``stack_interval``: appended while the stack has room; once it is full, :func:`offer_to_stack` swaps it for the
+entry whose replacement raises lambda_min(G) most, if any (Chowdhary & Johnson's singular-value-maximizing
+selection), then offers a copy of the stored entry richest along lambda_min's eigenvector the same way (the
+exchange step of E-optimal design). Every change raises lambda_min, so it never decreases and a learning
+switch that has turned on (eqs. 21-22) stays on.
 
 Continuous state ``z = y[o:]`` (:data:`N_STATE`): Icos, Iq, IUe, IUm, then ae (5), am (5), theta_e_hat (5),
 theta_m_hat (5) (the estimates have zero derivative in the engine's integrator: they change at the discrete
@@ -73,15 +73,20 @@ N_STATE = 24
 FES, MOTOR = 1.0, 0.0
 Q_ACTIVE, Q_TN, Q_NEXT, Q_NE, Q_NM, Q_RING_N, Q_RING_HEAD, Q_K, Q_SWITCHES = range(9)
 Q_T_LEARN_E, Q_T_LEARN_M, Q_REPLACED_E, Q_REPLACED_M, Q_OFFERED_E, Q_OFFERED_M = range(9, 15)
-Q_HEADER = 15
+Q_REWEIGHTED_E, Q_REWEIGHTED_M = 15, 16  # copies of stored entries taken (offer_to_stack, step 2)
+Q_HEADER = 17
 # an estimator's block
 E_G, E_C, E_W, E_V, E_EXP, E_PHI, E_FB = 0, 25, 30, 35, 60, 85, 110
-EST_SIZE = 115
+# and for the stack's selection (offer_to_stack): the least (Y_i v)^2 over the stack, v the eigenvector of
+# lambda_min(G), and a flag set when step 2 found nothing to copy since the stack last changed
+E_PMIN, E_SETTLED = 115, 116
+EST_SIZE = 117
 RING_WIDTH = 6  # qd, q, Icos, Iq, IUe, IUm at a sample
 STACK_WIDTH = 6  # Y (5), U
-# scratch: a matrix, its eigenvectors and eigenvalues, a new estimate, the candidate entry, a saved entry
-SC_MAT, SC_VEC, SC_VAL, SC_NEW, SC_CAND, SC_SAVED = 0, 25, 50, 55, 60, 66
-SCRATCH_SIZE = 72
+# scratch: a matrix, its eigenvectors and eigenvalues, a new estimate, the candidate entry, a saved entry, a
+# stored entry's projections and the reciprocal gaps of the secular equation (best_swap)
+SC_MAT, SC_VEC, SC_VAL, SC_NEW, SC_CAND, SC_SAVED, SC_W, SC_D = 0, 25, 50, 55, 60, 66, 72, 77
+SCRATCH_SIZE = 82
 
 OWN_COLUMNS = (
     "x_desired",
@@ -176,6 +181,15 @@ def _phi1(z):
     return math.expm1(z) / z
 
 
+@kernel(inline=True)
+def _along_weakest(q, oe, row):
+    """``Y v`` for the entry at ``row``, v the eigenvector of lambda_min(G) (column 0 of V: ascending)."""
+    pr = 0.0
+    for i in range(P):
+        pr += q[row + i] * q[oe + E_V + i * P]
+    return pr
+
+
 @kernel
 def refresh_estimator(cp, q, oe, ostack, n, gain, og):
     """Recompute an estimator's block from its stack of n entries: G and c (eqs. 19-20), the eigenvalues
@@ -200,6 +214,12 @@ def refresh_estimator(cp, q, oe, ostack, n, gain, og):
     for i in range(P * P):
         q[sc + i] = q[oe + E_G + i]
     jacobi_eigen(q, sc, P, q, oe + E_W, q, oe + E_V)
+    pmin = math.inf
+    for r in range(n):
+        pr = _along_weakest(q, oe, ostack + r * STACK_WIDTH)
+        pmin = min(pmin, pr * pr)
+    q[oe + E_PMIN] = pmin
+    q[oe + E_SETTLED] = 0.0
     # the symmetric similar matrix of A = k Gamma G
     for i in range(P):
         si = math.sqrt(cp[og + i])
@@ -241,12 +261,150 @@ def _advance_estimate(q, oe, sc, y, th, acc):
         y[th + i] = q[sc + SC_NEW + i]
 
 
+@kernel(inline=True)
+def _secular(q, ow, ol, lo, hi):
+    """``sum_i w_i^2 / (l_i - mu)`` at ``mu = 0.5 (lo + hi)`` for the projections w (at ``ow``) and the eigenvalues l
+    (at ``ol``, all above hi): the function whose value 1 is an eigenvalue of ``H - y y^T`` (below)."""
+    mu = 0.5 * (lo + hi)
+    f = 0.0
+    for i in range(P):
+        f += q[ow + i] * q[ow + i] / (q[ol + i] - mu)
+    return f
+
+
 @kernel
-def offer_to_stack(cp, q, oe, ostack, count_slot, replaced_slot, gain, og):
-    """Offer the candidate in the scratch (Y, U at :data:`SC_CAND`) to a stack (module docstring's rule).
-    Returns True when the stack changed."""
+def best_swap(cp, q, oe, ostack, n):
+    """The entry whose replacement by the candidate (at :data:`SC_CAND`) raises lambda_min of the stack's sum
+    ``G = sum Y_i^T Y_i`` the most, or -1 if no replacement raises it (the singular-value-maximizing rule of
+    Chowdhary & Johnson, "Concurrent learning for convergence in adaptive control without persistency of
+    excitation", IEEE CDC 2010, and J. Guid. Control Dyn. 34(2), 2011, ref. [22] of Allen, Stubbs & Dixon: a
+    stored point is swapped for a new one only when the swap increases the stack's minimum singular value,
+    and then for the swap that increases it most; eqs. 21-22's lambda_min is that singular value squared).
+
+    Every swap is evaluated exactly and cheaply. With the candidate y, ``H = G + y y^T`` is decomposed once,
+    ``H = V diag(l) V^T`` (l ascending). Swapping out entry j gives ``G_j = H - y_j y_j^T``, whose eigenvalues mu
+    are the roots of the secular equation ``f_j(mu) = sum_i w_i^2 / (l_i - mu) = 1``, ``w = V^T y_j`` (Golub,
+    "Some modified matrix eigenvalue problems", SIAM Rev. 15, 1973). On ``mu < l_1`` f_j is increasing from 0,
+    so ``lambda_min(G_j) > m`` for an ``m < l_1`` exactly when ``f_j(m) < 1``: a pass over the stack tests every
+    entry against the best lambda_min found so far (a product with V), and the secular equation is solved (by
+    bisection on (m, l_1)) only for the one entry picked by the pass. By Weyl's inequality no swap can give more
+    than l_1, and none can raise lambda_min when ``l_1 = lambda_min(G)``. With v the eigenvector of
+    ``lambda_min(G)``, the Rayleigh quotient bounds ``lambda_min(G_j) <= v^T G_j v = lambda_min(G) + (y v)^2 -
+    (y_j v)^2``: only an entry with ``(y_j v)^2 < (y v)^2`` can leave, and a candidate with ``(y v)^2`` at most the
+    least over the stack (kept by :func:`refresh_estimator`) is turned down at the cost of one dot product."""
+    sc = int(cp[O_SCRATCH])
+    cand = sc + SC_CAND
+    pc = _along_weakest(q, oe, cand)
+    pc *= pc
+    if not pc > q[oe + E_PMIN]:
+        return -1  # no entry can leave (bound above), the common case once the stack has settled
+    h = sc + SC_MAT
+    lv = sc + SC_VEC
+    ll = sc + SC_VAL
+    ow = sc + SC_W
+    od = sc + SC_D
+    for i in range(P):
+        for j in range(P):
+            q[h + i * P + j] = q[oe + E_G + i * P + j] + q[cand + i] * q[cand + j]
+    jacobi_eigen(q, h, P, q, ll, q, lv)
+    l1 = q[ll]
+    best = q[oe + E_W]
+    best_j = -1
+    # each round takes the entry with the least f_j(best), whose root is then likely the largest, and solves its
+    # secular equation; the next round looks for an entry that beats it. A round that finds none ends the search,
+    # so the result is the exact maximum (to the bisection's tolerance), usually after one or two rounds.
+    for _ in range(n):
+        if not best < l1:
+            break
+        for i in range(P):
+            q[od + i] = 1.0 / (q[ll + i] - best)
+        pick = -1
+        least = 1.0 - 1e-12  # a copy of the entry just solved, or a tie within rounding, does not count
+        for r in range(n):
+            row = ostack + r * STACK_WIDTH
+            pr = _along_weakest(q, oe, row)
+            if not pr * pr < pc:
+                continue
+            f = 0.0
+            for i in range(P):
+                w = 0.0
+                for m in range(P):
+                    w += q[row + m] * q[lv + m * P + i]
+                f += w * w * q[od + i]
+            if f < least:
+                least = f
+                pick = r
+        if pick < 0:
+            break
+        row = ostack + pick * STACK_WIDTH
+        for i in range(P):
+            w = 0.0
+            for m in range(P):
+                w += q[row + m] * q[lv + m * P + i]
+            q[ow + i] = w
+        lo = best
+        hi = l1
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if not (lo < mid < hi) or hi - lo <= 1e-13 * hi:
+                break
+            if _secular(q, ow, ll, lo, hi) < 1.0:
+                lo = mid
+            else:
+                hi = mid
+        if not lo > best:
+            break
+        best = lo
+        best_j = pick
+    return best_j
+
+
+@kernel
+def _swap_in(cp, q, oe, ostack, n, gain, og):
+    """Swap the candidate at :data:`SC_CAND` for the entry of :func:`best_swap`, if any; kept only if lambda_min of
+    the recomputed G has grown (a guard against the rounding of the selection). True when the stack changed."""
+    worst = best_swap(cp, q, oe, ostack, n)
+    if worst < 0:
+        return False
     cand = int(cp[O_SCRATCH]) + SC_CAND
     saved = int(cp[O_SCRATCH]) + SC_SAVED
+    lam_old = q[oe + E_W]
+    row = ostack + worst * STACK_WIDTH
+    for i in range(STACK_WIDTH):
+        q[saved + i] = q[row + i]
+        q[row + i] = q[cand + i]
+    refresh_estimator(cp, q, oe, ostack, n, gain, og)
+    if q[oe + E_W] > lam_old:
+        return True
+    for i in range(STACK_WIDTH):
+        q[row + i] = q[saved + i]
+    refresh_estimator(cp, q, oe, ostack, n, gain, og)
+    return False
+
+
+@kernel
+def offer_to_stack(cp, q, oe, ostack, count_slot, replaced_slot, reweighted_slot, gain, og):
+    """Offer the candidate in the scratch (Y, U at :data:`SC_CAND`) to a stack. While the stack has room it is
+    appended (a new entry adds ``Y^T Y`` to G, which cannot lower lambda_min). Once the stack is full:
+
+    1. the candidate takes the place of the entry of :func:`best_swap` (Chowdhary & Johnson's
+       singular-value-maximizing rule), if that raises lambda_min;
+    2. then a copy of the stored entry with the largest ``(Y_i v)^2``, v the eigenvector of lambda_min(G), is
+       offered the same way. A stack of N entries is a design with integer weights, and this is the exchange
+       step of E-optimal experimental design (Fedorov, *Theory of Optimal Experiments*, 1972, Ch. 2; Wynn, Ann.
+       Math. Stat. 41, 1970): weight moves to the stored point along which lambda_min grows fastest
+       (``d lambda_min / d w_i = (Y_i v)^2`` for a simple lambda_min).
+
+    Why step 2: with a periodic curl tracked closely, four of the five columns of Y are combinations of 1,
+    cos and sin of the window's phase, so windows of the steady state leave G nearly singular; lambda_min
+    comes from the few windows of the first curls' transient, each offered once. Step 1 alone can keep each
+    only once, and evicts some early for momentary gains: on an arm 30% heavier than the built-in one, curling
+    at a 5 s period, lambda_min of the motor's stack stalled at 0.0093 against the threshold 0.01 (the design
+    optimum of the same data, 0.0117, needs weights of about 120 on two transient windows). With step 2 it
+    reaches 0.0117 (docs/icl.md). Every change raises lambda_min, so it never decreases and a learning switch
+    that has turned on (eqs. 21-22) stays on; Y_i theta = U_i holds on a copy as on its original (eqs. 27-28).
+    Returns True when the stack changed."""
+    cand = int(cp[O_SCRATCH]) + SC_CAND
     n = int(q[count_slot])
     cap = int(cp[N_STACK])
     if n < cap:
@@ -256,35 +414,27 @@ def offer_to_stack(cp, q, oe, ostack, count_slot, replaced_slot, gain, og):
         q[count_slot] = n + 1
         refresh_estimator(cp, q, oe, ostack, n + 1, gain, og)
         return True
-    # the eigenvector of lambda_min(G): column 0 of V (eigenvalues ascending)
-    pc = 0.0
-    for i in range(P):
-        pc += q[cand + i] * q[oe + E_V + i * P]
-    worst = -1
-    worst_p = math.inf
-    for r in range(n):
-        row = ostack + r * STACK_WIDTH
-        pr = 0.0
-        for i in range(P):
-            pr += q[row + i] * q[oe + E_V + i * P]
-        if pr * pr < worst_p:
-            worst_p = pr * pr
-            worst = r
-    if not pc * pc > worst_p:
-        return False
-    lam_old = q[oe + E_W]
-    row = ostack + worst * STACK_WIDTH
-    for i in range(STACK_WIDTH):
-        q[saved + i] = q[row + i]
-        q[row + i] = q[cand + i]
-    refresh_estimator(cp, q, oe, ostack, n, gain, og)
-    if q[oe + E_W] > lam_old:
+    changed = _swap_in(cp, q, oe, ostack, n, gain, og)
+    if changed:
         q[replaced_slot] += 1.0
-        return True
+    if q[oe + E_SETTLED] != 0.0:
+        return changed  # step 2 found nothing on this very stack: it would not now
+    best = -1
+    best_p = -1.0
+    for r in range(n):
+        pr = _along_weakest(q, oe, ostack + r * STACK_WIDTH)
+        if pr * pr > best_p:
+            best_p = pr * pr
+            best = r
+    row = ostack + best * STACK_WIDTH
     for i in range(STACK_WIDTH):
-        q[row + i] = q[saved + i]
-    refresh_estimator(cp, q, oe, ostack, n, gain, og)
-    return False
+        q[cand + i] = q[row + i]
+    if _swap_in(cp, q, oe, ostack, n, gain, og):
+        q[reweighted_slot] += 1.0
+        changed = True
+    else:
+        q[oe + E_SETTLED] = 1.0
+    return changed
 
 
 @kernel
@@ -336,11 +486,11 @@ def icl_update(cp, q, t, y, o, out):
         if fes:
             q[cand + 5] = q[now + 5] - q[then + 5]  # eq. 26
             q[Q_OFFERED_M] += 1.0
-            offer_to_stack(cp, q, om, int(cp[O_STACK_M]), Q_NM, Q_REPLACED_M, cp[K4], GAMMA_M)
+            offer_to_stack(cp, q, om, int(cp[O_STACK_M]), Q_NM, Q_REPLACED_M, Q_REWEIGHTED_M, cp[K4], GAMMA_M)
         else:
             q[cand + 5] = q[now + 4] - q[then + 4]  # eq. 24
             q[Q_OFFERED_E] += 1.0
-            offer_to_stack(cp, q, oe, int(cp[O_STACK_E]), Q_NE, Q_REPLACED_E, cp[K3], GAMMA_E)
+            offer_to_stack(cp, q, oe, int(cp[O_STACK_E]), Q_NE, Q_REPLACED_E, Q_REWEIGHTED_E, cp[K3], GAMMA_E)
     if q[Q_T_LEARN_E] < 0.0 and q[oe + E_W] >= lam:
         q[Q_T_LEARN_E] = t
     if q[Q_T_LEARN_M] < 0.0 and q[om + E_W] >= lam:
