@@ -168,9 +168,11 @@ class HistoryStack:
     """The pairs (Y_i, U_i) of one subsystem (eqs. 19-28), with ``G = sum Y_i^T Y_i``, ``c = sum Y_i^T U_i`` and
     ``lambda_min(G)`` (eqs. 21-22).
 
-    Selection once full: with v the unit eigenvector of lambda_min(G), the entry j* with the least ``(Y_j . v)^2``
-    is replaced by the candidate if the candidate's ``(Y . v)^2`` is larger, and the replacement is kept only if
-    lambda_min of the recomputed G grows."""
+    Selection once full, by brute force over every swap (numpy's eigvalsh of each swapped sum): (1) the candidate
+    replaces the entry whose replacement gives the largest lambda_min, if that exceeds the present one
+    (Chowdhary & Johnson's singular-value-maximizing rule); (2) then a copy of the stored entry with the largest
+    ``(Y_i . v)^2``, v the unit eigenvector of lambda_min(G), is offered the same way (the exchange step of
+    E-optimal design). A swap is kept only if lambda_min of the recomputed G grows."""
 
     def __init__(self, size: int):
         self.size = size
@@ -186,6 +188,25 @@ class HistoryStack:
         w, V = np.linalg.eigh(self.G)
         self.lam, self.v = float(w[0]), V[:, 0]
 
+    def _swap_in(self, Y: np.ndarray, U: float) -> bool:
+        swapped = self.G + np.outer(Y, Y) - self.Y[:, :, None] * self.Y[:, None, :]
+        lam = np.linalg.eigvalsh(swapped)[:, 0]
+        j = int(np.argmax(lam))
+        if not lam[j] > self.lam:
+            return False
+        old_Y, old_U, old_lam = self.Y[j].copy(), self.U[j], self.lam
+        self.Y[j] = Y
+        self.U[j] = U
+        G = self.Y.T @ self.Y
+        if float(np.linalg.eigvalsh(G)[0]) <= old_lam:
+            self.Y[j] = old_Y  # revert
+            self.U[j] = old_U
+            return False
+        self.G = G
+        self.c = self.Y.T @ self.U
+        self._spectrum()
+        return True
+
     def offer(self, Y: np.ndarray, U: float) -> bool:
         """Offer a candidate; True if the stack changed."""
         if self.count < self.size:
@@ -194,24 +215,16 @@ class HistoryStack:
             self.count += 1
             self.G += np.outer(Y, Y)
             self.c += Y * U
-        else:
-            proj = self.Y @ self.v
-            j = int(np.argmin(proj * proj))
-            if float(Y @ self.v) ** 2 <= proj[j] ** 2:
-                return False
-            old_Y, old_U, old_lam = self.Y[j].copy(), self.U[j], self.lam
-            self.Y[j] = Y
-            self.U[j] = U
-            G = self.Y.T @ self.Y
-            if float(np.linalg.eigvalsh(G)[0]) <= old_lam:
-                self.Y[j] = old_Y  # revert
-                self.U[j] = old_U
-                return False
-            self.G = G
-            self.c = self.Y.T @ self.U
-        self._spectrum()
-        self.version += 1
-        return True
+            self._spectrum()
+            self.version += 1
+            return True
+        changed = self._swap_in(Y, U)
+        proj = self.Y @ self.v
+        k = int(np.argmax(proj * proj))
+        changed = self._swap_in(self.Y[k].copy(), float(self.U[k])) or changed
+        if changed:
+            self.version += 1
+        return changed
 
 
 class Estimator:
