@@ -170,12 +170,14 @@ class HistoryStack:
 
     Selection once full, by brute force over every swap (numpy's eigvalsh of each swapped sum): (1) the candidate
     replaces the entry whose replacement gives the largest lambda_min, if that exceeds the present one
-    (Chowdhary & Johnson's singular-value-maximizing rule); (2) then a copy of the stored entry with the largest
-    ``(Y_i . v)^2``, v the unit eigenvector of lambda_min(G), is offered the same way (the exchange step of
-    E-optimal design). A swap is kept only if lambda_min of the recomputed G grows."""
+    (Chowdhary & Johnson's singular-value-maximizing rule); (2) then, while lambda_min is below the learning
+    threshold, a copy of the stored entry with the largest ``(Y_i . v)^2``, v the unit eigenvector of
+    lambda_min(G), is offered the same way (the exchange step of E-optimal design). A swap is kept only if
+    lambda_min of the recomputed G grows."""
 
-    def __init__(self, size: int):
+    def __init__(self, size: int, threshold: float):
         self.size = size
+        self.threshold = threshold
         self.Y = np.zeros((size, P))
         self.U = np.zeros(size)
         self.count = 0
@@ -219,6 +221,10 @@ class HistoryStack:
             self.version += 1
             return True
         changed = self._swap_in(Y, U)
+        if self.lam >= self.threshold:
+            if changed:
+                self.version += 1
+            return changed
         proj = self.Y @ self.v
         k = int(np.argmax(proj * proj))
         changed = self._swap_in(self.Y[k].copy(), float(self.U[k])) or changed
@@ -279,7 +285,8 @@ def _run(duration: float, params: dict | None = None):
     half = 0.5 * p["period"]
     threshold = p["lambda_threshold"]
 
-    stack_e, stack_m = HistoryStack(int(p["N"])), HistoryStack(int(p["N"]))
+    lam = float(p["lambda_threshold"])
+    stack_e, stack_m = HistoryStack(int(p["N"]), lam), HistoryStack(int(p["N"]), lam)
     est_e = Estimator(p["theta_hat_e0"], p["k3"], p["Gamma_e"], stack_e, h)
     est_m = Estimator(p["theta_hat_m0"], p["k4"], p["Gamma_m"], stack_m, h)
 

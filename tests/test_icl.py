@@ -1,9 +1,11 @@
 """Switched motor/FES control with integral concurrent learning (Allen, Stubbs & Dixon 2020), issue 5.
 
 Reference values: eqs. 27-28 (the integral regressors are exact on noise-free data), eqs. 6-7 (the switching
-follows the sign of qd_d), eqs. 21-22 (the learning switches), Theorem 2's inequality for a learning phase
-(derived in :func:`test_inactive_learning_decays_at_theorem2_rate`), the matrix exponential (scipy's expm), the
-elbow's energy balance, and an independent numpy transcription of the paper (benchmarks/peers_icl.py).
+follows the sign of qd_d), eqs. 21-22 (the learning switches), the Lyapunov function of eq. 40 with Theorems 1-2
+(eqs. 49, 54), Theorem 2's inequality for a learning phase (derived in
+:func:`test_inactive_learning_decays_at_theorem2_rate`), eq. 43 with Property 2's c_b, the paper's threshold, the
+matrix exponential (scipy's expm), numpy's eigvalsh for the stack selection, the elbow's energy balance, and an
+independent numpy transcription of the paper (benchmarks/peers_icl.py).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from smartgym.scenarios import ScenarioError, builtin_path, load_scenario
 from smartgym.users import FesMuscle
 
 ROOT = Path(__file__).resolve().parents[1]
-DURATION = 60.0  # s: three curls; both stacks fill and both learning switches turn on (at 9.94 s and 32 s)
+DURATION = 60.0  # s: three curls; both stacks fill and both learning switches turn on (at 7.16 s and 16.35 s)
 
 
 def scenario(*overrides: str):
@@ -90,22 +92,27 @@ def test_switching_follows_the_sign_of_qd_d(run):
     assert np.all(df["fes_input"][~fes] == 0.0)
 
 
-def test_learning_switches_turn_on_at_the_threshold(run):
-    """Eqs. 17-18, 21-22: an inactive estimator is frozen while its stack's lambda_min is below the threshold,
-    and learns once it has passed it. The motor's stack passes it during the second motor phase (30-40 s):
-    over the FES phase 20-30 s theta_e is frozen, over 40-50 s it moves."""
+def test_an_inactive_estimator_moves_exactly_when_its_switch_is_on(run):
+    """Eqs. 17-18, 21-22: over a control period in which its subsystem is inactive, an estimate changes if and only
+    if its stack's lambda_min is at least the threshold (sigma_el = 1, resp. sigma_ml = 1), and is held otherwise.
+    Checked at every such period of the run (every sample is recorded, and a period where the stack changed is left
+    out), in both directions: the motor's stack is empty over the first FES phase and past the threshold in later
+    ones, so both cases occur."""
     df = run.timeseries
     lam = run.summary["stacks"]["threshold"]
-    t = df["t"].to_numpy()
-    th_e = np.column_stack([df[f"theta_motor_{i}"].to_numpy() for i in range(5)])
-    lam_e = df["lambda_min_motor"].to_numpy()
-    frozen = (t > 20.0) & (t < 30.0)
-    learning = (t > 40.0) & (t < 50.0)
-    assert np.all(lam_e[frozen] < lam) and np.all(lam_e[learning] >= lam)
-    assert np.all(th_e[frozen] == th_e[frozen][0])
-    assert np.max(np.abs(np.diff(th_e[learning], axis=0))) > 0.0
-    on = run.summary["stacks"]["motor"]["learning_from"]
-    assert 30.0 < on < 40.0 and lam_e[np.searchsorted(t, on)] >= lam
+    active = df["active_code"].to_numpy()
+    for which, inactive, both in (("motor", k.FES, True), ("fes", k.MOTOR, False)):
+        th = np.column_stack([df[f"theta_{which}_{i}"].to_numpy() for i in range(5)])
+        lam_min = df[f"lambda_min_{which}"].to_numpy()
+        rows = np.flatnonzero((active[:-1] == inactive) & (active[1:] == inactive) & (lam_min[:-1] == lam_min[1:]))
+        moved = np.any(th[rows + 1] != th[rows], axis=1)
+        on = lam_min[rows] >= lam
+        assert len(rows) > 1000
+        np.testing.assert_array_equal(moved, on)
+        if both:
+            assert on.any() and (~on).any()
+        else:
+            assert on.any()
 
 
 def test_inactive_learning_decays_at_theorem2_rate(run):
@@ -132,16 +139,38 @@ def test_inactive_learning_decays_at_theorem2_rate(run):
     assert np.all(np.diff(W) < 0.0)
 
 
-def test_estimation_errors_shrink_curl_after_curl(final):
-    """Theorem 2 over whole curls (each with both phases): once both switches are on, the Lyapunov terms of the
-    estimates in eq. 40, tilde^T Gamma^-1 tilde, are smaller at the start of every curl than at the previous."""
-    c, traj, (theta_e, theta_m) = final
-    t = traj.column("t")
-    starts = [int(round(s * c.control_rate)) for s in (40.0, 60.0)]  # both switches on from 32 s
-    for which, truth, gamma in (("motor", theta_e, c.gamma_motor), ("fes", theta_m, c.gamma_fes)):
-        th = np.column_stack([traj.column(f"theta_{which}_{i}") for i in range(5)])
-        W = [float((truth - th[i]) @ ((truth - th[i]) / np.asarray(gamma))) for i in starts]
-        assert W[1] < W[0], (which, W, t[starts])
+def test_lyapunov_function_decreases_at_every_sample(run):
+    """Theorems 1-2 on the paper's common Lyapunov function (eq. 40), ``V = e1^2/2 + J e2^2/2 + tilde_e^T Gamma_e^-1
+    tilde_e / 2 + B_m tilde_m^T Gamma_m^-1 tilde_m / 2``, with the simulated J and B_m = b_m k_m:
+
+    - eq. 49: ``V' <= -(alpha - 1/2) e1^2 - beta e2^2 <= 0`` on [0, T), and eqs. 52-53 after T, so V decreases
+      between every two samples of the run (all recorded), across the switches of eqs. 6-7 and the stack changes;
+    - eq. 54: ``V' <= -(delta / lambda_2) V`` from T = max(T_e, T_m) on (Assumption 1; T the later learning switch),
+      so ``V(t) <= V(T) exp(-delta (t - T) / lambda_2)`` at every sample, with delta of Theorem 2 (lambda_e, lambda_m
+      the threshold) and ``lambda_2 = max(1, J, max 1/Gamma_e, B_m max 1/Gamma_m) / 2`` (eq. 41)."""
+    df = run.timeseries
+    c = run.scenario.data["controller"]
+    plan = smartgym.build.build(run.scenario)
+    J, b_m = plan.loop.machine.inertia, plan.loop.user.effectiveness
+    B_m = b_m * c["k_m"]
+    theta_e, theta_m = true_parameters(plan.loop.machine, plan.loop.user, c["k_m"])
+    g_e, g_m = np.asarray(c["gamma_motor"]), np.asarray(c["gamma_fes"])
+    te = theta_e - np.column_stack([df[f"theta_motor_{i}"].to_numpy() for i in range(5)])
+    tm = theta_m - np.column_stack([df[f"theta_fes_{i}"].to_numpy() for i in range(5)])
+    e1, e2 = df["position_error"].to_numpy(), df["e2"].to_numpy()
+    V = 0.5 * (
+        e1**2 + J * e2**2 + np.einsum("ij,j,ij->i", te, 1 / g_e, te) + B_m * np.einsum("ij,j,ij->i", tm, 1 / g_m, tm)
+    )
+    assert np.all(np.diff(V) < 0.0)
+    lam = c["eigen_threshold"]
+    delta = min(c["alpha"] - 0.5, c["k1"], B_m * c["k2"] - 0.5, c["k3"] * lam, c["k4"] * lam * B_m)
+    lambda_2 = 0.5 * max(1.0, J, np.max(1 / g_e), B_m * np.max(1 / g_m))
+    T = max(run.summary["stacks"][w]["learning_from"] for w in ("motor", "fes"))
+    t = df["t"].to_numpy()
+    after = t >= T
+    bound = V[after][0] * np.exp(-delta / lambda_2 * (t[after] - t[after][0]))
+    assert np.all(V[after] <= bound)
+    assert V[-1] < 0.1 * V[0]  # and the decrease is not rounding: most of V(0) is gone in three curls
 
 
 def test_continuous_ledger_balances(run):
@@ -291,10 +320,31 @@ def test_the_elbow_kinds_belong_together(table, value, key):
     assert err.value.key == key, str(err.value)
 
 
-def test_theorem1_gain_condition_uses_the_muscle(run):
-    """Eq. 43's k2 > 1/(2 c_b) with c_b = b_m k_m of the simulated muscle: 1/(2 * 0.04 * 20) = 0.625 < 25."""
-    t1 = run.summary["theorem1"]
-    assert t1["B_m_min"] == pytest.approx(0.8) and t1["k2_needed"] == pytest.approx(0.625) and t1["holds"]
+@pytest.mark.parametrize(
+    ("fatigue", "k2", "needed"),
+    [
+        # c_b of Property 2 is the least B_m = b_m k_m over the session: a step to 0.7 at 5 s within a 12 s run
+        # gives c_b = 0.7 * 0.04 * 20 = 0.56, so eq. 43 needs k2 > 1/(2 * 0.56) = 0.8929
+        ('{kind = "step", at = 5.0, factor = 0.7}', 0.85, 0.8929),
+        ('{kind = "step", at = 5.0, factor = 0.7}', 0.95, 0.8929),
+        # the same step after the session's end leaves c_b = 0.8: k2 > 1/(2 * 0.8) = 0.625
+        ('{kind = "step", at = 20.0, factor = 0.7}', 0.85, 0.625),
+        ('{kind = "step", at = 20.0, factor = 0.7}', 0.60, 0.625),
+    ],
+)
+def test_theorem1_gain_condition_uses_the_weakest_muscle_of_the_session(fatigue, k2, needed):
+    """Eq. 43's ``k2 > 1/(2 c_b)`` with c_b the lower bound of B_m = b_m k_m over the run (Property 2), not its
+    value at the start or the end: a k2 below the bound derived in the cases above is refused at loading, naming
+    controller.k2 and the bound; with ``gain_condition = "report"`` the run goes on and its summary says the
+    condition fails; a k2 above it runs and holds."""
+    overrides = ("simulation.duration=12", f"user.fatigue={fatigue}", f"controller.k2={k2}")
+    if k2 < needed:
+        with pytest.raises(ScenarioError) as err:
+            smartgym.build.build(scenario(*overrides))
+        assert err.value.key == "controller.k2" and f"{needed:.4g}" in str(err.value)
+        overrides += ('controller.gain_condition="report"',)
+    t1 = smartgym.simulate(scenario(*overrides)).summary["theorem1"]
+    assert t1["holds"] is (k2 > needed) and t1["k2_needed"] == pytest.approx(needed, rel=1e-4)
 
 
 def test_output_contract(tmp_path, run):
@@ -313,3 +363,82 @@ def test_output_contract(tmp_path, run):
     for key in ("position_error_deg", "velocity_error_deg_s"):
         assert set(run.summary["tracking"][key]) == {"mean", "std", "rms"}
     assert math.isfinite(run.summary["parameter_estimates"]["motor"]["max_relative_error"])
+
+
+def test_a_heavier_arm_curling_faster_starts_learning():
+    """Issue 12: an arm 30% heavier than the built-in's (J = 0.117 kg m^2, mgl = 3.67 N m) curling at a 5 s period.
+    A closely tracked curl excites four of the five directions of Y only (with q = q_d, the window's qd and q
+    differences, int q and Dt are combinations of 1, cos and sin of its phase), so lambda_min rests on the first
+    curls' transient windows. With the old selection (one victim per candidate, the entry least along lambda_min's
+    eigenvector) the motor's lambda_min stalled at 0.0092 and the FES one at 0.0061, below the paper's threshold
+    0.01 (Sec. V): the motor never learned and its estimates ended 15% off. Now both switches turn on (Assumption
+    1) and both estimators end within 5% of the truth after 1200 s; lambda_min never decreases."""
+    r = smartgym.simulate(
+        load_scenario(builtin_path("elbow-icl"), ["machine.inertia=0.117", "machine.mgl=3.666", "reference.period=5"])
+    )
+    st = r.summary["stacks"]
+    for which in ("motor", "fes"):
+        assert st[which]["lambda_min"] >= 0.01 and st[which]["learning_from"] is not None, (which, st[which])
+        assert not st[which]["never_learning"]
+        assert r.summary["parameter_estimates"][which]["max_relative_error"] < 0.05
+        # never decreasing, up to the rounding of a lambda_min of 0 while the stack has fewer than 5 entries
+        assert np.all(np.diff(r.timeseries[f"lambda_min_{which}"].to_numpy()) >= -1e-15)
+    assert st["never_learning"] == []
+
+
+def test_a_full_stack_takes_the_best_swap():
+    """offer_to_stack on a stack of 8 random entries of very different scales, against numpy's eigvalsh of every
+    swapped sum: after each of 300 offers, lambda_min(G) is at least the largest lambda_min any single swap of the
+    candidate could give (Chowdhary & Johnson's selection; a copy of a stored entry may raise it further), and at
+    least its value before (it never decreases); every entry is one of the candidates offered, and G, lambda_min
+    are those of the stored entries."""
+    from smartgym.build import build
+
+    # a threshold out of reach keeps step 2 (copies) on throughout
+    c = build(scenario("controller.stack_size=8", "controller.eigen_threshold=1000.0")).loop.controller
+    cp, q = c.pack(), c.initial_discrete_state()
+    sc, oe, ostack = int(cp[k.O_SCRATCH]), int(cp[k.O_EST_E]), int(cp[k.O_STACK_E])
+    rng = np.random.default_rng(7)
+    scale = np.array([1.0, 0.3, 0.1, 0.03, 0.5])
+    offered = []
+    for n in range(300):
+        y = rng.standard_normal(5) * scale
+        Y_old, _ = c.stack(q, "motor")
+        lam_old = float(q[oe + k.E_W])
+        q[sc + k.SC_CAND : sc + k.SC_CAND + 5] = y
+        q[sc + k.SC_CAND + 5] = float(n)  # U, to tell the entries apart
+        offered.append(y)
+        k.offer_to_stack(cp, q, oe, ostack, k.Q_NE, k.Q_REPLACED_E, k.Q_REWEIGHTED_E, c.k3, k.GAMMA_E)
+        Y, U = c.stack(q, "motor")
+        G = Y.T @ Y
+        lam = float(q[oe + k.E_W])
+        assert lam == pytest.approx(np.linalg.eigvalsh(G)[0], rel=1e-9, abs=1e-14)
+        np.testing.assert_allclose(q[oe + k.E_G : oe + k.E_G + 25].reshape(5, 5), G, rtol=1e-12, atol=1e-14)
+        for row, u in zip(Y, U, strict=True):
+            np.testing.assert_array_equal(row, offered[int(u)])
+        if len(Y_old) == 8:
+            swaps = Y_old.T @ Y_old + np.outer(y, y) - Y_old[:, :, None] * Y_old[:, None, :]
+            best = float(np.max(np.linalg.eigvalsh(swaps)[:, 0]))
+            assert lam >= lam_old
+            assert lam >= best * (1 - 1e-9), (n, lam, best)
+    assert q[k.Q_REPLACED_E] > 0 and q[k.Q_REWEIGHTED_E] > 0
+
+
+def test_a_subsystem_that_never_learns_is_reported():
+    """Issue 12: a stack that never reaches the threshold (here 1000, far above what 12 s of curls give) is reported
+    in summary.json (``never_learning`` with the largest lambda_min reached and the threshold) and in the lines
+    ``smartgym run`` prints; before, the summary said only ``learning_from: null``."""
+    from smartgym.cli import _summary_lines
+
+    r = smartgym.simulate(scenario("simulation.duration=12", "controller.eigen_threshold=1000.0"))
+    st = r.summary["stacks"]
+    assert len(st["never_learning"]) == 2
+    for which, label in (("motor", "motor"), ("fes", "FES")):
+        s = st[which]
+        assert s["never_learning"] and s["learning_from"] is None
+        assert s["lambda_min_max"] == pytest.approx(r.timeseries[f"lambda_min_{which}"].max(), rel=1e-12)
+        assert 0.0 < s["lambda_min_max"] < 1000.0
+        line = next(x for x in st["never_learning"] if x.startswith(f"the {label} "))
+        assert f"{s['lambda_min_max']:.4g}" in line and "threshold 1000" in line
+    shown = "\n".join(_summary_lines(r.summary))
+    assert shown.count("NEVER started learning") == 2 and "< threshold 1000" in shown

@@ -384,9 +384,10 @@ def reproduce(name: str, out: Path | None) -> None:
             raise
     checks = list(summary.get("checks", []))
     for check in checks:
-        mark = "PASS" if check.get("passed") else "FAIL"
+        mark = check.get("status") or ("PASS" if check.get("passed") else "FAIL")
         detail = f": {check['detail']}" if check.get("detail") else ""
         click.echo(f"{mark}  {check.get('name', '?')}{detail}")
+    checks = [c for c in checks if "status" not in c]  # the others are shown, not checked
     failed = sum(1 for c in checks if not c.get("passed"))
     click.echo(f"{len(checks) - failed}/{len(checks)} checks passed; output in {_shown(out)}")
     if failed:

@@ -181,7 +181,7 @@ def summarize_icl(scenario: Scenario, plan: Plan, df: pd.DataFrame, q: np.ndarra
         "theorem1": c.theorem1(b_m_min).as_dict(),
         "tracking": I.tracking(df),
         "parameter_estimates": I.estimates(df, theta_e, theta_m),
-        "stacks": I.with_identity_residuals(c.stack_report(q), c, q, theta_e, theta_m),
+        "stacks": I.learning(I.with_identity_residuals(c.stack_report(q), c, q, theta_e, theta_m), df),
         "switching": I.switching(df),
         "stimulation": I.stimulation(df, c.pulse_width_max),
         "ledger": I.energy(df),

@@ -34,9 +34,9 @@ phase began gives each window's differences. Then ``Y theta = U`` exactly (eqs. 
 History stacks (size N each), filled only while their subsystem is active, with a candidate every
 ``stack_interval``: appended while the stack has room; once it is full, :func:`offer_to_stack` swaps it for the
 entry whose replacement raises lambda_min(G) most, if any (Chowdhary & Johnson's singular-value-maximizing
-selection), then offers a copy of the stored entry richest along lambda_min's eigenvector the same way (the
-exchange step of E-optimal design). Every change raises lambda_min, so it never decreases and a learning
-switch that has turned on (eqs. 21-22) stays on.
+selection), then, while lambda_min is below the learning threshold, offers a copy of the stored entry richest
+along lambda_min's eigenvector the same way (the exchange step of E-optimal design). Every change raises
+lambda_min, so it never decreases and a learning switch that has turned on (eqs. 21-22) stays on.
 
 Continuous state ``z = y[o:]`` (:data:`N_STATE`): Icos, Iq, IUe, IUm, then ae (5), am (5), theta_e_hat (5),
 theta_m_hat (5) (the estimates have zero derivative in the engine's integrator: they change at the discrete
@@ -389,11 +389,12 @@ def offer_to_stack(cp, q, oe, ostack, count_slot, replaced_slot, reweighted_slot
 
     1. the candidate takes the place of the entry of :func:`best_swap` (Chowdhary & Johnson's
        singular-value-maximizing rule), if that raises lambda_min;
-    2. then a copy of the stored entry with the largest ``(Y_i v)^2``, v the eigenvector of lambda_min(G), is
-       offered the same way. A stack of N entries is a design with integer weights, and this is the exchange
-       step of E-optimal experimental design (Fedorov, *Theory of Optimal Experiments*, 1972, Ch. 2; Wynn, Ann.
-       Math. Stat. 41, 1970): weight moves to the stored point along which lambda_min grows fastest
-       (``d lambda_min / d w_i = (Y_i v)^2`` for a simple lambda_min).
+    2. then, while lambda_min is below the threshold of eqs. 21-22, a copy of the stored entry with the largest
+       ``(Y_i v)^2``, v the eigenvector of lambda_min(G), is offered the same way. A stack of N entries is a
+       design with integer weights, and this is the exchange step of E-optimal experimental design (Fedorov,
+       *Theory of Optimal Experiments*, 1972, Ch. 2; Wynn, Ann. Math. Stat. 41, 1970): weight moves to the
+       stored point along which lambda_min grows fastest (``d lambda_min / d w_i = (Y_i v)^2`` for a simple
+       lambda_min).
 
     Why step 2: with a periodic curl tracked closely, four of the five columns of Y are combinations of 1,
     cos and sin of the window's phase, so windows of the steady state leave G nearly singular; lambda_min
@@ -401,8 +402,11 @@ def offer_to_stack(cp, q, oe, ostack, count_slot, replaced_slot, reweighted_slot
     only once, and evicts some early for momentary gains: on an arm 30% heavier than the built-in one, curling
     at a 5 s period, lambda_min of the motor's stack stalled at 0.0093 against the threshold 0.01 (the design
     optimum of the same data, 0.0117, needs weights of about 120 on two transient windows). With step 2 it
-    reaches 0.0117 (docs/icl.md). Every change raises lambda_min, so it never decreases and a learning switch
-    that has turned on (eqs. 21-22) stays on; Y_i theta = U_i holds on a copy as on its original (eqs. 27-28).
+    reaches 0.0117 (docs/icl.md). A copy adds weight, not information: it also weights that window's
+    measurement and integration error (the sampled mode's rectangle rule), so step 2 stops once the stack
+    has passed the threshold, the least concentration that satisfies Assumption 1. Every change raises
+    lambda_min, so it never decreases and a learning switch that has turned on (eqs. 21-22) stays on; Y_i theta =
+    U_i holds on a copy as on its original (eqs. 27-28).
     Returns True when the stack changed."""
     cand = int(cp[O_SCRATCH]) + SC_CAND
     n = int(q[count_slot])
@@ -417,8 +421,8 @@ def offer_to_stack(cp, q, oe, ostack, count_slot, replaced_slot, reweighted_slot
     changed = _swap_in(cp, q, oe, ostack, n, gain, og)
     if changed:
         q[replaced_slot] += 1.0
-    if q[oe + E_SETTLED] != 0.0:
-        return changed  # step 2 found nothing on this very stack: it would not now
+    if q[oe + E_SETTLED] != 0.0 or q[oe + E_W] >= cp[LAM_THRESHOLD]:
+        return changed  # step 2 found nothing on this very stack (it would not now), or is not needed
     best = -1
     best_p = -1.0
     for r in range(n):

@@ -49,6 +49,12 @@ def check(name: str, passed: bool, detail: str) -> dict:
     return {"name": name, "passed": bool(passed), "detail": detail}
 
 
+def unchecked(name: str, status: str, detail: str) -> dict:
+    """A result shown beside the checks but not a check (``passed`` is None): ``status`` says why, e.g. "NOT
+    COMPARABLE" for a figure of the paper that the simulation cannot reproduce, "NOTE" for a fact worth a line."""
+    return {"name": name, "passed": None, "status": status, "detail": detail}
+
+
 def write_index(
     outdir: Path, title: str, results: list[Result], checks: list[dict], figures: dict, files: dict | None = None
 ) -> dict:
@@ -89,10 +95,11 @@ def is_reproduction_folder(folder: Path) -> bool:
 
 def _index_html(title: str, results: list[Result], checks: list[dict], figures: dict) -> str:
     e = html.escape
-    rows = "".join(
-        f"<tr><td>{'PASS' if c['passed'] else 'FAIL'}</td><td>{e(c['name'])}</td><td>{e(c['detail'])}</td></tr>"
-        for c in checks
-    )
+
+    def mark(c):
+        return c.get("status") or ("PASS" if c["passed"] else "FAIL")
+
+    rows = "".join(f"<tr><td>{e(mark(c))}</td><td>{e(c['name'])}</td><td>{e(c['detail'])}</td></tr>" for c in checks)
     runs = "".join(
         f'<li><a href="{e(r.name)}/report.html">{e(r.name)}</a>: {e(r.scenario.description)}</li>' for r in results
     )

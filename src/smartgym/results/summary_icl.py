@@ -30,19 +30,31 @@ def statistics(values: np.ndarray) -> dict:
     }
 
 
+#: why the tracking statistics are not compared with the paper's (summary and reproduction)
+IDEALIZED_USER = (
+    "idealized user: the muscle's torque is b_m times the delivered pulse width, with no activation dynamics, "
+    "no nonlinear recruitment and no delay, and the arm's parameters are the model's, so the tracking errors are "
+    "not comparable with the paper's (a physiological muscle model is a later issue)"
+)
+
+
 def tracking(df) -> dict:
     """Position error e1 = q_d - q (eq. 11) in deg and velocity error qd_d - qd in deg/s over the whole run,
-    as the paper reports them, with the paper's figures beside."""
+    as the paper reports them, with the paper's figures beside. They are not compared: the simulated user is
+    idealized (:data:`IDEALIZED_USER`); ``paper_rms_over_run`` says by how much the run tracks better or worse."""
     e1 = np.degrees(df["position_error"].to_numpy())
     e1dot = np.degrees(df["v_desired"].to_numpy() - df["xdot"].to_numpy())
+    pos, vel = statistics(e1), statistics(e1dot)
     return {
-        "position_error_deg": statistics(e1),
-        "velocity_error_deg_s": statistics(e1dot),
+        "position_error_deg": pos,
+        "velocity_error_deg_s": vel,
         "paper": PAPER,
-        "at_least_as_good_as_paper": bool(
-            statistics(e1)["rms"] <= PAPER["position_error_deg"]["rms"]
-            and statistics(e1dot)["rms"] <= PAPER["velocity_error_deg_s"]["rms"]
-        ),
+        "comparable_with_paper": False,
+        "why_not_comparable": IDEALIZED_USER,
+        "paper_rms_over_run": {
+            "position": PAPER["position_error_deg"]["rms"] / pos["rms"] if pos["rms"] > 0 else float("inf"),
+            "velocity": PAPER["velocity_error_deg_s"]["rms"] / vel["rms"] if vel["rms"] > 0 else float("inf"),
+        },
     }
 
 
@@ -101,6 +113,28 @@ def with_identity_residuals(report: dict, controller, q: np.ndarray, theta_e, th
         scale = float(np.max(np.abs(U))) if len(U) else 0.0
         res = float(np.max(np.abs(Y @ np.asarray(truth) - U))) / scale if scale > 0 else None
         report[which]["identity_residual"] = res
+    return report
+
+
+def learning(report: dict, df) -> dict:
+    """Whether each subsystem ever started learning from its stack (eqs. 21-22: lambda_min of the stack's sum at
+    least the threshold). To each subsystem's block it adds ``lambda_min_max``, the largest lambda_min reached
+    (over the record and at the end), and ``never_learning``; the report's ``never_learning`` lists, one line
+    each, the subsystems whose switch never turned on, with that largest value and the threshold. Such a
+    subsystem's estimates move only while it is active, and Theorem 2 (Assumption 1) does not apply."""
+    threshold = report["threshold"]
+    lines = []
+    for which, label in (("motor", "motor"), ("fes", "FES")):
+        s = report[which]
+        reached = max(float(s["lambda_min"]), float(np.max(df[f"lambda_min_{which}"].to_numpy())))
+        s["lambda_min_max"] = reached
+        s["never_learning"] = s["learning_from"] is None
+        if s["never_learning"]:
+            lines.append(
+                f"the {label} subsystem never started learning: its stack's lambda_min reached at most {reached:.4g}, "
+                f"below the threshold {threshold:.4g} (eqs. 21-22; Theorem 2 does not apply)"
+            )
+    report["never_learning"] = lines
     return report
 
 
@@ -175,21 +209,32 @@ def headline(out: dict) -> list[dict]:
     parameters, when the stacks let learning run, and whether the stimulator could deliver the commands."""
     tr = out["tracking"]
     pe, ve = tr["position_error_deg"], tr["velocity_error_deg_s"]
+    ratio = tr["paper_rms_over_run"]
     items = [
         _item("position error, mean +/- std (RMS) [paper: 0.14 +/- 1.17 (1.18)]",
               f"{pe['mean']:.3f} +/- {pe['std']:.3f} ({pe['rms']:.3f})", "deg"),
         _item("velocity error, mean +/- std (RMS) [paper: 0.004 +/- 1.18 (1.18)]",
               f"{ve['mean']:.3f} +/- {ve['std']:.3f} ({ve['rms']:.3f})", "deg/s"),
+        _item("tracking against the paper's",
+              f"NOT COMPARABLE (idealized user): the paper's RMS is {ratio['position']:.3g}x this run's (position), "
+              f"{ratio['velocity']:.3g}x (velocity)", ""),
     ]  # fmt: skip
     for which, label in (("motor", "motor estimates theta_e"), ("fes", "FES estimates theta_m")):
         e = out["parameter_estimates"][which]
         since = e["within_5_percent_from"]
         when = f"within 5% from t = {since:.0f} s" if since is not None else "NOT within 5% at the end"
         items.append(_item(f"{label}: largest final error", f"{100 * e['max_relative_error']:.2f}% ({when})", ""))
+    st = out["stacks"]
     for which in ("motor", "fes"):
-        s = out["stacks"][which]
+        s = st[which]
         on = s["learning_from"]
-        value = f"{s['lambda_min']:.4g}" + (f", learning from t = {on:.2f} s" if on is not None else ", never learning")
+        if on is not None:
+            value = f"{s['lambda_min']:.4g}, learning from t = {on:.2f} s (threshold {st['threshold']:.4g})"
+        else:
+            value = (
+                f"{s['lambda_min']:.4g}: NEVER started learning (largest {s.get('lambda_min_max', s['lambda_min']):.4g}"
+                f" < threshold {st['threshold']:.4g})"
+            )
         items.append(_item(f"{which} stack lambda_min ({s['entries']} entries)", value, ""))
     sti = out["stimulation"]
     items.append(_item("FES samples clipped by the stimulator's range", f"{100 * sti['clipped_fraction']:.2f}", "%"))
