@@ -90,13 +90,16 @@ def test_kapadia_reproduction_passes_its_checks_and_keeps_the_contract(tmp_path)
 
 @pytest.mark.slow
 def test_allen_reproduction_passes_its_checks_and_keeps_the_contract(tmp_path):
-    """Sec. V in simulation (issue 5's numbers): position and velocity errors at least as good as the paper's
-    (RMS 1.18 deg, 1.18 deg/s), both estimators within 5% of the truth at the end of 1200 s, the switching, the
-    learning switches, Theorem 2's decay, eqs. 27-28, eq. 43; the sampled mode; a tiring muscle and a weak
-    stimulator, outside the paper's assumptions."""
+    """Sec. V in simulation: both estimators within 5% of the truth at the end of 1200 s, the switching, the
+    learning switches, Theorem 2's decay, eqs. 27-28, eq. 43; the sampled mode against the continuous one; a
+    heavier arm curling faster that must learn; a tiring muscle and a weak stimulator, outside the paper's
+    assumptions. The tracking statistics are shown as NOT COMPARABLE (an idealized user), never as a pass."""
     summary = REPRODUCTIONS["allen-2020"].run(tmp_path / "rep")
-    failed = [c for c in summary["checks"] if not c["passed"]]
+    checks = [c for c in summary["checks"] if c["passed"] is not None]
+    failed = [c for c in checks if not c["passed"]]
     assert not failed, failed
-    assert len(summary["checks"]) == 12
+    assert len(checks) == 11
+    shown = [c for c in summary["checks"] if c["passed"] is None]
+    assert [c["status"] for c in shown] == ["NOT COMPARABLE"] and "idealized user" in shown[0]["detail"]
     check_output(*[p for p in (tmp_path / "rep").iterdir() if p.is_dir()])
     assert (tmp_path / "rep" / "fig5_min_eigenvalues.png").is_file()

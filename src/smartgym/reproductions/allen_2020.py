@@ -112,6 +112,17 @@ def reproduce(outdir: Path, progress=None) -> dict:
             "dynamics, recruitment or delay): a physiological muscle is a later issue",
         )
     ]
+    for which, label in (("motor", "motor theta_e"), ("fes", "FES theta_m")):
+        e = s["parameter_estimates"][which]
+        errs = ", ".join(f"{100 * v:.2f}%" for v in e["relative_error"])
+        checks.append(
+            check(
+                f"paper: {label} estimates within {100 * WITHIN:.0f}% of the truth at the end",
+                e["max_relative_error"] < WITHIN,
+                f"errors [{errs}] (J, mgl, k_e1, b_v + b_d, -k_e1 k_e2); within 5% from t = "
+                + (f"{e['within_5_percent_from']:.0f} s" if e["within_5_percent_from"] is not None else "never"),
+            )
+        )
     sw = s["switching"]
     checks.append(
         check(
@@ -126,7 +137,7 @@ def reproduce(outdir: Path, progress=None) -> dict:
         check(
             "paper: both learning switches turn on (lambda_min >= lambda, eqs. 21-22, Assumption 1)",
             all(v is not None for v in on),
-            f"motor from t = {on[0]} s (lambda_min {st['motor']['lambda_min']:.4g}), FES from t = {on[1]} s "
+            f"motor from t = {_when(on[0])} (lambda_min {st['motor']['lambda_min']:.4g}), FES from t = {_when(on[1])} "
             f"(lambda_min {st['fes']['lambda_min']:.4g}); threshold {st['threshold']}",
         )
     )
@@ -144,7 +155,7 @@ def reproduce(outdir: Path, progress=None) -> dict:
         check(
             "paper: after T, the estimate errors of eq. 40 shrink at every curl, exponentially (Theorem 2)",
             decays,
-            f"T = {T} s; " + "; ".join(details),
+            f"T = {T:.2f} s; " + "; ".join(details),
         )
     )
     res = [st[w]["identity_residual"] for w in ("motor", "fes")]
@@ -202,9 +213,10 @@ def reproduce(outdir: Path, progress=None) -> dict:
             "heavier arm, faster curl: both stacks pass the threshold (the selection of icl_kernels.offer_to_stack) "
             "and both estimators end within 5%",
             all(v is not None for v in hon) and hworst < WITHIN,
-            f"motor lambda_min {hst['motor']['lambda_min']:.4g} (learning from t = {hon[0]} s), FES "
-            f"{hst['fes']['lambda_min']:.4g} (from t = {hon[1]} s), threshold {hst['threshold']}; largest estimate "
-            f"error {100 * hworst:.2f}%; velocity error RMS {hf['tracking']['velocity_error_deg_s']['rms']:.3f} deg/s",
+            f"motor lambda_min {hst['motor']['lambda_min']:.4g} (learning from t = {_when(hon[0])}), FES "
+            f"{hst['fes']['lambda_min']:.4g} (from t = {_when(hon[1])}), threshold {hst['threshold']}; largest "
+            f"estimate error {100 * hworst:.2f}%; velocity error RMS "
+            f"{hf['tracking']['velocity_error_deg_s']['rms']:.3f} deg/s",
         )
     )
     ws = by["weak-stimulator"].summary
@@ -227,6 +239,10 @@ def reproduce(outdir: Path, progress=None) -> dict:
     figures = paper_figures(by["paper"], PAPER_FIGURES)
     figures["estimate_convergence"] = _convergence_figure(by)
     return write_index(outdir, "Allen, Stubbs & Dixon 2020, Sec. V in simulation", results, checks, figures)
+
+
+def _when(t) -> str:
+    return "never" if t is None else f"{t:.2f} s"
 
 
 def _convergence_figure(by: dict) -> Figure:
