@@ -146,7 +146,7 @@ def build_self_optimizing(scenario: Scenario, machine: RotaryMachine, rho: float
     return SelfOptimizingController.design(
         machine,  # M(x) is known to the controller (Part II Sec. II-A)
         basis,
-        Bounds(b["a_min"], b["b_min"], b["b_max"]),
+        Bounds(b["a_min"], b["b_min"], b["b_max"], float(b.get("narrowing", 0.0))),
         Adaptation(**c["adaptation"]),
         Training(**c["training"]),
         Supervisor(**c["supervisor"]),

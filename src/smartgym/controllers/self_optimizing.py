@@ -29,11 +29,22 @@ TWO_PI = 2.0 * math.pi
 
 @dataclass(frozen=True)
 class Bounds:
-    """Assumption 1 of Part II: ``a(x) >= a_min`` (N m), ``b_min <= b(x) <= b_max`` (N m s/rad)."""
+    """Assumption 1 of Part II: ``a(x) >= a_min`` (N m), ``b_min <= b(x) <= b_max`` (N m s/rad).
+
+    ``narrowing`` (a fraction in [0, 1), 0 = off): after each training phase the supervisor narrows the bounds
+    around the identified surface a*, b* (the snapshot theta*_k of Sec. IV-B item 2) for the control phase that
+    follows: ``a_hat(x) >= a*(x) - delta_a`` and ``|b_hat(x) - b*(x)| <= delta_b``, with ``delta_a = narrowing
+    min a*``, ``delta_b = narrowing min b*``, cut so that the narrowed set lies inside the wide one. Theorem 1's
+    band is recomputed from the narrowed bounds, pointwise (Assumption 1 allows bounds that are functions of x):
+    ``V_d(x) < (a*(x) - delta_a - F_min)/(b*(x) + delta_b)``, about ``(1 - 2 narrowing) a*/b*`` when F_min is
+    small, which holds ``V* = rho/(rho+1) a*/b*`` for rho = 1 up to a narrowing of about 0.2. So wide bounds
+    that cover a tired user (a low a_min) no longer cap the optimal field below V*. What it guarantees is in
+    :meth:`SelfOptimizingController.on_event` and docs/self-optimizing.md."""
 
     a_min: float
     b_min: float
     b_max: float
+    narrowing: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -136,6 +147,11 @@ class SelfOptimizingController(Controller):
         at a transition if they would leave the band), and choose Ebar above ``max 1/2 M V_d^2``."""
         if not training.v_high > training.v_low > 0:
             raise DesignError("controller.training.v_low", "need v_high > v_low > 0 (eq. 28)")
+        if not 0.0 <= bounds.narrowing < 1.0:
+            raise DesignError(
+                "controller.bounds.narrowing",
+                f"must be a fraction in [0, 1) (0 = off), not {bounds.narrowing:g}; e.g. 0.1",
+            )
         if f_min is None:
             f_min = 0.05 * bounds.a_min
         v_band = (bounds.a_min - f_min) / bounds.b_max
@@ -223,13 +239,15 @@ class SelfOptimizingController(Controller):
         # per g1 grid point: angle(x_j), then the basis's harmonics there (k.fill_grid_harmonics)
         grid = np.column_stack([xg, np.cos(xg), np.sin(xg), np.zeros((k.G1_GRID, self.basis.size))]).ravel()
         hdr[[k.BASIS_O, k.MACH_O, k.INV2E, k.GRID_O]] = [bo, mo, 0.5 / self.energy, go]
-        hdr[[k.LAM_L, k.V_HIGH, k.V_LOW, k.T1, k.T2, k.V_BAND]] = [
+        hdr[[k.LAM_L, k.V_HIGH, k.V_LOW, k.T1, k.T2, k.V_BAND, k.NARROW, k.F_MIN]] = [
             t.filter_rate,
             t.v_high,
             t.v_low,
             t.t1,
             t.t2,
             self.v_band,
+            b.narrowing,
+            self.f_min,
         ]
         packed = np.concatenate([hdr, basis, mach, grid])
         k.fill_grid_harmonics(packed)
@@ -259,13 +277,37 @@ class SelfOptimizingController(Controller):
         return float(q[k.Q_NEXT])
 
     def on_event(self, t: float, y: np.ndarray, q: np.ndarray) -> None:
-        """The transition at T_k (Sec. IV-B items 1-5 and IV-C)."""
+        """The transition at T_k (Sec. IV-B items 1-5 and IV-C).
+
+        With ``bounds.narrowing`` on, the projection keeps, from a transition into control until the blend out of
+        control ends, the bounds narrowed around the snapshot theta*_k (:class:`Bounds`), and the commanded gain
+        is checked against their pointwise band. What that guarantees:
+
+        - passivity (Theorem 1.1) for any user force at all times, as without narrowing: the projection keeps
+          F_d_hat = a_hat - b_hat V_d >= F_min > 0 wherever V_d lies in the band of the set projected on, and V_d
+          does: in training (wide bounds) V_d <= V_high < (a_min - F_min)/b_max (checked at design), and in
+          control and the blends (narrowed bounds, inside the wide ones, whose band is therefore wider
+          everywhere) V_d is a convex blend of the training levels and of V*_k, which lies within 98% of the
+          narrowed band on the g1 grid;
+        - Theorem 1.2-1.3 (e1 -> 0, the estimates' convergence) in training whenever the wide bounds hold the
+          user (Assumption 1), and in control as long as the user stays within the narrowed bounds;
+        - if the user leaves them (fatigue beyond the half-widths), the estimate reaches a narrowed bound, and
+          the supervisor sends the machine back to training, with the wide bounds, at the next T_k, whatever
+          e_opt says (``q[Q_NTRAIN]`` counts the phases; the reason is not needed by the law);
+        - in control, the commanded field is V*_k = rho/(rho+1) a*/b* unlowered wherever that lies within 98% of
+          the narrowed band and of the flywheel's limit sqrt(2 Ebar/M(x)) (Part I eq. 14; Ebar is designed for the
+          wide band, so give ``energy`` for a user whose V* lies far above it), so the user exercises at the
+          estimated optimum of the (possibly tired) user: the velocity error to the true V* is then the
+          identification error plus e1 (Theorem 2's proof).
+        """
         from smartgym.engine.plant import N_PLANT
 
         n, sup = self.n_params, self.supervisor
         rho, p, d, th, _ = (N_PLANT + i for i in k.state_offsets(n))
         theta = y[th : th + n].copy()
         prev_mode = q[k.Q_MODE]
+        # the narrowed bounds were active in the phase just ended (control): is the estimate on one of them?
+        left_narrowed = self.bounds.narrowing > 0.0 and prev_mode == k.CONTROL and self.at_narrowed_bound(theta, q)
         if prev_mode == k.TRAIN:
             P = self.p_matrix(y)
             dd = y[d : d + n]
@@ -283,13 +325,14 @@ class SelfOptimizingController(Controller):
         else:
             zeta = np.random.default_rng([sup.seed, int(q[k.Q_K])]).random()
             go_control = zeta > sup.w(e_opt)
-        new_mode = k.CONTROL if go_control else k.TRAIN
+        new_mode = k.CONTROL if go_control and not left_narrowed else k.TRAIN
         # Item 2: the optimal-field estimate is refreshed only after a training phase.
         q[k.Q_HEADER + n : k.Q_HEADER + 2 * n] = q[k.Q_HEADER : k.Q_HEADER + n]
         q[k.Q_GAIN_PREV] = q[k.Q_GAIN]
         if prev_mode == k.TRAIN:
             q[k.Q_HEADER : k.Q_HEADER + n] = theta
-            q[k.Q_GAIN] = float(k.commanded_gain(self._packed, theta, 0))
+            q[k.Q_DA], q[k.Q_DB] = self.narrowing_widths(theta)
+            q[k.Q_GAIN] = float(k.commanded_gain(self._packed, theta, 0, q[k.Q_DA], q[k.Q_DB]))
         k.cache_commanded_grid(self._packed, q)
         tsp = sup.spline_time if new_mode != prev_mode else 0.0
         q[k.Q_PREV], q[k.Q_MODE], q[k.Q_TK], q[k.Q_TSP] = prev_mode, new_mode, t, tsp
@@ -305,6 +348,32 @@ class SelfOptimizingController(Controller):
             v_mean = float(np.mean(self.optimal_field(q[k.Q_HEADER : k.Q_HEADER + n], q[k.Q_GAIN])(self._grid)))
             q[k.Q_DWELL] = TWO_PI * sup.dwell_turns / v_mean
             q[k.Q_NEXT] = t + q[k.Q_DWELL] + tsp
+
+    def narrowing_widths(self, theta: np.ndarray) -> tuple[float, float]:
+        """(delta_a, delta_b) of the bounds narrowed around the estimate theta (:class:`Bounds`), from its exact
+        extremes over the circle; (0, 0) with narrowing off."""
+        if self.bounds.narrowing <= 0.0:
+            return 0.0, 0.0
+        nb = self.basis.size
+        a_lo, _ = self.basis.min_max(theta[:nb])
+        b_lo, b_hi = self.basis.min_max(theta[nb:])
+        bo, m = self.bounds, self.bounds.narrowing
+        da = max(min(m * a_lo, a_lo - bo.a_min), 0.0)
+        db = max(min(m * b_lo, b_lo - bo.b_min, bo.b_max - b_hi), 0.0)
+        return da, db
+
+    def at_narrowed_bound(self, theta: np.ndarray, q: np.ndarray, rel: float = 1e-3) -> bool:
+        """Whether the estimate theta lies on a bound narrowed around the snapshot in q (within ``rel`` of the
+        half-width): the user has left the narrowed set, or the projection would not have stopped it there. A block
+        whose half-width was cut to 0 (its snapshot on a wide bound) is frozen, not evidence of a change: skipped."""
+        nb, n = self.basis.size, self.n_params
+        diff = theta - q[k.Q_HEADER : k.Q_HEADER + n]
+        da, db = float(q[k.Q_DA]), float(q[k.Q_DB])
+        a_lo, _ = self.basis.min_max(diff[:nb])
+        b_lo, b_hi = self.basis.min_max(diff[nb:])
+        on_a = da > 0.0 and a_lo <= -da * (1.0 - rel)
+        on_b = db > 0.0 and (b_lo <= -db * (1.0 - rel) or b_hi >= db * (1.0 - rel))
+        return bool(on_a or on_b)
 
     @cached_property
     def _packed(self) -> np.ndarray:

@@ -8,12 +8,15 @@ event handler the engine calls between chunks of the compiled loop.
 
 Discrete state ``q`` (see :data:`Q_HEADER`): ``[mode, previous mode, T_k, T_sp, training origin,
 gain of the current snapshot, gain of the previous snapshot, next event time, k, training phases,
-g1, g2, e_opt, dwell, running g1, periods since T_k]``, then the current snapshot theta*_k (2N) and the
-previous one (2N), then the commanded field V*_k on the g1 grid (G1_GRID values, cached at each transition by
-:func:`cache_commanded_grid`). The compiled per-period ``update`` samples g1 (eq. 34) into q, so that the supervisor
-needs nothing but the controller's own state, as on a machine. A control field is
+g1, g2, e_opt, dwell, running g1, periods since T_k, delta_a, delta_b]``, then the current snapshot
+theta*_k (2N) and the previous one (2N), then the commanded field V*_k on the g1 grid (G1_GRID values,
+cached at each transition by :func:`cache_commanded_grid`). The compiled per-period ``update`` samples
+g1 (eq. 34) into q, so that the supervisor needs nothing but the controller's own state, as on a
+machine. A control field is
 ``V_k*(x) = gain * a*(x) / b*(x)`` (eq. 26 with the snapshot taken at T_k, eq. after Lemma 1); the gain
-is rho/(rho+1), lowered when the estimate would leave Theorem 1's velocity band.
+is rho/(rho+1), lowered when the estimate would leave Theorem 1's velocity band: the band of the wide
+bounds, or with ``narrowing`` on, the pointwise band of the bounds narrowed around the snapshot
+(:func:`narrowed`, :func:`commanded_gain`), which the projection then keeps in control.
 
 Parameter layout ``cp`` (header, then the packed basis and the packed machine model the controller
 assumes): see :data:`HEADER`. The controller never reads the simulated user.
@@ -77,8 +80,8 @@ SELF_OPTIMIZING = 2
 
 # header slots of cp
 KIND, M2_, EBAR, GAMMA, NB, LAM_OBS, LAM_F, MU, A_MIN, B_MIN, B_MAX, RHO, BASIS_O, MACH_O = range(14)
-INV2E, LAM_L, V_HIGH, V_LOW, T1, T2, V_BAND, GRID_O = range(14, 22)
-HEADER = 22
+INV2E, LAM_L, V_HIGH, V_LOW, T1, T2, V_BAND, GRID_O, NARROW, F_MIN = range(14, 24)
+HEADER = 24
 
 # state offsets relative to o
 S_V2, S_W, RHO0 = 0, 1, 2
@@ -89,7 +92,9 @@ Q_MODE, Q_PREV, Q_TK, Q_TSP, Q_TRAIN0, Q_GAIN, Q_GAIN_PREV, Q_NEXT, Q_K, Q_NTRAI
     14
 )
 Q_G1_RUN, Q_PERIODS = 14, 15  # the running max of eq. 34 since T_k, and the periods counted since T_k
-Q_HEADER = 16
+#: the half-widths delta_a, delta_b of the bounds narrowed around the current snapshot (:func:`narrowed`)
+Q_DA, Q_DB = 16, 17
+Q_HEADER = 18
 #: g1 is sampled every this many control periods on this many angles (eq. 34's max over t and x)
 G1_EVERY, G1_GRID = 20, 64
 #: columns the law records besides the standard four (then the 2N estimates theta_0 ..)
@@ -137,7 +142,14 @@ def scratch_offsets(cp, n):
 def scratch_size(cp):
     """Length of this law's scratch (:func:`scratch_offsets`)."""
     n = 2 * int(cp[NB])
-    return candidates_offset(cp, n) + 2 * stage_candidates_size(cp, int(cp[BASIS_O])) - scratch_offsets(cp, n)[0]
+    return shift_offset(cp, n) + n - scratch_offsets(cp, n)[0]
+
+
+@kernel(inline=True)
+def shift_offset(cp, n):
+    """Offset in ``out`` of ``theta_hat - theta*_k`` (n entries), the estimate relative to the snapshot that the
+    narrowed bounds are centred on (:func:`narrowed`), after the candidate facets."""
+    return candidates_offset(cp, n) + 2 * stage_candidates_size(cp, int(cp[BASIS_O]))
 
 
 @kernel(inline=True)
@@ -159,6 +171,31 @@ def harmonics_offset(cp, n):
     basis_harmonics`, N slots), after the warm-start memories (:func:`scratch_offsets`)."""
     _rs, _wo, mo, msz = scratch_offsets(cp, n)
     return mo + 2 * N_MEMORIES * msz
+
+
+@kernel(inline=True)
+def narrowed(cp, q, t):
+    """True while the projection keeps the bounds narrowed around the snapshot theta*_k (``controller.bounds.
+    narrowing``; see :meth:`smartgym.controllers.self_optimizing.SelfOptimizingController.on_event`): in a control
+    phase, and in the blend out of one, where V_d may still exceed Theorem 1's band of the wide bounds. Elsewhere
+    (training, and always with narrowing off) the wide bounds a_min, b_min, b_max of Assumption 1."""
+    if cp[NARROW] <= 0.0:
+        return False
+    if q[Q_MODE] == CONTROL:
+        return True
+    return q[Q_PREV] == CONTROL and t < q[Q_TK] + q[Q_TSP]
+
+
+@kernel(inline=True)
+def shift_estimate(y, tho, q, out, so, n, sign):
+    """``out[so:so + n] = theta_hat - theta*_k`` (sign > 0), or back: ``y[tho:] = out[so:] + theta*_k`` (sign < 0).
+    The narrowed set ``{a_hat - a* >= -delta_a, |b_hat - b*| <= delta_b}`` is the wide projection's kind of set
+    (constant bounds on a function of the basis) for the shifted estimate, so the same projection serves."""
+    for i in range(n):
+        if sign > 0.0:
+            out[so + i] = y[tho + i] - q[Q_HEADER + i]
+        else:
+            y[tho + i] = out[so + i] + q[Q_HEADER + i]
 
 
 @kernel(inline=True)
@@ -381,15 +418,23 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
     slot = max(st, 0)
     ma = mo + slot * msz
     mb = mo + (N_MEMORIES + slot) * msz
+    # the set projected on: the wide bounds, or those narrowed around the snapshot, for theta_hat - theta*_k
+    src, so_ = y, tho
+    a_lo, b_lo, b_hi = cp[A_MIN], cp[B_MIN], cp[B_MAX]
+    if narrowed(cp, q, t):
+        so_ = shift_offset(cp, n)
+        shift_estimate(y, tho, q, out, so_, n, 1.0)
+        src = out
+        a_lo, b_lo, b_hi = -q[Q_DA], -q[Q_DB], q[Q_DB]
     if st < 0:
-        project_update(cp, bo, y, tho, dy, tho, cp[A_MIN], math.inf, out, wo, ma)
-        project_update(cp, bo, y, tho + n_basis, dy, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb)
+        project_update(cp, bo, src, so_, dy, tho, a_lo, math.inf, out, wo, ma)
+        project_update(cp, bo, src, so_ + n_basis, dy, tho + n_basis, b_lo, b_hi, out, wo, mb)
     else:
         # the step's stages project on the facets found at its start (project_update_staged)
         ca = candidates_offset(cp, n)
         cb = ca + stage_candidates_size(cp, bo)
-        project_update_staged(cp, bo, y, tho, dy, tho, cp[A_MIN], math.inf, out, wo, ma, ca, st)
-        project_update_staged(cp, bo, y, tho + n_basis, dy, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb, cb, st)
+        project_update_staged(cp, bo, src, so_, dy, tho, a_lo, math.inf, out, wo, ma, ca, st)
+        project_update_staged(cp, bo, src, so_ + n_basis, dy, tho + n_basis, b_lo, b_hi, out, wo, mb, cb, st)
     mu = cp[MU]
     for i in range(n):
         dy[tho + i] *= mu
@@ -443,15 +488,46 @@ def _band_gain(cp, peak):
     return g if g * peak < limit else g * limit / (g * peak)
 
 
+@kernel(inline=True)
+def _narrow_ratio(cp, j, a, b, da, db):
+    """At the g1 grid point x_j, the largest gain g with ``g a/b <= 0.98 (a - delta_a - F_min)/(b + delta_b)``:
+    Theorem 1's band for the bounds narrowed around this estimate, ``a_min(x) = a(x) - delta_a``, ``b_max(x) = b(x)
+    + delta_b`` (Assumption 1 takes bounds as functions of x; the band is then pointwise), and with
+    ``g a/b <= 0.98 sqrt(2 Ebar/M(x_j))``, the flywheel's limit (Part I eq. 14: V_d2 real): Ebar is designed for
+    the wide band, and the narrowed band has no upper bound, a having none (Assumption 1)."""
+    M, _ = periodic_eval(cp, int(cp[MACH_O]) + INERTIA_OFFSET, grid_angle(cp, j))
+    band = (a - da - cp[F_MIN]) / (b + db)
+    energy = math.sqrt(2.0 * cp[EBAR] / M)
+    return 0.98 * min(band, energy) * b / a
+
+
 @kernel
-def commanded_gain(cp, theta, to):
-    """rho/(rho+1), lowered so that gain a/b stays below 98% of Theorem 1's band V_d < (a_min - F_min)/b_max
-    (the field the supervisor would command for this estimate)."""
+def commanded_gain(cp, theta, to, da, db):
+    """rho/(rho+1), lowered so that the field gain a/b the supervisor would command for this estimate stays within
+    98% of Theorem 1's band: V_d < (a_min - F_min)/b_max with the wide bounds, or, with narrowing on (half-widths
+    da, db around this estimate), the pointwise band of the narrowed bounds and the flywheel's energy limit
+    (:func:`_narrow_ratio`)."""
+    g = cp[RHO] / (cp[RHO] + 1.0)
     peak = 0.0
     for j in range(G1_GRID):
         a, b = grid_estimates(cp, j, theta, to)
         peak = max(peak, a / b)
+        if cp[NARROW] > 0.0:
+            g = min(g, _narrow_ratio(cp, j, a, b, da, db))
+    if cp[NARROW] > 0.0:
+        return max(g, 0.0)
     return _band_gain(cp, peak)
+
+
+@kernel(inline=True)
+def narrowing_widths(cp, amin_est, bmin_est, bmax_est):
+    """The half-widths (delta_a, delta_b) of the bounds narrowed around an estimate whose extremes over the circle
+    are given: ``narrowing`` times its least a and least b, cut so that the narrowed set lies inside the wide one
+    (``a* - delta_a >= a_min``, ``b_min <= b* -+ delta_b <= b_max``), never negative."""
+    m = cp[NARROW]
+    da = max(min(m * amin_est, amin_est - cp[A_MIN]), 0.0)
+    db = max(min(m * bmin_est, bmin_est - cp[B_MIN], cp[B_MAX] - bmax_est), 0.0)
+    return da, db
 
 
 @kernel
@@ -464,12 +540,25 @@ def optimality_gap(cp, q, y, tho, out, go_):
     nb = int(cp[NB])
     r = cp[RHO]
     peak = 0.0
+    amin = math.inf
+    bmin = math.inf
+    bmax = -math.inf
     for j in range(G1_GRID):
         a, b = grid_estimates(cp, j, y, tho)
         out[go_ + j] = a
         out[go_ + G1_GRID + j] = b
         peak = max(peak, a / b)
+        amin = min(amin, a)
+        bmin = min(bmin, b)
+        bmax = max(bmax, b)
     g_now = _band_gain(cp, peak)
+    if cp[NARROW] > 0.0:
+        # the gain the supervisor would command for this estimate, its narrowed band from the grid's extremes
+        da, db = narrowing_widths(cp, amin, bmin, bmax)
+        g_now = cp[RHO] / (cp[RHO] + 1.0)
+        for j in range(G1_GRID):
+            g_now = min(g_now, _narrow_ratio(cp, j, out[go_ + j], out[go_ + G1_GRID + j], da, db))
+        g_now = max(g_now, 0.0)
     vo = Q_HEADER + 4 * nb
     worst = 0.0
     for j in range(G1_GRID):
@@ -526,16 +615,26 @@ def fill_grid_harmonics(cp):
 
 @kernel
 def self_optimizing_update(cp, q, t, y, o, out):
-    """Once per control period: bring theta back into the bounds if the integrator overshot the
-    projection, and sample g1 (eq. 34) for the supervisor's next transition."""
+    """Once per control period: bring theta back into the bounds (the wide ones, or those narrowed around the
+    snapshot: :func:`narrowed`) if the integrator overshot the projection, and sample g1 (eq. 34) for the
+    supervisor's next transition."""
     n_basis = int(cp[NB])
     tho = o + state_offsets(2 * n_basis)[3]
     bo = int(cp[BASIS_O])
     _rs, wo, mo, msz = scratch_offsets(cp, 2 * n_basis)
     ma = mo + RESTORE_MEMORY * msz
     mb = mo + (N_MEMORIES + RESTORE_MEMORY) * msz
-    restore_bounds(cp, bo, y, tho, cp[A_MIN], math.inf, out, wo, ma)
-    restore_bounds(cp, bo, y, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb)
+    n = 2 * n_basis
+    if narrowed(cp, q, t):
+        so_ = shift_offset(cp, n)
+        shift_estimate(y, tho, q, out, so_, n, 1.0)
+        ca = restore_bounds(cp, bo, out, so_, -q[Q_DA], math.inf, out, wo, ma)
+        cb = restore_bounds(cp, bo, out, so_ + n_basis, -q[Q_DB], q[Q_DB], out, wo, mb)
+        if ca or cb:
+            shift_estimate(y, tho, q, out, so_, n, -1.0)
+    else:
+        restore_bounds(cp, bo, y, tho, cp[A_MIN], math.inf, out, wo, ma)
+        restore_bounds(cp, bo, y, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb)
     q[Q_PERIODS] += 1.0
     if q[Q_K] > 0.0 and q[Q_PERIODS] % G1_EVERY == 0.0:
         q[Q_G1_RUN] = max(q[Q_G1_RUN], optimality_gap(cp, q, y, tho, out, grid_scratch_offset(cp, 2 * n_basis)))

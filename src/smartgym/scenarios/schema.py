@@ -804,6 +804,16 @@ BOUNDS = Table(
         Field(
             "f_min", POSITIVE, "N m", "F_min of Theorem 1: the least F_d_hat allowed (absent: 5% of a_min).", OPTIONAL
         ),
+        Field(
+            "narrowing",
+            Number(ge=0, lt=1),
+            "1",
+            "After each training phase, narrow the bounds around the identified surface for the control phase: "
+            "a_hat >= a* - narrowing min a*, |b_hat - b*| <= narrowing min b* (inside the wide bounds); Theorem 1's "
+            "band is then recomputed from them, pointwise, so that wide bounds covering a tired user do not cap V* "
+            "(docs/self-optimizing.md). 0: off.",
+            0.0,
+        ),
     )
 )
 ADAPTATION = Table(
