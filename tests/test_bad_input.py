@@ -220,6 +220,7 @@ CASES = [
     ("b-max-narrows-band", "crank-part2", {"controller.bounds.b_max": 5.0}, "controller.training.v_high"),
     ("f-min-above-a-min", "crank-part2", {"controller.bounds.f_min": 30.0}, "controller.training.v_high"),
     ("v-low-above-v-high", "crank-part2-fatigue", {"controller.training.v_low": 5.0}, "controller.training.v_low"),
+    ("narrowing-whole", "crank-part2-measured", {"controller.bounds.narrowing": 1.0}, "controller.bounds.narrowing"),
     ("part2-energy-too-small", "crank-part2", {"controller.energy": 5.0}, "controller.energy"),
     ("part2-band-overflows", "crank-part2", {"controller.bounds.a_min": 1e300}, "controller.bounds"),
     ("part2-energy-margin-overflows", "crank-part2", {"controller.energy_margin": 1e308}, "controller.energy_margin"),

@@ -108,6 +108,7 @@ def summarize_part2(scenario: Scenario, plan: Plan, df: pd.DataFrame, final_stat
             "gamma": c.gamma,
             "basis": {"kind": c.basis.kind, "size": c.basis.size},
             "theorem1_velocity_band": c.v_band,
+            "narrowing": c.bounds.narrowing,
             "T_max": c.training.t_max,
         },
         "estimates": est,
@@ -115,12 +116,19 @@ def summarize_part2(scenario: Scenario, plan: Plan, df: pd.DataFrame, final_stat
         "supervisor": sup,
         "optimality": P2.optimality(df, est, settle=c.supervisor.spline_time + 2.0),
     }
+    theta = final_state[th : th + c.n_params]
+    truth_a = truth_b = None
     if "a_true" in est:
         out["estimate_errors"] = {
             "a": P2.relative_error(est["a_hat"], est["a_true"]),
             "b": P2.relative_error(est["b_hat"], est["b_true"]),
             "v_star": P2.relative_error(est["v_star_hat"], est["v_star_true"]),
         }
+        truth_a, truth_b = P2.truth_functions(plan.loop.user, df)
+        out["identification"] = P2.identification(c, theta, truth_a, truth_b)
+        best = P2.best_fit(c, truth_a, truth_b)
+        est["a_best"], est["b_best"] = best["a_best"], best["b_best"]
+    out["pinned_bounds"] = P2.pinned(c, theta, truth_a, truth_b)
     out["headline"] = P2.headline(out)
     # what a person wants to know first (issue 3): the identified strength curve, the optimal exercise and how
     # close the user came to it, how much training it took, and the energy ledger (passivity)

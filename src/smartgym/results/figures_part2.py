@@ -373,8 +373,9 @@ _TRUE = dict(color="k", ls="--", lw=1.3)
     II, Fig. 6): (a) a(x), the isometric force, and (b) b(x), the force lost per unit velocity, of the Hill
     surface F = a(x) − b(x) ẋ (eq. 2). Solid: the on-line estimate of the parameter adaptation algorithm
     (eqs. 21-23) at the end of the run; dash-dot with circles: an off-line least-squares fit of the run's
-    (x, ẋ, 𝓕) data; dashed: the simulated user's true parameters, when known. Look for the three to
-    agree.""",
+    (x, ẋ, 𝓕) data; dashed: the simulated user's true parameters, when known; thin grey dashed, for a user
+    outside the basis's span: the best fit the basis can reach (the L2 projection of the truth). Look for the
+    three to agree, or for a user outside the span, for the on-line estimate to come near the best fit.""",
 )
 def hill_parameters(result: Result) -> Figure | None:
     """a(x) and b(x): on-line, off-line and true, against x."""
@@ -394,6 +395,11 @@ def hill_parameters(result: Result) -> Figure | None:
                     label="off-line least squares")  # fmt: skip
         if f"{p}_true" in curves:
             ax.plot(*_closed(grid, curves[f"{p}_true"]), **_TRUE, label="true")
+            best = curves.get(f"{p}_best")
+            # the basis's best fit (L2 projection of the truth), where it differs from the truth: a user outside
+            # the span, whom no estimate can reach
+            if best is not None and np.max(np.abs(best - curves[f"{p}_true"])) > 1e-6 * np.max(np.abs(best)):
+                ax.plot(*_closed(grid, best), color="0.45", ls="--", lw=1.0, label="best fit of the basis")
         _angle_axis(ax)
         ax.set_ylabel(rf"${p}(x)$ ({unit})")
         ax.set_title(f"({'ab'[i]}) estimates of ${p}(x)$", loc="left", fontsize=9)

@@ -67,18 +67,102 @@ def estimates(c, df: pd.DataFrame, theta_final: np.ndarray, user) -> dict:
     out["v_star_hat"] = r * out["a_hat"] / out["b_hat"]
     a_off, b_off = offline_fit(df)
     out |= {"a_offline": a_off, "b_offline": b_off, "v_star_offline": r * a_off / b_off}
-    truth = getattr(user, "without_effort", None)
-    if truth is not None and hasattr(user, "a"):
-        # the truth at the end of the run: the Hill surface times the effort factor then; for an effort that
-        # only fluctuates around 1 (a person holding a constant effort), the surface itself, the mean
-        from smartgym.users.kernels import effort_factor
-
-        effort = getattr(user, "effort", None)
-        fluctuating = effort is not None and effort.kind == "fluctuating"
-        e = 1.0 if fluctuating else float(effort_factor(user.pack(), float(df["t"].iloc[-1])))
-        out["a_true"], out["b_true"] = e * user.a(GRID), e * user.b(GRID)
+    truth_a, truth_b = truth_functions(user, df)
+    if truth_a is not None:
+        out["a_true"], out["b_true"] = truth_a(GRID), truth_b(GRID)
         out["v_star_true"] = r * out["a_true"] / out["b_true"]
     return out
+
+
+def truth_functions(user, df: pd.DataFrame):
+    """The simulated truth (a(x), b(x)) at the end of the run as callables, or (None, None) for a user without a
+    Hill surface: the surface times the effort factor then; for an effort that only fluctuates around 1 (a
+    person holding a constant effort), the surface itself, the mean. Only to judge the run."""
+    if getattr(user, "without_effort", None) is None or not hasattr(user, "a"):
+        return None, None
+    from smartgym.users.kernels import effort_factor
+
+    effort = getattr(user, "effort", None)
+    fluctuating = effort is not None and effort.kind == "fluctuating"
+    e = 1.0 if fluctuating else float(effort_factor(user.pack(), float(df["t"].iloc[-1])))
+    return (lambda x: e * user.a(x)), (lambda x: e * user.b(x))
+
+
+#: a dense grid for the L2 projection and the bound contacts (the trapezoid rule on it is exact for the
+#: trigonometric polynomials of the basis, and within round-off for the smooth tables of a user)
+FINE = np.linspace(0.0, 2.0 * math.pi, 4096, endpoint=False)
+#: an estimate within this share of a bound's value (plus the projection set's own margin) is "at" the bound
+PIN_TOLERANCE = 5e-3
+
+
+def best_fit(c, truth_a, truth_b) -> dict:
+    """How well the basis can represent the truth at all: the L2 projection of a(x) and b(x) onto the span of the
+    controller's basis (the best fit in the norm of eq. 5's inner product), computed here by least squares on
+    FINE from the basis functions' values, not by the controller or by :meth:`PeriodicBasis.fit`. For a truth in
+    the span it is the truth itself (errors at round-off); for a measured table it is the floor under any
+    estimate: by Pythagoras ``|a_hat - a|^2 = |a_hat - Pa|^2 + |Pa - a|^2`` in L2. Returns the projections on
+    GRID and the relative errors (L2 and max over x)."""
+    psi = c.basis.values(FINE)  # (len(FINE), N)
+    out = {}
+    for name, f in (("a", truth_a), ("b", truth_b)):
+        v = np.asarray(f(FINE), float)
+        coef = np.linalg.lstsq(psi, v, rcond=None)[0]
+        proj = psi @ coef
+        out[f"{name}_best"] = c.basis.function(coef)(GRID)
+        out[f"{name}_best_error_l2"] = float(np.linalg.norm(proj - v) / np.linalg.norm(v))
+        out[f"{name}_best_error_max"] = float(np.max(np.abs(proj - v) / np.abs(v)))
+    return out
+
+
+def identification(c, theta_final: np.ndarray, truth_a, truth_b) -> dict:
+    """The on-line estimates against the truth and against the basis's best fit (:func:`best_fit`), in L2 and
+    max-relative norms: what the identification got wrong, split into what the basis cannot represent (the
+    floor) and what the estimate adds to it (the excess, ``|a_hat - Pa|``)."""
+    best = best_fit(c, truth_a, truth_b)
+    a_hat, b_hat = c.hill_estimate(theta_final)
+    psi = c.basis.values(FINE)
+    out = {}
+    for name, f, est in (("a", truth_a, a_hat), ("b", truth_b, b_hat)):
+        v = np.asarray(f(FINE), float)
+        e = est(FINE)
+        coef = np.linalg.lstsq(psi, v, rcond=None)[0]
+        proj = psi @ coef
+        norm = np.linalg.norm(v)
+        out[name] = {
+            "error_l2": float(np.linalg.norm(e - v) / norm),
+            "error_max": float(np.max(np.abs(e - v) / np.abs(v))),
+            "best_fit_error_l2": best[f"{name}_best_error_l2"],
+            "best_fit_error_max": best[f"{name}_best_error_max"],
+            "excess_over_best_fit_l2": float(np.linalg.norm(e - proj) / norm),
+        }
+    return out
+
+
+def pinned(c, theta_final: np.ndarray, truth_a=None, truth_b=None) -> list[dict]:
+    """The projection bounds (Assumption 1's a_min, b_min, b_max) that the final estimate lies on: for each, the
+    share of the circle where the estimate is within PIN_TOLERANCE of the bound's value plus the projection
+    set's own margin (the Fourier set is an inner approximation: :mod:`smartgym.circle.basis`), and, when the
+    truth is known, the share where the truth lies beyond the bound (Assumption 1 fails there, and the estimate
+    cannot converge to the truth). An estimate on a bound is the sign of a bound that does not hold the user."""
+    nb = c.basis.size
+    b = c.bounds
+    rows = []
+    for name, value, block, side, truth in (
+        ("a_min", b.a_min, theta_final[:nb], -1.0, truth_a),
+        ("b_min", b.b_min, theta_final[nb:], -1.0, truth_b),
+        ("b_max", b.b_max, theta_final[nb:], 1.0, truth_b),
+    ):
+        est = c.basis.function(block)(FINE)
+        tol = PIN_TOLERANCE * abs(value) + c.basis.margin(block)
+        gap = side * (value - est)  # >= 0 inside the bound
+        at = gap <= tol
+        if not np.any(at):
+            continue
+        row = {"bound": name, "value": float(value), "fraction_of_circle": float(np.mean(at))}
+        if truth is not None:
+            row["truth_beyond_fraction"] = float(np.mean(side * (np.asarray(truth(FINE)) - value) > 0.0))
+        rows.append(row)
+    return rows
 
 
 def snapshots(c, df: pd.DataFrame, starts: list[float]) -> list[dict]:
@@ -155,6 +239,19 @@ def headline(summary: dict) -> list[dict]:
         f"{sup['time_in_training']:.0f} s in training"
     )
     items.append(_item("training phases (first half / second half of the run)", training))
+    ident = summary.get("identification")
+    if ident:
+        value = (
+            f"{100 * ident['a']['error_l2']:.2f}, {100 * ident['b']['error_l2']:.2f} "
+            f"(best fit of the basis: {100 * ident['a']['best_fit_error_l2']:.2f}, "
+            f"{100 * ident['b']['best_fit_error_l2']:.2f})"
+        )
+        items.append(_item("a, b estimate error vs truth (L2)", value, "%"))
+    for pin in summary.get("pinned_bounds", []):
+        value = f"{pin['value']:g} over {100 * pin['fraction_of_circle']:.1f}% of the circle"
+        if "truth_beyond_fraction" in pin:
+            value += f"; the truth lies beyond it over {100 * pin['truth_beyond_fraction']:.1f}%"
+        items.append(_item(f"WARNING: estimate pinned at the projection bound {pin['bound']}", value))
     p = summary["passivity"]
     items.append(_item("passive (margin >= 0)", f"{'yes' if p['passive'] else 'NO'} (margin {p['margin']:.3g})", "J"))
     return items
