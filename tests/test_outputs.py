@@ -63,11 +63,12 @@ def test_part1_reproduction_passes_its_checks_and_keeps_the_contract(tmp_path):
 def test_part2_reproduction_passes_its_checks_and_keeps_the_contract(tmp_path):
     """Sec. V in simulation (issue 3's numbers): a_hat, b_hat within 2% of the truth everywhere, the last
     control phase within 2% of V*, fewer training phases in the second half (the run and eight more seeds),
-    the observer, passivity, and the fatigue scenario retraining onto the tired user's surface."""
+    the observer, passivity, the fatigue scenario retraining onto the tired user's surface and back to control at
+    the tired user's V* (issue 12), the user outside the basis's span against its best fit, no estimate pinned."""
     summary = REPRODUCTIONS["li-horowitz-part2"].run(tmp_path / "rep")
     failed = [c for c in summary["checks"] if not c["passed"]]
     assert not failed, failed
-    assert len(summary["checks"]) == 10
+    assert len(summary["checks"]) == 18
     check_output(*[p for p in (tmp_path / "rep").iterdir() if p.is_dir()])
     rep = tmp_path / "rep"
     assert (rep / "fig3_reference_modes.png").is_file() and (rep / "fig8_optimal_velocity.png").is_file()

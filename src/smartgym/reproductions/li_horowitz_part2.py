@@ -2,8 +2,9 @@
 
 The paper's experiment: rho = 1, the stochastic supervisor (eq. 36), V_high = 6 rad/s, V_low = 2.5 rad/s,
 a subject "instructed to exercise at a constant effort level". Here the subject is the built-in
-``crank-part2`` user: a(x) = 36 + 6 cos x + 3 sin x N m, b(x) = 4 + 0.3 cos x N m s/rad (a peak power
-a^2/4b of about 80 W at 3.9-5.0 rad/s, within the 20-300 W of arm cranking), whose effort wanders within 3%
+``crank-part2`` user: a(x) = 36 + 6 cos x + 3 sin x N m, b(x) = 4 + 0.3 cos x N m s/rad (Part I eq. 6 with rho = 1:
+V* = a/2b in 3.91-5.03 rad/s, where the power is a^2/4b, 57-107 W over the circle, within the 20-300 W of arm
+cranking), whose effort wanders within 3%
 below 0.1 Hz. The paper gives no numbers, only Figs. 3-8; in simulation the truth is known, so the checks
 are numbers: the estimates against the truth, the achieved velocity against the true optimum, training
 becoming rarer, passivity, the observer, and (the second built-in scenario) a change of effort sending the
@@ -32,6 +33,7 @@ from smartgym.simulate import simulate
 
 MAIN = "crank-part2"
 FATIGUE = "crank-part2-fatigue"
+MEASURED = "crank-part2-measured"
 ENSEMBLE_SEEDS = tuple(range(11, 19))
 #: the paper's Figs. 3-8 and the supervisor's record, as the per-run report draws them
 PAPER_FIGURES = (
@@ -47,10 +49,12 @@ TOLERANCE = 0.02  # the issue's 2% on a, b and on the velocity against V*
 
 
 def scenarios() -> list:
-    """The saved runs: the experiment of Sec. V, and the same user tiring by 20% at t = 150 s."""
+    """The saved runs: the experiment of Sec. V, the same user tiring by 20% at t = 150 s, and a user whose Hill
+    surface is a torque-angle table outside the basis's span."""
     main = variant(MAIN, "experiment", "Sec. V: the self-optimizing controller on an arm-crank user", {})
     fatigue = variant(FATIGUE, "fatigue", "Sec. IV-C: the user's effort drops to 80% at t = 150 s", {})
-    return [main, fatigue]
+    measured = variant(MEASURED, "measured", "Sec. V with a torque-angle table outside the basis's span", {})
+    return [main, fatigue, measured]
 
 
 def ensemble_scenario(seed: int):
@@ -65,19 +69,24 @@ def ensemble_scenario(seed: int):
 
 def reproduce(outdir: Path, progress=None) -> dict:
     """Run, check and save the Part II reproduction into outdir."""
-    n_total = 2 + len(ENSEMBLE_SEEDS)
-    main_progress = None if progress is None else (lambda f: progress(f * 2 / n_total))
-    results = run_all(scenarios(), main_progress)
+    runs = scenarios()
+    n_total = len(runs) + len(ENSEMBLE_SEEDS)
+    main_progress = None if progress is None else (lambda f: progress(f * len(runs) / n_total))
+    results = run_all(runs, main_progress)
     by = {r.name: r for r in results}
     ensemble = []
     for i, seed in enumerate(ENSEMBLE_SEEDS):
-        sub = None if progress is None else (lambda f, i=i: progress((2 + i + f) / n_total))
+        sub = None if progress is None else (lambda f, i=i: progress((len(runs) + i + f) / n_total))
         ensemble.append((seed, simulate(ensemble_scenario(seed), progress=sub).summary))
     checks = _experiment_checks(by["experiment"]) + _ensemble_checks(ensemble) + _fatigue_checks(by["fatigue"])
+    checks += _measured_checks(by["measured"])
+    checks += [_pinned_check(name, by[name].summary) for name in ("experiment", "fatigue", "measured")]
     figures = {name: fig for name, fig in _paper_figures(by["experiment"]).items()}
     figures["ensemble_training_times"] = _ensemble_figure(ensemble, by["experiment"].summary)
     figures["fatigue_reference_modes"] = render_figures(by["fatigue"], ["reference_modes"])["reference_modes"]
     figures["fatigue_hill_parameters"] = render_figures(by["fatigue"], ["hill_parameters"])["hill_parameters"]
+    figures["fatigue_optimal_velocity"] = render_figures(by["fatigue"], ["optimal_velocity"])["optimal_velocity"]
+    figures["measured_hill_parameters"] = render_figures(by["measured"], ["hill_parameters"])["hill_parameters"]
     title = "Li & Horowitz 1997, Part II, Sec. V in simulation"
     return write_index(outdir, title, results, checks, figures, {"ensemble.csv": _ensemble_csv(ensemble)})
 
@@ -136,8 +145,12 @@ def _ensemble_checks(ensemble: list) -> list[dict]:
         check(
             f"{len(ensemble)} more seeds: training becomes rarer, in total over the seeds (Theorem 2, eq. 36)",
             second < first,
-            f"{first} training phases in the first halves, {second} in the second; more in the second half "
-            f"for seeds {worse or 'none'}",
+            f"{first} training phases in the first halves, {second} in the second; "
+            + (
+                f"more in the second half for seeds {', '.join(map(str, worse))}"
+                if worse
+                else "no seed trained more in its second half"
+            ),
         ),
         check(
             f"{len(ensemble)} more seeds: a_hat and b_hat within 2% of the truth at the end of every run",
@@ -152,13 +165,33 @@ def _fatigue_checks(r) -> list[dict]:
     effort = r.scenario.data["user"]["effort"]
     t_change, factor = float(effort["at"]), float(effort["factor"])
     starts = [t for t in s["supervisor"]["training_starts"] if t > t_change]
+    back = [t for t in s["supervisor"]["control_starts"] if starts and t > starts[0]]
     # summary["estimates"] holds the truth at the end of the run: the surface times the effort then
     a_err, b_err = s["estimate_errors"]["a"], s["estimate_errors"]["b"]
+    opt = s["optimality"]
+    after = bool(back) and opt.get("last_control_start", -math.inf) > starts[0]
+    v_err = opt.get("velocity_error_vs_v_star_true_max", math.inf) if after else math.inf
+    v_star = np.asarray(s["estimates"]["v_star_true"])
+    band = float(s["design"]["theorem1_velocity_band"])
     return [
         check(
             f"fatigue: the supervisor goes back to training after the effort drops at t = {t_change:g} s (g1, eq. 34)",
             len(starts) > 0,
             f"training started again at t = {', '.join(f'{t:.1f}' for t in starts) or 'never'} s",
+        ),
+        check(
+            "fatigue: after retraining, the supervisor returns to control (the optimal field)",
+            bool(back),
+            f"control again from t = {', '.join(f'{t:.1f}' for t in back) or 'never'} s; "
+            f"{s['supervisor']['time_in_training']:.0f} s in training in all",
+        ),
+        check(
+            f"fatigue: in that control phase the velocity reaches V* of the tired user within {100 * TOLERANCE:g}% "
+            "(bounds narrowed after training, Theorem 1's band recomputed from them)",
+            v_err < TOLERANCE,
+            f"max |xdot - V*|/V* = {100 * v_err:.2f}% over "
+            f"{opt.get('last_control_start', math.nan):.0f}-{opt.get('last_control_end', math.nan):.0f} s; V* up to "
+            f"{v_star.max():.2f} rad/s, above the wide bounds' band (a_min - F_min)/b_max = {band:.2f} rad/s",
         ),
         check(
             f"fatigue: the estimates converge to the tired user's surface ({factor:g} a, {factor:g} b) within 2%",
@@ -167,6 +200,85 @@ def _fatigue_checks(r) -> list[dict]:
         ),
         check("fatigue: passive", s["passivity"]["passive"], f"margin {s['passivity']['margin']:.4g} J"),
     ]
+
+
+#: the largest share of the true optimal power a^2/4b the user of a table may lose in the last control phase
+POWER_TOLERANCE = 0.01
+
+
+def _trig(values, degree: int = 2):
+    """A trigonometric polynomial of the given degree through values on the summary's 64-angle grid, evaluated
+    anywhere (exact for the estimates and the best fit: they lie in the span of the 5-term Fourier basis)."""
+    c = np.fft.rfft(np.asarray(values, float)) / len(values)
+    return lambda x: c[0].real + sum(2.0 * (c[j] * np.exp(1j * j * np.asarray(x))).real for j in range(1, degree + 1))
+
+
+def _measured_checks(r) -> list[dict]:
+    """The user outside the span: the truth cannot be reached. The estimate is judged against the best fit the
+    basis can reach, the L2 projection (Pa, Pb) of the truth, computed by the summary independently of the
+    controller, on what least squares promises: the PAA's estimate (eqs. 22-24: d = P Theta, the forgetting-
+    weighted least-squares fit of the force data) explains the force the user actually applied along the run at
+    least as well as (Pa, Pb) does, which fits a and b one by one in L2, not the force along the run. The errors
+    against the truth and against the best fit are reported; a's truncation error (the sharp peak) goes partly
+    into b, which is why b ends further from its best fit than the basis's floor for b. And what the user gets:
+    with F = a - b xd and rho = 1, J* - J = b (xd - V*)^2 exactly, so the power lost to the velocity error is
+    second order in it."""
+    s, df = r.summary, r.timeseries
+    ident, est = s["identification"], s["estimates"]
+    a, b = ident["a"], ident["b"]
+    if r.scenario.data["controller"]["basis"] != {"kind": "fourier", "size": 5}:
+        raise ValueError("the measured-user checks evaluate the estimates as degree-2 trigonometric polynomials")
+    t, x, v, f = (df[c].to_numpy() for c in ("t", "x", "xdot", "user_force"))
+    keep = t > float(s["design"]["T_max"])  # after the first training phase
+    x, v, f = np.mod(x[keep], 2 * math.pi), v[keep], f[keep]
+    a_hat, b_hat, a_best, b_best = (_trig(est[k]) for k in ("a_hat", "b_hat", "a_best", "b_best"))
+    res_hat = float(np.sqrt(np.mean((f - a_hat(x) + b_hat(x) * v) ** 2)))
+    res_best = float(np.sqrt(np.mean((f - a_best(x) + b_best(x) * v) ** 2)))
+    opt = s["optimality"]
+    t_all = df["t"].to_numpy()
+    tail = (t_all >= opt.get("last_control_start", math.inf)) & (t_all <= opt.get("last_control_end", -math.inf))
+    from smartgym.circle import PeriodicFunction
+
+    ta, tb = (PeriodicFunction.from_spec(r.scenario.data["user"][k]) for k in ("a", "b"))
+    xt, vt = np.mod(df["x"].to_numpy()[tail], 2 * math.pi), df["xdot"].to_numpy()[tail]
+    j_star = ta(xt) ** 2 / (4.0 * tb(xt))
+    loss = float(1.0 - np.mean((ta(xt) - tb(xt) * vt) * vt) / np.mean(j_star)) if tail.any() else math.inf
+    return [
+        check(
+            "measured user (a table outside the 5-term basis): the on-line estimate fits the user's force along the "
+            "run at least as well as the basis's best fit, the L2 projection of the table (least squares, eq. 24)",
+            res_hat <= res_best,
+            f"RMS force residual {res_hat:.3f} N m against the best fit's {res_best:.3f} N m after T_max; L2 error "
+            f"vs truth: a {100 * a['error_l2']:.2f}% (best fit {100 * a['best_fit_error_l2']:.2f}%, excess "
+            f"{100 * a['excess_over_best_fit_l2']:.2f}%; max over x {100 * a['error_max']:.1f}% against "
+            f"{100 * a['best_fit_error_max']:.1f}%), b {100 * b['error_l2']:.2f}% (best fit "
+            f"{100 * b['best_fit_error_l2']:.2f}%, excess {100 * b['excess_over_best_fit_l2']:.2f}%)",
+        ),
+        check(
+            f"measured user: the power in the last control phase within {100 * POWER_TOLERANCE:g}% of the true "
+            "optimum a^2/4b (J* - J = b (xd - V*)^2: second order in the velocity error)",
+            loss < POWER_TOLERANCE,
+            f"mean power {100 * loss:.2f}% below the optimum over {opt.get('last_control_start', math.nan):.0f}-"
+            f"{opt.get('last_control_end', math.nan):.0f} s, at a velocity up to "
+            f"{100 * opt.get('velocity_error_vs_v_star_true_max', math.nan):.1f}% off V*",
+        ),
+        check("measured user: passive", s["passivity"]["passive"], f"margin {s['passivity']['margin']:.4g} J"),
+    ]
+
+
+def _pinned_check(name: str, s: dict) -> dict:
+    """An estimate that ends on a projection bound says that the bound does not hold the user (Assumption 1)."""
+    pins = s.get("pinned_bounds", [])
+    detail = "; ".join(
+        f"{p['bound']} = {p['value']:g} over {100 * p['fraction_of_circle']:.1f}% of the circle"
+        + (
+            f" (the truth beyond it over {100 * p['truth_beyond_fraction']:.1f}%)"
+            if "truth_beyond_fraction" in p
+            else ""
+        )
+        for p in pins
+    )
+    return check(f"{name}: no estimate pinned at a projection bound at the end", not pins, detail or "none")
 
 
 def observer_error(r) -> float:
