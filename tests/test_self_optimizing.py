@@ -21,7 +21,8 @@ from smartgym.engine.closed_loop import N_PLANT
 from smartgym.users import AffineHillUser, DamperUser, Effort, RandomUser
 
 X = np.linspace(0.0, 2 * math.pi, 64, endpoint=False)
-# A user who can push at the paper's V_high = 6 rad/s (a/b > 6.8 everywhere), V* = a/2b in 3.4-5.8 rad/s.
+# A user who can push at the paper's V_high = 6 rad/s: a/b in 7.82-10.06 over the circle, so V* = a/2b (Part I eq. 6,
+# rho = 1: dJ/dxd = a - 2 b xd = 0) in 3.91-5.03 rad/s, and the optimal power a^2/4b in 57-107 W.
 A = P.fourier([36.0, 6.0], [3.0])
 B = P.fourier([4.0, 0.3])
 BOUNDS = Bounds(a_min=28.0, b_min=3.0, b_max=4.4)
@@ -144,24 +145,31 @@ def test_deterministic_rule_trains_finitely_often():
 
 def test_stochastic_rule_trains_less_and_less_often():
     """Theorem 2 (stochastic, eq. 36): the probability of go_train vanishes as e_opt -> 0, so the second
-    half of a run holds fewer training phases than the first."""
-    c = controller(rule="stochastic", threshold=0.02, seed=3)
-    tr = run(ClosedLoop(crank(), user(), c), 300.0, x0=0.0, xdot0=1.0)
-    mode, t = tr.column("mode"), tr.column("t")
-    starts = np.concatenate([[0.0], t[1:][(mode[1:] == 0.0) & (mode[:-1] == 1.0)]])
-    assert np.sum(starts < 150.0) > np.sum(starts >= 150.0)
+    half of a run holds fewer training phases than the first. A statement about a random process (zeta_k of
+    eq. 36): one seed shows it or not by chance, so it is checked on the total over five seeds, and no seed may
+    train more in its second half than in its first."""
+    first = second = 0
+    for seed in (3, 4, 5, 6, 7):
+        c = controller(rule="stochastic", threshold=0.02, seed=seed)
+        tr = run(ClosedLoop(crank(), user(), c), 300.0, x0=0.0, xdot0=1.0)
+        mode, t = tr.column("mode"), tr.column("t")
+        starts = np.concatenate([[0.0], t[1:][(mode[1:] == 0.0) & (mode[:-1] == 1.0)]])
+        n1, n2 = int(np.sum(starts < 150.0)), int(np.sum(starts >= 150.0))
+        assert n2 <= n1, f"seed {seed}: {n1} training phases in the first half, {n2} in the second"
+        first, second = first + n1, second + n2
+    assert second < first
 
 
 def test_supervisor_goes_back_to_training_after_an_effort_change():
     """Sec. IV-C: a change of the Hill surface (effort 0.8 at t = 100 s, fatigue) moves the estimates during
     control, so that the commanded field and the estimate's optimum disagree (g1, eq. 34, evaluated over
     control phases: docs/errata.md); training resumes and the estimates converge to 0.8 a, 0.8 b."""
-    # The bounds must hold for the fatigued user too (a_min <= 0.8 min a = 23.4): then Theorem 1's band,
-    # (a_min - F_min)/b_max = 4.75 rad/s, caps the training field at V_high = 4.5 rad/s.
+    # The bounds must hold for the fatigued user too (a_min <= 0.8 min a = 23.4, b_min <= 0.8 min b = 2.96): then
+    # Theorem 1's band, (a_min - F_min)/b_max = 4.75 rad/s, caps the training field at V_high = 4.5 rad/s.
     c = SelfOptimizingController.design(
         crank(),
         PeriodicBasis("fourier", 5),
-        Bounds(a_min=22.0, b_min=3.0, b_max=4.4),
+        Bounds(a_min=22.0, b_min=2.5, b_max=4.4),
         Adaptation(20.0, 0.05, 1.0),
         Training(v_high=4.5, v_low=2.5),
         Supervisor(rule="stochastic", threshold=0.02, seed=1),
@@ -173,8 +181,96 @@ def test_supervisor_goes_back_to_training_after_an_effort_change():
     assert e_opt[(t > 100.0) & (t < 200.0)].max() > 10 * e_opt[(t > 60.0) & (t < 100.0)].max()
     _, _, _, theta = state(c, tr.final_state)
     a_hat, b_hat = c.hill_estimate(theta)
-    assert np.max(np.abs(a_hat(X) - 0.8 * A(X)) / A(X)) < 0.02
-    assert np.max(np.abs(b_hat(X) - 0.8 * B(X)) / B(X)) < 0.02
+    # relative to the tired user's surface, 0.8 a and 0.8 b (dividing by a, b would allow 2.5% of it)
+    assert np.max(np.abs(a_hat(X) - 0.8 * A(X)) / (0.8 * A(X))) < 0.02
+    assert np.max(np.abs(b_hat(X) - 0.8 * B(X)) / (0.8 * B(X))) < 0.02
+
+
+def _tired_design(narrowing):
+    return SelfOptimizingController.design(
+        crank(),
+        PeriodicBasis("fourier", 5),
+        Bounds(a_min=22.0, b_min=2.5, b_max=4.4, narrowing=narrowing),
+        Adaptation(20.0, 0.05, 1.0),
+        Training(v_high=4.5, v_low=2.5),
+        Supervisor(rule="stochastic", threshold=0.02, seed=1),
+    )
+
+
+def test_narrowed_bounds_let_a_tired_user_exercise_at_v_star():
+    """Bounds wide enough for a tired user (a_min = 22 <= 0.8 min a = 23.4) give Theorem 1's band
+    (a_min - F_min)/b_max = (22 - 1.1)/4.4 = 4.75 rad/s, below V* = a/2b, which reaches 5.03 rad/s (Part I eq. 6;
+    an effort factor scales a and b alike, so the tired user's V* is the fresh one's): the field the supervisor
+    commands is lowered to 98% of the band, 4.66 rad/s, and the velocity misses V* by 7% where a/b peaks. With the
+    bounds narrowed around the identified surface after training (Bounds.narrowing), the band is recomputed
+    pointwise, (a* - delta_a - F_min)/(b* + delta_b), about 1.6 V* here: after the effort drops (t = 100 s) the
+    supervisor trains again with the wide bounds, returns to control, and there (the last control phase, as in the
+    reproduction: the threshold 0.02 W of crank-part2-fatigue lets a control phase start with estimates a few
+    percent off) the velocity reaches V* of the tired user within 2% (the reproduction's tolerance); the estimates
+    converge to 0.8 a, 0.8 b."""
+    c = _tired_design(0.1)
+    assert c.v_band < 0.98 * np.max(0.5 * A(X) / B(X))  # the premise: the wide band caps V*
+    tr = run(ClosedLoop(crank(), user(Effort("step", at=100.0, factor=0.8)), c), 300.0, x0=0.0, xdot0=1.0)
+    mode, t, x, xd = tr.column("mode"), tr.column("t"), tr.column("x"), tr.column("xdot")
+    retrain = t[1:][(mode[1:] == 0.0) & (mode[:-1] == 1.0)]
+    retrain = retrain[retrain > 100.0]
+    assert retrain.size > 0 and retrain[0] < 160.0
+    back = t[1:][(mode[1:] == 1.0) & (mode[:-1] == 0.0)]
+    back = back[back > retrain[0]]
+    assert back.size > 0, "never back to control after retraining"
+    # the last control phase (the estimates are best there), after the blend (1 s) and the tracking transient (2 s)
+    ends = t[1:][(mode[1:] == 0.0) & (mode[:-1] == 1.0)]
+    ends = ends[ends > back[-1]]
+    stop = ends[0] if ends.size else t[-1] + 1.0
+    keep = (t > back[-1] + 3.0) & (t < stop) & (mode == 1.0)
+    assert keep.sum() > 2000
+    v_star = 0.5 * A(x[keep]) / B(x[keep])
+    assert np.max(np.abs(xd[keep] - v_star) / v_star) < 0.02
+    assert np.max(xd[keep]) > 0.98 * c.v_band  # above the wide band's cap: the narrowing did it
+    _, _, _, theta = state(c, tr.final_state)
+    a_hat, b_hat = c.hill_estimate(theta)
+    assert np.max(np.abs(a_hat(X) - 0.8 * A(X)) / (0.8 * A(X))) < 0.02
+    assert np.max(np.abs(b_hat(X) - 0.8 * B(X)) / (0.8 * B(X))) < 0.02
+    supplied, stored = tr.column("supplied_energy"), tr.column("stored_energy")
+    assert supplied.min() + stored[0] >= 0.0  # Theorem 1.1 with the narrowed bounds too
+
+
+def test_narrowing_keeps_the_bounds_and_widens_for_training():
+    """The narrowed set: in control, a_hat >= a* - delta_a and |b_hat - b*| <= delta_b on the whole circle
+    (checked exactly, basis.min_max), a set inside the wide bounds. And the rule that comes with it: a user who
+    leaves it sends the machine back to training. The deterministic rule with a threshold no e_opt reaches
+    (eq. 35) would stay in control for ever after the first training phase; the user tires to 80% at t = 60 s,
+    twice the half-widths (10%), so the estimate must reach a narrowed bound and the supervisor train again."""
+    c = SelfOptimizingController.design(
+        crank(),
+        PeriodicBasis("fourier", 5),
+        Bounds(a_min=22.0, b_min=2.5, b_max=4.4, narrowing=0.1),
+        Adaptation(20.0, 0.05, 1.0),
+        Training(v_high=4.5, v_low=2.5),
+        Supervisor(rule="deterministic", threshold=1e9),
+    )
+    tr = run(ClosedLoop(crank(), user(Effort("step", at=60.0, factor=0.8)), c), 90.0, x0=0.0, xdot0=1.0)
+    cols = [tr.columns.index(f"theta_{i}") for i in range(c.n_params)]
+    mode, t = tr.column("mode"), tr.column("t")
+    nb = c.basis.size
+    assert mode[np.searchsorted(t, 59.0)] == 1.0  # the premise: in control when the user tires
+    into = np.flatnonzero((mode[1:] == 1.0) & (mode[:-1] == 0.0)) + 1
+    for i0 in into:
+        snap = tr.data[i0 - 1, cols]  # the estimate at T_k (one sample before): the snapshot of the control phase
+        da, db = c.narrowing_widths(snap)
+        a_lo, _ = c.basis.min_max(snap[:nb])
+        b_lo, b_hi = c.basis.min_max(snap[nb:])
+        assert da > 0.0 and db > 0.0
+        assert a_lo - da >= 22.0 - 1e-9 and b_lo - db >= 2.5 - 1e-9 and b_hi + db <= 4.4 + 1e-9  # inside the wide
+        i1 = i0 + int(np.argmax(mode[i0:] == 0.0)) if np.any(mode[i0:] == 0.0) else len(t)
+        for row in tr.data[i0:i1:100, cols]:
+            lo_a, _ = c.basis.min_max(row[:nb] - snap[:nb])
+            lo_b, hi_b = c.basis.min_max(row[nb:] - snap[nb:])
+            assert lo_a >= -da * (1 + 1e-3) and lo_b >= -db * (1 + 1e-3) and hi_b <= db * (1 + 1e-3)
+    retrain = t[1:][(mode[1:] == 0.0) & (mode[:-1] == 1.0)]
+    # only the narrowed-bound rule can do this (no e_opt reaches the threshold); measured: at 75.4 s, when the
+    # estimate, moving at the PAA's pace (mu = 1, forgetting 0.05 1/s), has crossed the 10% half-widths
+    assert np.any(retrain > 60.0)
 
 
 @settings(max_examples=15, deadline=None)
@@ -221,6 +317,8 @@ b_max = 4.4
         ("[controller.training]\nv_high = 2.0", "controller.training.v_low", "v_high > v_low"),
         ('[controller.basis]\nkind = "bspline"\nsize = 3', "controller.basis.size", ">= 4"),
         ('[reference]\nkind = "constant"\nvalue = 3.0', "reference.kind", "own reference"),
+        # the narrowing is a fraction of the identified surface's least value: 1 would allow a_hat = 0
+        ("narrowing = 1.0", "controller.bounds.narrowing", "< 1"),
     ],
 )
 def test_bad_self_optimizing_scenarios_name_the_key(extra, key, fragment):
@@ -240,3 +338,52 @@ def test_b_bounds_must_be_ordered():
     with pytest.raises(ScenarioError) as err:
         build(parse_scenario(SCENARIO.replace("b_max = 4.4", "b_max = 2.0")))
     assert err.value.key == "controller.bounds.b_max"
+
+
+# -- the summary: identification against the basis's best fit, and estimates pinned at a bound ----------------
+MEASURED_A = P.table(
+    np.radians(np.arange(0.0, 360.0, 15.0)),
+    [30.0, 30.01, 30.09, 30.62, 32.68, 37.34, 42.63, 43.64, 39.26, 33.95, 31.06, 30.18]
+    + [30.02, 30.0, 30.0, 30.0, 30.0, 30.0, 30.0, 30.0, 30.0, 30.0, 30.0, 30.0],
+)
+
+
+def test_best_fit_is_the_truncated_fourier_series():
+    """The L2 projection onto the orthonormal Fourier basis of size 5 is the Fourier series truncated at degree 2
+    (orthogonality, eq. 5 with Z = I), and its error is the energy of the harmonics beyond (Parseval). Reference:
+    numpy's FFT of the crank-part2-measured table on 4096 angles, independent of the basis and of the summary."""
+    from smartgym.results.summary_part2 import GRID, best_fit
+
+    c = controller()
+    xs = 2 * math.pi * np.arange(4096) / 4096
+    v = MEASURED_A(xs)
+    ck = np.fft.rfft(v) / len(xs)
+    trunc = ck[0].real + sum(2 * (ck[j] * np.exp(1j * j * GRID)).real for j in (1, 2))
+    floor = math.sqrt(np.sum(2 * np.abs(ck[3:]) ** 2) / (ck[0].real ** 2 + np.sum(2 * np.abs(ck[1:]) ** 2)))
+    best = best_fit(c, MEASURED_A, B)
+    np.testing.assert_allclose(best["a_best"], trunc, rtol=1e-9)
+    assert best["a_best_error_l2"] == pytest.approx(floor, rel=1e-6)
+    assert best["a_best_error_l2"] > 0.01  # the table is not in the span: the floor is real
+    assert best["b_best_error_l2"] < 1e-12  # b = 4 + 0.3 cos x is
+
+
+def test_estimate_pinned_at_a_min_is_reported_in_the_summary_and_on_the_terminal():
+    """a_min = 40 N m lies above the user's a(x) = 36 + 6 cos x + 3 sin x over the arc where
+    cos(x - phi) < 4/sqrt(45): a share 1 - arccos(4/sqrt(45))/pi = 0.7034 of the circle. Assumption 1 fails
+    there, the projection holds a_hat >= 40, and the summary must say so (which bound, over what share of the
+    circle, the truth's share beyond it), in the headline that the terminal prints."""
+    from smartgym import parse_scenario
+    from smartgym.cli import _summary_lines
+    from smartgym.scenarios import builtin_path, load_scenario
+    from smartgym.simulate import simulate
+
+    data = load_scenario(builtin_path("crank-part2")).data
+    data["simulation"]["duration"] = 30.0
+    data["controller"]["bounds"]["a_min"] = 40.0
+    s = simulate(parse_scenario(data)).summary
+    pins = {p["bound"]: p for p in s["pinned_bounds"]}
+    assert "a_min" in pins and pins["a_min"]["value"] == 40.0
+    assert 0.0 < pins["a_min"]["fraction_of_circle"] <= 1.0
+    assert pins["a_min"]["truth_beyond_fraction"] == pytest.approx(1 - math.acos(4 / math.sqrt(45)) / math.pi, abs=1e-3)
+    lines = _summary_lines(s)
+    assert any("pinned at the projection bound a_min" in line and "70.3%" in line for line in lines)
