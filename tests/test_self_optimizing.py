@@ -273,6 +273,35 @@ def test_narrowing_keeps_the_bounds_and_widens_for_training():
     assert np.any(retrain > 60.0)
 
 
+def test_an_estimate_on_a_narrowed_bound_is_seen_as_one():
+    """The rule behind the return to training: at_narrowed_bound is True for an estimate on the narrowed set's
+    boundary and False inside it. The boundary as the projection leaves it: basis.restore onto
+    a_hat - a* >= -delta_a from outside (a harmonic of amplitude 2 delta_a), where the Fourier set's margin keeps
+    the exact minimum up to 1.9% of the amplitude above the bound, more than a relative tolerance of 1e-3 would see.
+    Half-widths from the design's start (a* = 33, b* = 3.45, uniform): delta_a = 0.1 x 33, delta_b = 0.1 x 3.45."""
+    c = _tired_design(0.1)
+    nb, n = c.basis.size, c.n_params
+    q = c.initial_discrete_state()
+    q[k.Q_HEADER : k.Q_HEADER + n] = c.theta0
+    q[k.Q_DA], q[k.Q_DB] = c.narrowing_widths(c.theta0)
+    assert (q[k.Q_DA], q[k.Q_DB]) == pytest.approx((3.3, 0.345))
+    root = math.sqrt(2 * math.pi)  # the constant function 1 is root * psi_0
+    inside = c.theta0.copy()
+    inside[0] -= 0.5 * 3.3 * root
+    inside[nb] += 0.5 * 0.345 * root
+    assert not c.at_narrowed_bound(inside, q)
+    on_b = c.theta0.copy()
+    on_b[nb] += 0.345 * root
+    assert c.at_narrowed_bound(on_b, q)
+    diff = np.zeros(nb)
+    diff[1] = 2 * 3.3 * math.sqrt(math.pi)  # 2 delta_a cos x: below -delta_a over a third of the circle
+    restored, changed = c.basis.restore(diff, -3.3)
+    assert changed and c.basis.min_max(restored)[0] > -3.3 * (1 - 1e-3)  # the margin: inside by more than 1e-3
+    on_a = c.theta0.copy()
+    on_a[:nb] += restored
+    assert c.at_narrowed_bound(on_a, q)
+
+
 @settings(max_examples=15, deadline=None)
 @given(
     st.one_of(

@@ -364,15 +364,19 @@ class SelfOptimizingController(Controller):
 
     def at_narrowed_bound(self, theta: np.ndarray, q: np.ndarray, rel: float = 1e-3) -> bool:
         """Whether the estimate theta lies on a bound narrowed around the snapshot in q (within ``rel`` of the
-        half-width): the user has left the narrowed set, or the projection would not have stopped it there. A block
-        whose half-width was cut to 0 (its snapshot on a wide bound) is frozen, not evidence of a change: skipped."""
+        half-width, plus the projection set's margin: the Fourier set is an inner approximation, whose boundary lies
+        up to that margin inside the bound, :mod:`smartgym.circle.basis`): the user has left the narrowed set, or the
+        projection would not have stopped it there. A block whose half-width was cut to 0 (its snapshot on a wide
+        bound) is frozen, not evidence of a change: skipped."""
         nb, n = self.basis.size, self.n_params
         diff = theta - q[k.Q_HEADER : k.Q_HEADER + n]
         da, db = float(q[k.Q_DA]), float(q[k.Q_DB])
         a_lo, _ = self.basis.min_max(diff[:nb])
         b_lo, b_hi = self.basis.min_max(diff[nb:])
-        on_a = da > 0.0 and a_lo <= -da * (1.0 - rel)
-        on_b = db > 0.0 and (b_lo <= -db * (1.0 - rel) or b_hi >= db * (1.0 - rel))
+        ta = rel * da + self.basis.margin(diff[:nb])
+        tb = rel * db + self.basis.margin(diff[nb:])
+        on_a = da > 0.0 and a_lo <= -da + ta
+        on_b = db > 0.0 and (b_lo <= -db + tb or b_hi >= db - tb)
         return bool(on_a or on_b)
 
     @cached_property
