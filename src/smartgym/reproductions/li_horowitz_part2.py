@@ -175,7 +175,8 @@ def _fatigue_checks(r) -> list[dict]:
     band = float(s["design"]["theorem1_velocity_band"])
     return [
         check(
-            f"fatigue: the supervisor goes back to training after the effort drops at t = {t_change:g} s (g1, eq. 34)",
+            f"fatigue: the supervisor goes back to training after the effort drops at t = {t_change:g} s "
+            "(g1 of eq. 34, or the estimate on a narrowed bound)",
             len(starts) > 0,
             f"training started again at t = {', '.join(f'{t:.1f}' for t in starts) or 'never'} s",
         ),
