@@ -57,7 +57,7 @@ def safety(plan, df, io: np.ndarray) -> dict:
     faults = []
     for f in plan.faults:
         row = {k: f[k] for k in ("kind", "signal", "start", "duration", "size")}
-        observable = _observable(f, s)
+        observable = _observable(f, s, dt)
         row["observable_at"] = observable
         detected = next(
             (e for e in out["events"] if e["time"] >= f["start"] - 1e-12 and e["cause"] not in OPERATOR_EVENTS),
@@ -73,16 +73,21 @@ def safety(plan, df, io: np.ndarray) -> dict:
     return out
 
 
-def _observable(f: dict, s: dict | None) -> float | None:
-    """When the supervisor can tell: a NaN or a spike (large enough to be implausible) at its first sample; a
-    lost or frozen sensor when the watchdog's timeout has passed (if the fault lasts that long); None for the
-    faults no check can see by design (a small bias, a delay, quantization, the actuator's saturation)."""
+def _observable(f: dict, s: dict | None, dt: float) -> float | None:
+    """When the supervisor can tell: a NaN, or a user torque outside the sensor's range, at its first sample; a
+    spike or a bias (large enough to be implausible) at its first sample when a sample before it exists, else,
+    at t = 0, at the second sample, which it disagrees with; a lost or frozen sensor when the watchdog's timeout
+    has passed (if the fault lasts that long), counted from the run's start at t = 0; None for the faults no check
+    can see by design (a small bias, a delay, quantization, the actuator's saturation)."""
     if s is None:
         return None
     if f["kind"] == "nan":
         return f["start"]
-    if f["kind"] == "spike":
-        return f["start"]  # whether it was large enough is what the test of the fault decides
+    if f["kind"] in ("spike", "bias"):
+        # whether it was large enough is what the test of the fault decides
+        if f["signal"] in ("force", "all") and abs(f.get("size", 0.0)) > s.get("force_range", math.inf):
+            return f["start"]
+        return f["start"] if f["start"] > 0.0 else dt
     if f["kind"] in BY_WATCHDOG:
         timeout = s.get("watchdog_timeout", math.inf)
         return f["start"] + timeout if timeout < f["duration"] else None
