@@ -28,7 +28,7 @@ def _decisions(c, n: int = 32) -> list[float]:
         q[k.Q_K] = i
         th = N_PLANT + k.state_offsets(c.n_params)[3]
         y[th : th + c.n_params] = c.theta0
-        c.on_event(10.0, y, q)
+        c.on_event(10.0, y, q, (float(y[0]), float(y[1])))
         out.append(float(q[k.Q_MODE]))
     return out
 
