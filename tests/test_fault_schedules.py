@@ -37,8 +37,10 @@ MID = 0.5
 LONG = 10.0  # a fault that outlasts the run
 #: (kind, signal, size): sizes that no motion of the built-in machines can make in a period, so that a jump
 #: is implausible; a force spike of 100 N m is outside every built-in sensor's range
+#: of either sign: a velocity read backwards is what turns a brake into a motor
 JUMPS = [("spike", "position", 0.2), ("spike", "velocity", 5.0), ("spike", "all", 0.2), ("bias", "position", 0.2),
-         ("bias", "velocity", 5.0), ("bias", "all", 5.0)]  # fmt: skip
+         ("bias", "velocity", 5.0), ("bias", "all", 5.0), ("spike", "position", -0.2), ("spike", "velocity", -5.0),
+         ("bias", "velocity", -5.0), ("bias", "all", -5.0)]  # fmt: skip
 UNSEEN = [("delay", "position", 0.002), ("delay", "velocity", 0.002), ("delay", "force", 0.002),
           ("delay", "all", 0.002), ("quantization", "position", ENCODER), ("quantization", "velocity", 0.01),
           ("quantization", "force", 0.05), ("torque_saturation", "torque", 2.0), ("bias", "force", 0.5)]  # fmt: skip
@@ -55,7 +57,7 @@ def fault_cases():
             cases.append(([dict(kind="spike", signal="force", start=start, duration=duration, size=100.0)], start))
             for kind, signal, size in JUMPS:
                 seen = start if start > 0.0 else DT  # at t = 0, seen when the second sample disagrees
-                if start == 0.0 and duration == LONG and signal != "velocity" and size < 1.0:
+                if start == 0.0 and duration == LONG and signal != "velocity" and abs(size) < 1.0:
                     # from the first sample to the end: a constant position offset is invisible, and the small
                     # velocity offset of "all" is near what the position check can tell
                     seen = None if signal == "position" else "any"
