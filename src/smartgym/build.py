@@ -303,7 +303,10 @@ def build(scenario: Scenario) -> Plan:
             )
     except DesignError as err:
         raise ScenarioError(_design_key(scenario, err.key), str(err).split(": ", 1)[1]) from None
-    _check_time(float(sim["duration"]), float(sim["control_rate"]), len(BASE_COLUMNS) + len(controller.output_columns))
+    _check_time(float(sim["duration"]), float(sim["control_rate"]))
+    record_every = _record_every(sim)
+    _check_budget(scenario, controller, user, len(BASE_COLUMNS) + len(controller.output_columns), record_every)
+    _check_plant_step(scenario, machine, user)
     _check_gain_conditions(scenario, machine, user, controller, float(m0.get("xdot0", 0.0)))
     if hasattr(controller, "gamma"):
         _check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"])
@@ -321,7 +324,6 @@ def build(scenario: Scenario) -> Plan:
             "set simulation.mode = 'sampled', or torque_noise = 0",
         )
     m = scenario.data["machine"]
-    record_every = _record_every(sim)
     safety, faults = _safety(scenario, machine, float(sim["control_rate"]))
     return Plan(
         ClosedLoop(machine, user, controller),
@@ -390,6 +392,16 @@ def _safety(scenario: Scenario, machine, control_rate: float) -> tuple[dict | No
         if f["kind"] in ("delay", "quantization", "torque_saturation") and not f["size"] >= 0.0:
             raise ScenarioError(f"faults[{i}].size", f"must be >= 0 for {f['kind']}, got {f['size']}")
     if d is None:
+        if faults:
+            # without the supervisor nothing stands between a corrupted sensor and the law: a nan fault reaches
+            # the plant as a nan torque (issue 12)
+            raise ScenarioError(
+                "faults",
+                f"{len(faults)} injected fault(s) but no [safety] table: without the supervisor a faulty "
+                "measurement reaches the actuator unchecked (a nan one as a nan torque)",
+                "add a [safety] table (torque_limit, velocity_limit, force_range; docs/reliability.md), or remove "
+                "the [[faults]]",
+            )
         return None, faults
     s = dict(d)
     dt = 1.0 / control_rate
@@ -465,21 +477,26 @@ def _record_every(sim: dict) -> int:
     return int(round(every))
 
 
-#: the largest record a run may allocate (rows x columns x 8 bytes, 4 GiB: about 3.5 h at 1 kHz and 40 columns),
-#: so that a duration or a rate off by orders of magnitude is refused rather than a MemoryError
+#: the most memory a run may allocate for what grows with the input (the record, its decimation buffer, the torque
+#: noise, a delay fault's buffer, a recording, the extremum search's log): 4 GiB, about 3.5 h recorded at 1 kHz
+#: and 40 columns, so that a duration, a rate or a size off by orders of magnitude is refused rather than a
+#: MemoryError
 MAX_RECORD_BYTES = 2**32
+#: the most RK4 steps of the plant a run may take, control periods x substeps (an 8 h session at 1 kHz is
+#: 2.9e7): beyond, a run would take hours, so that a substeps or a rate off by orders of magnitude is refused
+#: rather than a process that seems to hang
+MAX_INTEGRATION_STEPS = 10**9
 
 
-def _check_time(duration: float, rate: float, columns: int) -> None:
+def _check_time(duration: float, rate: float) -> None:
     """The engine records one row per control period: the duration must hold a whole number of them (as the
-    engine demands), and the record must be of a size a computer holds."""
+    engine demands). What that costs is :func:`_check_budget`'s."""
     rows = duration * rate
-    size = rows * (columns + 1) * 8.0  # and, in the sampled mode, one noise sample per row
-    if not math.isfinite(size) or size > MAX_RECORD_BYTES:
+    if not math.isfinite(rows) or rows > 2**62:
         raise ScenarioError(
             "simulation.duration",
-            f"{duration:g} s at {rate:g} Hz are {rows:.3g} recorded rows of {columns} columns, more than the "
-            f"{MAX_RECORD_BYTES / 2**30:g} GiB a run may record",
+            f"{duration:g} s at {rate:g} Hz are {rows:.3g} control periods, more than the "
+            f"{MAX_INTEGRATION_STEPS:.3g} integration steps a run may take",
             "shorten simulation.duration or lower simulation.control_rate",
         )
     n = int(round(rows))
@@ -489,6 +506,144 @@ def _check_time(duration: float, rate: float, columns: int) -> None:
             f"must be a positive whole number of control periods (1/{rate:g} s), got {duration:g} s",
             f"give e.g. {max(n, 1) / rate:g} s, or another simulation.control_rate",
         )
+
+
+def _gib(n_bytes: float) -> str:
+    return f"{n_bytes / 2**30:.3g} GiB"
+
+
+def _check_budget(scenario: Scenario, controller, user: User, columns: int, every: int) -> None:
+    """The run's time and memory, known before it starts, within :data:`MAX_INTEGRATION_STEPS` and
+    :data:`MAX_RECORD_BYTES`: the plant's RK4 steps (control periods x substeps, in both modes), and the arrays
+    the engine allocates (engine.simulator.run, engine.safety.make_io): the record of one row per output sample
+    (``simulation.output_rate``) and, when decimated, a full-rate buffer of at most DECIMATION_CHUNK rows; the
+    torque noise, one value per control period; a delay fault's buffer, 3 values per period of delay; the
+    recording, 2 values per row; the extremum search's log, 2 values per experiment."""
+    from smartgym.engine.simulator import DECIMATION_CHUNK
+
+    sim = scenario.data["simulation"]
+    duration, rate, substeps = float(sim["duration"]), float(sim["control_rate"]), int(sim["substeps"])
+    n_steps = int(round(duration * rate))
+    steps = n_steps * substeps
+    if steps > MAX_INTEGRATION_STEPS:
+        key, fix = (
+            ("simulation.substeps", "give fewer substeps (0.5 ms steps or finer rarely need more than a few)")
+            if substeps > 1
+            else ("simulation.duration", "shorten simulation.duration or lower simulation.control_rate")
+        )
+        raise ScenarioError(
+            key,
+            f"{n_steps:.3g} control periods x {substeps:g} substeps are {steps:.3g} integration steps, more than "
+            f"the {MAX_INTEGRATION_STEPS:.3g} a run may take",
+            fix,
+        )
+    # (bytes, key, what, fix) of every array that grows with the input
+    items = [
+        (
+            (n_steps // every + 1) * columns * 8.0,
+            "simulation.duration",
+            f"the record ({n_steps // every + 1:.3g} rows of {columns} columns at {rate / every:g} Hz)",
+            "shorten simulation.duration, or record less often (simulation.output_rate)",
+        )
+    ]
+    if every > 1:
+        items.append(((min(DECIMATION_CHUNK, n_steps) + 1) * columns * 8.0, "simulation.output_rate", "", ""))
+    if float(sim.get("torque_noise", 0.0)) and sim["mode"] == "sampled":
+        items.append(((n_steps + 1) * 8.0, "simulation.torque_noise", "the torque noise (one value per period)",
+                      "shorten simulation.duration or lower simulation.control_rate"))  # fmt: skip
+    for i, f in enumerate(scenario.data.get("faults", [])):
+        if f["kind"] != "delay":
+            continue
+        size = float(f["size"])
+        if size > duration:
+            raise ScenarioError(
+                f"faults[{i}].size",
+                f"a delay of {size:g} s is longer than the run ({duration:g} s): no delayed sample would arrive",
+                "give a delay shorter than simulation.duration (a sensor that never delivers is a dropout fault)",
+            )
+        n_delay = math.ceil(size * rate) + 2
+        items.append((3.0 * n_delay * 8.0, f"faults[{i}].size", f"the buffer of a {size:g} s delay",
+                      "give a shorter delay"))  # fmt: skip
+    if isinstance(user, RecordedUser):
+        items.append((2.0 * len(user.t) * 8.0, "user.file", f"the recording ({len(user.t)} rows)",
+                      "give a shorter recording"))  # fmt: skip
+    if getattr(controller, "kind", "") == "rise" and controller.searching:
+        n = int(controller.reference.max_evaluations)
+        items.append((2.0 * n * 8.0, "reference.max_evaluations", f"the log of {n:g} experiments",
+                      "give fewer max_evaluations"))  # fmt: skip
+    total = sum(b for b, *_ in items)
+    if total > MAX_RECORD_BYTES:
+        size, key, what, fix = max(items, key=lambda item: item[0])
+        raise ScenarioError(
+            key,
+            f"the run would allocate {_gib(total)}, {what} {_gib(size)} of it, more than the "
+            f"{_gib(MAX_RECORD_BYTES)} a run may",
+            fix,
+        )
+
+
+def _least_inertia(machine) -> float:
+    return machine.inertia if isinstance(machine, ElbowMachine) else machine.inertia_bounds()[0]
+
+
+def _plant_rates(scenario: Scenario, machine, user: User) -> list[tuple[str, float, str]]:
+    """The fastest rates (1/s) of the plant's own dynamics, each with its key and what it is: a damping d over
+    the least inertia M (d / M: the decay rate of M v' = -d v), a stiffness k (sqrt(k / M): the frequency of
+    M x'' = -k x), and the angular frequency 2 pi f of a force that varies in time. The damping of a Hill user
+    is its slope b(x) (Part I eq. 4), or a b at rest for tau = b exp(-a v) (Kapadia et al. eq. 2), times the
+    largest effort factor."""
+    m = _least_inertia(machine)
+    u = scenario.data["user"]
+    out: list[tuple[str, float, str]] = []
+    effort = u.get("effort")
+    e_max = 1.0
+    if effort is not None:
+        if effort["kind"] == "step":
+            e_max = max(1.0, float(effort["factor"]))
+        elif effort["kind"] == "fluctuating":
+            e_max = 1.0 + float(effort["amplitude"])
+            f = float(np.max(Effort(**effort).tail()[: int(effort["components"])]))
+            out.append(("user.effort.bandwidth", 2.0 * math.pi * f, f"the effort's fluctuation at {f:.4g} Hz"))
+    if u["kind"] == "damper":
+        out.append(("user.c", float(u["c"]) / m, f"the damping c / M_min = {u['c']:.4g} / {m:.4g}"))
+    elif u["kind"] == "hill":
+        b = float(np.max(PeriodicFunction.from_spec(u["b"])(np.linspace(0.0, 2 * math.pi, 1024, endpoint=False))))
+        out.append(("user.b", e_max * b / m, f"the Hill slope max b(x) / M_min = {e_max * b:.4g} / {m:.4g}"))
+    elif u["kind"] == "exponential":
+        ab = e_max * float(u["a"]) * float(u["b"])
+        out.append(("user.b", ab / m, f"the slope a b / M_min = {ab:.4g} / {m:.4g} at rest"))
+    elif u["kind"] == "random":
+        n = int(u["components"])
+        f = float(np.max(user.pack()[7 : 7 + n]))  # the frequencies, after head, amplitude and count
+        out.append(("user.bandwidth", 2.0 * math.pi * f, f"the random force's component at {f:.4g} Hz"))
+    if isinstance(machine, ElbowMachine):
+        damping = machine.b_v + machine.b_d
+        key = "machine.b_v" if machine.b_v >= machine.b_d else "machine.b_d"
+        out.append((key, damping / m, f"the damping (b_v + b_d) / J = {damping:.4g} / {m:.4g}"))
+        out.append(("machine.k_e1", math.sqrt(abs(machine.k_e1) / m), f"the stiffness sqrt(|k_e1| / J)"))
+        out.append(("machine.mgl", math.sqrt(machine.mgl / m), "gravity's stiffness sqrt(mgl / J)"))
+    return out
+
+
+def _check_plant_step(scenario: Scenario, machine, user: User) -> None:
+    """Every rate of the plant's own dynamics (:func:`_plant_rates`) times the RK4 step of the plant,
+    1 / (control_rate substeps) in both modes, is at most :data:`MAX_RATE_STEP`, the rule of the PVFC coupling
+    (:func:`_check_step`): beyond, the step neither resolves the motion nor keeps the energy ledger (RK4 is
+    unstable from about 2.8 for a damping, 2.83 for a stiffness)."""
+    sim = scenario.data["simulation"]
+    rate, substeps = float(sim["control_rate"]), int(sim["substeps"])
+    step = 1.0 / (rate * substeps)
+    for key, r, what in _plant_rates(scenario, machine, user):
+        if not math.isfinite(r * step):
+            raise ScenarioError(key, f"{what} overflows", "give a value of a moderate size")
+        if r * step > MAX_RATE_STEP:
+            need = math.ceil(r / (MAX_RATE_STEP * rate))
+            raise ScenarioError(
+                key,
+                f"{what} is a rate of {r:.4g} 1/s, too fast for the integration step of {step:.3g} s "
+                f"(rate x step = {r * step:.3g} > {MAX_RATE_STEP})",
+                f"use simulation.substeps >= {need} (or a higher control_rate), or a smaller value",
+            )
 
 
 #: largest (fastest controller rate) x (integration step) accepted; RK4 is accurate well inside its
