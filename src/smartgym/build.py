@@ -620,7 +620,7 @@ def _plant_rates(scenario: Scenario, machine, user: User) -> list[tuple[str, flo
         damping = machine.b_v + machine.b_d
         key = "machine.b_v" if machine.b_v >= machine.b_d else "machine.b_d"
         out.append((key, damping / m, f"the damping (b_v + b_d) / J = {damping:.4g} / {m:.4g}"))
-        out.append(("machine.k_e1", math.sqrt(abs(machine.k_e1) / m), f"the stiffness sqrt(|k_e1| / J)"))
+        out.append(("machine.k_e1", math.sqrt(abs(machine.k_e1) / m), "the stiffness sqrt(|k_e1| / J)"))
         out.append(("machine.mgl", math.sqrt(machine.mgl / m), "gravity's stiffness sqrt(mgl / J)"))
     return out
 
