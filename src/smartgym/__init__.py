@@ -6,6 +6,7 @@
 >>> result.save("out")
 """
 
+from smartgym.engine import DivergenceError
 from smartgym.results import Result
 from smartgym.scenarios import (
     Scenario,
@@ -20,6 +21,7 @@ from smartgym.simulate import simulate
 __version__ = "0.1.0"
 
 __all__ = [
+    "DivergenceError",
     "Result",
     "Scenario",
     "ScenarioError",

@@ -2,8 +2,10 @@
 
 Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
 one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
-output folder written. An unexpected internal error keeps its traceback (exit status 1). A progress bar is
-drawn on stderr for runs that take more than about a second, and only when stderr is a terminal.
+output folder written. A run that diverges (its state becomes nan or infinite, smartgym.DivergenceError) is
+one ``error: simulation: ...`` line too, exit status 3, and no output folder. An unexpected internal error
+keeps its traceback (exit status 1). A progress bar is drawn on stderr for runs that take more than about a
+second, and only when stderr is a terminal.
 """
 
 from __future__ import annotations
@@ -44,6 +46,12 @@ class InputError(click.ClickException):
 
     def show(self, file: Any = None) -> None:
         click.echo(f"error: {self.format_message()}", err=True)
+
+
+class DivergedRun(InputError):
+    """A run whose state became non-finite: one ``error: simulation: ...`` line, exit status 3."""
+
+    exit_code = 3
 
 
 def _usage_error(exc: click.UsageError) -> InputError:
@@ -318,6 +326,8 @@ def _bad_input(f: Callable[..., Any]) -> Callable[..., Any]:
             return f(*args, **kwargs)
         except ScenarioError as exc:
             raise InputError(str(exc)) from None
+        except smartgym.DivergenceError as exc:
+            raise DivergedRun(f"simulation: {exc}") from None
 
     return wrapped
 

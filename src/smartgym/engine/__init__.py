@@ -1,5 +1,5 @@
 """The simulation engine: compiled closed loops, the Simulator, and the adaptive oracle for tests."""
 
-from smartgym.engine.simulator import ClosedLoop, Trajectory, run
+from smartgym.engine.simulator import ClosedLoop, DivergenceError, Trajectory, run
 
-__all__ = ["ClosedLoop", "Trajectory", "run"]
+__all__ = ["ClosedLoop", "DivergenceError", "Trajectory", "run"]

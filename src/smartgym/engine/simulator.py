@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smartgym._jit import PURE_PYTHON
 from smartgym.engine import closed_loop as cl
 from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, continuous_port, make_io
 from smartgym.machines import RotaryMachine
@@ -40,6 +41,62 @@ class Trajectory:
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
+
+
+class DivergenceError(RuntimeError):
+    """A run whose state became non-finite (nan or infinite): an integration step too large for the dynamics,
+    gains that make the loop unstable, or a non-finite input that reached the plant. ``variable`` names the first
+    recorded quantity that did (``"xdot"``, ``"motor_torque"``..., or a state entry), ``time`` (s) when it was
+    first seen (within one recorded sample), ``value`` its value; the message is one line, ending with a fix."""
+
+    def __init__(self, variable: str, time: float, value: float, step: float):
+        self.variable, self.time, self.value, self.step = variable, float(time), float(value), float(step)
+        super().__init__(
+            f"the run diverged: {variable} became {value} at t = {time:.6g} s; the integration step of "
+            f"{step:.3g} s may be too large for the machine, the user and the gains: try a smaller step "
+            "(more simulation.substeps or a higher control_rate) or smaller gains"
+        )
+
+    def __reduce__(self):  # picklable across worker processes
+        return type(self), (self.variable, self.time, self.value, self.step)
+
+
+#: the recorded columns that are finite in every sound run (the plant, the torques, the ledger): the first
+#: non-finite one names a divergence (the other columns may hold nan by design, e.g. a tank that is off)
+CHECKED_COLUMNS = ("x", "xdot", "user_force", "motor_torque", "stored_energy", "supplied_energy",
+                   "dissipated_energy", "motor_work")  # fmt: skip
+#: the names of the entries of the state y (:func:`initial_state`), for a divergence of the final state
+STATE_NAMES = ("x", "xdot", "supplied_energy", "motor_work", "dissipated_energy")
+
+
+def _first_non_finite(rows: np.ndarray, columns: tuple[str, ...]) -> tuple[int, str, float] | None:
+    """(row, column, value) of the first non-finite entry of the checked columns of ``rows``, else None; column
+    by column (the record is column-major), so that it costs no copy of the record."""
+    best = None
+    for name in CHECKED_COLUMNS:
+        if name not in columns:
+            continue
+        j = columns.index(name)
+        col = rows[:, j]
+        if np.isfinite(col).all():
+            continue
+        i = int(np.argmax(~np.isfinite(col)))
+        if best is None or i < best[0]:
+            best = (i, name, float(col[i]))
+    return best
+
+
+def _diverged(y: np.ndarray, rows: np.ndarray, columns: tuple[str, ...], t_rows: float, t_end: float, dt: float,
+              step: float) -> DivergenceError:  # fmt: skip
+    """The error of a chunk whose final state ``y`` is not finite: the first bad recorded sample (rows from
+    time ``t_rows``, ``dt`` apart), else the state at ``t_end``."""
+    hit = _first_non_finite(rows, columns)
+    if hit is not None:
+        i, name, value = hit
+        return DivergenceError(name, t_rows + i * dt, value, step)
+    j = int(np.argmax(~np.isfinite(y)))
+    name = STATE_NAMES[j] if j < len(STATE_NAMES) else f"the controller's state z[{j - len(STATE_NAMES)}]"
+    return DivergenceError(name, t_end, float(y[j]), step)
 
 
 #: samples per chunk of a decimated run (its full-rate buffer: about 3 MB for 40 columns)
@@ -103,6 +160,7 @@ def run(
             f"mode takes {list(CONTINUOUS_SAFETY_KEYS)})"
         )
     ctrl = loop.controller
+    h = dt / int(substeps)  # the plant's integration step, in both modes
     mp, up, cp = loop.machine.pack(), loop.user.pack(), ctrl.pack()
     if safety is not None and mode == "continuous":
         continuous_port(mp, safety, 1.0 / (control_rate * int(substeps)), loop.machine.inertia_bounds()[0])
@@ -135,16 +193,32 @@ def run(
         k_event = n_steps if not t_event < n_steps * dt else max(k + 1, math.ceil(t_event / dt - 1e-9))
         k1 = min(n_steps, k + chunk, k_event)
         last = k1 == n_steps  # the last chunk also records the state the run ends on
-        if every == 1:
-            step(k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work, io, last)
-        else:
-            step(0, k1 - k, k * dt, dt, int(substeps), y, buf, mp, up, cp, q, out, work, io, last)
-            first = -k % every  # the buffer's first row that is a recorded sample
-            rows = buf[first : k1 - k + (1 if last else 0) : every]
-            rec[(k + first) // every : (k + first) // every + len(rows)] = rows
+        try:
+            if every == 1:
+                step(k, k1, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work, io, last)
+                written = rec[k : k1 + (1 if last else 0)]
+            else:
+                step(0, k1 - k, k * dt, dt, int(substeps), y, buf, mp, up, cp, q, out, work, io, last)
+                first = -k % every  # the buffer's first row that is a recorded sample
+                rows = buf[first : k1 - k + (1 if last else 0) : every]
+                rec[(k + first) // every : (k + first) // every + len(rows)] = rows
+                written = buf[: k1 - k + (1 if last else 0)]
+        except (OverflowError, ZeroDivisionError) as exc:
+            if not PURE_PYTHON:
+                raise
+            # uncompiled, math raises where the kernels (error_model="numpy") give inf or nan
+            raise DivergenceError(f"a quantity ({type(exc).__name__}: {exc})", k * dt, math.inf, h) from None
+        # nan is absorbing: a diverged loop ends its chunk on a non-finite state (a check per chunk, not per step)
+        if not np.isfinite(y).all():
+            raise _diverged(y, written, columns, k * dt, k1 * dt, dt, h)
         k = k1
         if k == k_event and k < n_steps:
             ctrl.on_event(k * dt, y, q)
         if progress is not None:
             progress(k / n_steps)
+    # a quantity that went non-finite and came back (a clamp, a wrapped angle) is still a failed run
+    hit = _first_non_finite(rec, columns)
+    if hit is not None:
+        i, name, value = hit
+        raise DivergenceError(name, i * every * dt, value, h)
     return Trajectory(columns, rec, y.copy(), q.copy(), io)

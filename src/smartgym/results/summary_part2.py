@@ -39,10 +39,10 @@ def offline_fit(df: pd.DataFrame, bins: int = 64, min_spread: float = 0.5) -> tu
     ``bins`` positions, as the paper's off-line fit; nan where the velocities do not spread enough (fewer than 10
     samples, or a velocity range below ``min_spread``). The lines of all bins at once, from per-bin sums of the
     centred samples: slope = S_vf / S_vv, intercept = mean f - slope mean v."""
-    keep = df["t"].to_numpy() >= SETTLE
-    x = np.mod(df["x"].to_numpy()[keep], 2 * math.pi)
-    v = df["xdot"].to_numpy()[keep]
-    f = df["observed_force"].to_numpy()[keep]
+    x, v, f = (df[c].to_numpy() for c in ("x", "xdot", "observed_force"))
+    # a non-finite sample has no bin (np.bincount refuses the index a nan angle gives): it is left out
+    keep = (df["t"].to_numpy() >= SETTLE) & np.isfinite(x) & np.isfinite(v) & np.isfinite(f)
+    x, v, f = np.mod(x[keep], 2 * math.pi), v[keep], f[keep]
     idx = np.minimum((x / (2 * math.pi) * bins).astype(int), bins - 1)
     count = np.bincount(idx, minlength=bins)
     lo, hi = np.full(bins, np.inf), np.full(bins, -np.inf)
