@@ -99,7 +99,10 @@ def build_user(d: dict, seed: int, base_dir: Path) -> User:
         return RandomUser(float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"]))
     if kind == "recorded":
         path = Path(d["file"])
-        return RecordedUser.from_csv(path if path.is_absolute() else base_dir / path)
+        after = d.get("after_end", "refuse")
+        return RecordedUser.from_csv(
+            path if path.is_absolute() else base_dir / path, "hold" if after == "refuse" else after
+        )
     raise ScenarioError("user.kind", f"unknown user kind {kind!r}")
 
 
@@ -307,6 +310,8 @@ def build(scenario: Scenario) -> Plan:
     record_every = _record_every(sim)
     _check_budget(scenario, controller, user, len(BASE_COLUMNS) + len(controller.output_columns), record_every)
     _check_plant_step(scenario, machine, user)
+    if isinstance(user, RecordedUser):
+        _check_recording(scenario, user)
     _check_gain_conditions(scenario, machine, user, controller, float(m0.get("xdot0", 0.0)))
     if hasattr(controller, "gamma"):
         _check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"])
@@ -623,6 +628,63 @@ def _plant_rates(scenario: Scenario, machine, user: User) -> list[tuple[str, flo
         out.append(("machine.k_e1", math.sqrt(abs(machine.k_e1) / m), "the stiffness sqrt(|k_e1| / J)"))
         out.append(("machine.mgl", math.sqrt(machine.mgl / m), "gravity's stiffness sqrt(mgl / J)"))
     return out
+
+
+#: how far (in steps) a recording's row may lie from the integration grid and still count as on it
+GRID_TOLERANCE = 1e-6
+
+
+def _off_grid(times: np.ndarray, step: float) -> np.ndarray:
+    """The entries of ``times`` that do not lie on the grid of multiples of ``step``."""
+    n = times / step
+    return np.abs(n - np.round(n)) > GRID_TOLERANCE * np.maximum(1.0, 1e-9 * np.abs(n))
+
+
+def _check_recording(scenario: Scenario, user: RecordedUser) -> None:
+    """A recording covers the run, from t = 0 to its end, or says what follows it (user.after_end); and its
+    kinks, the rows' times, fall on the plant's step grid. RK4 integrates a force that is linear over each step
+    exactly in time (its stages at t, t + h/2, t + h); a kink inside a step breaks its order: measured, a 1 kHz
+    recording whose rows lie mid-step integrates with a ledger residual 86 times that of the same rows on the
+    grid (docs/reliability.md)."""
+    sim = scenario.data["simulation"]
+    duration, rate, substeps = float(sim["duration"]), float(sim["control_rate"]), int(sim["substeps"])
+    after = scenario.get("user.after_end", "refuse")
+    name = Path(user.source).name
+    if user.t[0] > 0.0:
+        raise ScenarioError(
+            "user.file",
+            f"{name} starts at t = {user.t[0]:.9g} s, after the run's start: the force before it is unknown",
+            "shift its times so that the first row is at t = 0 (or before)",
+        )
+    if user.t[-1] < duration and after == "refuse":
+        raise ScenarioError(
+            "user.file",
+            f"{name} ends at t = {user.t[-1]:.9g} s, before the run's end at {duration:.9g} s",
+            "give a recording of the whole run, or say what follows its end: user.after_end = 'hold', 'zero' or "
+            "'repeat'",
+        )
+    t, _ = user.knots()
+    times = np.asarray(t)
+    if after == "repeat" and times[-1] < duration:
+        times = np.append(times, times[-1] - times[0])  # the period: the repeated rows then lie on the grid too
+    else:
+        times = times[(times > 0.0) & (times < duration)]
+    bad = _off_grid(times, 1.0 / (rate * substeps))
+    if not bad.any():
+        return
+    first = float(times[np.argmax(bad)])
+    fits = [s for s in range(substeps + 1, 65) if not _off_grid(times, 1.0 / (rate * s)).any()]
+    fix = (
+        f"use simulation.substeps = {fits[0]} (a step of {1.0 / (rate * fits[0]):.4g} s), or resample the recording"
+        if fits
+        else f"resample the recording onto multiples of the integration step {1.0 / (rate * substeps):.4g} s"
+    )
+    raise ScenarioError(
+        "user.file",
+        f"{name} has a row at t = {first:.9g} s, inside an integration step of {1.0 / (rate * substeps):.4g} s: RK4 "
+        "cannot resolve the force's kink there",
+        fix,
+    )
 
 
 def _check_plant_step(scenario: Scenario, machine, user: User) -> None:

@@ -15,7 +15,6 @@ raises :class:`ScenarioError`.
 
 from __future__ import annotations
 
-import csv
 import difflib
 import json
 import math
@@ -351,33 +350,15 @@ class Periodic(FieldType):
 
 
 def csv_series(path: Path, key: str) -> None:
-    """Check a recorded (t, value) series: two numeric columns, optional header line, ``#`` comments,
-    at least 2 rows, finite values, strictly increasing t."""
-    hint = "give a CSV of rows 't, F' with finite numbers and strictly increasing t"
+    """Check a recorded (t, F) series with the reader the run uses (:mod:`smartgym.users.recorded`, whose doc
+    is the format: two decimal numbers a row, one comma, an optional header, ``#`` comments, t increasing)."""
+    from smartgym.users.recorded import RecordingError, read_recording
+
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except (OSError, UnicodeDecodeError) as exc:
-        fail(key, f"cannot read {path.name} ({type(exc).__name__})", hint)
-    rows: list[tuple[int, list[float]]] = []
-    for n, cells in enumerate(csv.reader(lines), start=1):
-        if not cells or not "".join(cells).strip() or cells[0].lstrip().startswith("#"):
-            continue
-        try:
-            numbers = [float(c) for c in cells]
-        except ValueError:
-            if not rows and n == 1:  # a header line
-                continue
-            fail(key, f"{path.name} line {n} is not numeric ({show(','.join(cells))})", hint)
-        if len(numbers) != 2:
-            fail(key, f"{path.name} line {n} has {len(numbers)} columns, not 2", hint)
-        if not all(math.isfinite(x) for x in numbers):
-            fail(key, f"{path.name} line {n} holds a non-finite value", hint)
-        rows.append((n, numbers))
-    if len(rows) < 2:
-        fail(key, f"{path.name} has {len(rows)} data rows, needs at least 2", hint)
-    for (_, (t0, _f0)), (n, (t1, _f1)) in zip(rows, rows[1:], strict=False):
-        if t1 <= t0:
-            fail(key, f"{path.name} line {n}: t = {t1:g} does not increase (previous {t0:g})", hint)
+        read_recording(path)
+    except RecordingError as err:
+        fail(key, str(err), "give rows 't, F' of two decimal numbers separated by one comma, t increasing "
+             "(user.kind = 'recorded' in docs/scenarios.md)")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -704,7 +685,21 @@ USER = KindTable(
                     "file",
                     FilePath(csv_series, "a CSV file of (t, F) rows"),
                     "",
-                    "CSV of (t in s, F in N m), relative to the scenario file's folder.",
+                    "CSV of (t in s, F in N m), relative to the scenario file's folder: UTF-8, rows ended by a "
+                    "line feed (or CR LF), each two decimal numbers (no quotes, nan or inf) separated by one comma, "
+                    "blanks and tabs allowed around them; blank lines and lines starting with # skipped; an optional "
+                    "header of two names first; t strictly increasing, from t <= 0; no other control or separator "
+                    "character (smartgym.users.recorded). Every row's time inside the run must fall on the "
+                    "integration step's grid 1/(control_rate substeps), where RK4 resolves the force's kinks.",
+                ),
+                Field(
+                    "after_end",
+                    Choice(("refuse", "hold", "zero", "repeat")),
+                    "",
+                    "A recording that ends before the run: refuse it, or hold its last value, ramp to 0 over one "
+                    "more interval of its last two rows', or ramp back to its first value over that interval and "
+                    "repeat it.",
+                    "refuse",
                 ),
             ),
         ),

@@ -20,6 +20,9 @@ RANDOM = 3
 RECORDED = 4
 FES_MUSCLE = 5
 
+AFTER_HOLD = 0
+AFTER_REPEAT = 1
+
 NO_EFFORT = 0
 EFFORT_STEP = 1
 EFFORT_DECAY = 2
@@ -104,9 +107,13 @@ def user_time_part(up, t):
             f += up[o + 2 * n + i] * math.sin(2.0 * math.pi * up[o + i] * t + up[o + n + i])
         return up[BODY] * f
     if kind == RECORDED:
+        # [n, after, t_0 .. t_n-1, F_0 .. F_n-1]: linear in between, the first value before t_0; after t_n-1 the
+        # last value, or (AFTER_REPEAT) the record again with period t_n-1 - t_0 (models.RecordedUser)
         n = int(up[BODY])
-        ts = BODY + 1
+        ts = BODY + 2
         fs = ts + n
+        if t >= up[ts + n - 1] and int(up[BODY + 1]) == AFTER_REPEAT:
+            t = up[ts] + math.fmod(t - up[ts], up[ts + n - 1] - up[ts])
         if t <= up[ts]:
             return up[fs]
         if t >= up[ts + n - 1]:

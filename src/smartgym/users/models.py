@@ -173,22 +173,49 @@ class RandomUser(User):
         return np.concatenate([_head(k.RANDOM, None), [self.amplitude, n], freqs, phases, weights])
 
 
+#: what a recorded force does after its last row (the loader's default, "refuse", is a refusal of a recording
+#: shorter than the run, so that the engine never extends one silently)
+AFTER_END = ("hold", "zero", "repeat")
+
+
 @dataclass(frozen=True)
 class RecordedUser(User):
-    """A force replayed from a record of (t, F): linear in between, held at the first/last value outside."""
+    """A force replayed from a record of (t, F): linear in between, the first value before the first row, and
+    after the last row, by ``after_end``: ``"hold"`` the last value; ``"zero"`` a linear ramp to 0 over one more
+    interval of the last two rows', then 0; ``"repeat"`` a linear ramp back to the first value over that interval,
+    then the record again, with period t_last - t_first + (t_last - t_prev). The ramps keep the force continuous,
+    with its kinks at the rows' times (and their repeats), where the integrator's steps can start
+    (smartgym.build checks that they do)."""
 
     t: tuple[float, ...]
     F: tuple[float, ...]
     source: str = ""
+    after_end: str = "hold"
+
+    def __post_init__(self):
+        if self.after_end not in AFTER_END:
+            raise ValueError(f"after_end must be one of {AFTER_END}, not {self.after_end!r}")
 
     @classmethod
-    def from_csv(cls, path: str | Path) -> RecordedUser:
-        data = np.genfromtxt(path, delimiter=",", names=None, skip_header=_header_lines(path))
-        data = np.atleast_2d(data)
-        return cls(tuple(data[:, 0]), tuple(data[:, 1]), str(path))
+    def from_csv(cls, path: str | Path, after_end: str = "hold") -> RecordedUser:
+        """The recording of a CSV file, read by the loader's own reader (:mod:`smartgym.users.recorded`)."""
+        from smartgym.users.recorded import read_recording
+
+        t, F = read_recording(path)
+        return cls(t, F, str(path), after_end)
+
+    def knots(self) -> tuple[list[float], list[float]]:
+        """The rows the force interpolates, with the ramp of ``after_end``."""
+        t, F = list(self.t), list(self.F)
+        if self.after_end != "hold":
+            t.append(t[-1] + (t[-1] - t[-2]))
+            F.append(0.0 if self.after_end == "zero" else F[0])
+        return t, F
 
     def pack(self) -> np.ndarray:
-        return np.concatenate([_head(k.RECORDED, None), [len(self.t)], self.t, self.F])
+        t, F = self.knots()
+        mode = k.AFTER_REPEAT if self.after_end == "repeat" else k.AFTER_HOLD
+        return np.concatenate([_head(k.RECORDED, None), [len(t), mode], t, F])
 
 
 @dataclass(frozen=True)
@@ -225,13 +252,3 @@ class FesMuscle(User):
         43. Sampled on a grid that includes both ends, which is exact for a step or a decay (monotone)."""
         up = self.pack()
         return float(self.effectiveness * min(k.effort_factor(up, t) for t in np.linspace(0.0, duration, samples)))
-
-
-def _header_lines(path: str | Path) -> int:
-    with open(path) as fh:
-        first = fh.readline()
-    try:
-        [float(v) for v in first.split(",")]
-        return 0
-    except ValueError:
-        return 1
