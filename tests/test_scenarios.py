@@ -344,13 +344,13 @@ BAD = [
         "csv-columns",
         ({"user": {"kind": "recorded", "file": "f.csv"}}, "0,1\n1,2,3\n"),
         "user.file",
-        "f.csv line 2 has 3 columns",
+        "f.csv line 2, column 4: expected 2 values separated by one comma",
     ),
     (
         "csv-text",
         ({"user": {"kind": "recorded", "file": "f.csv"}}, "t,F\n0,1\n1,x\n"),
         "user.file",
-        "line 3 is not numeric",
+        "f.csv line 3, column 3: 'x' is not a decimal number",
     ),
     (
         "csv-decreasing",
@@ -359,12 +359,12 @@ BAD = [
         "does not increase",
     ),
     ("csv-one-row", ({"user": {"kind": "recorded", "file": "f.csv"}}, "t,F\n0,1\n"), "user.file", "needs at least 2"),
-    ("csv-nan", ({"user": {"kind": "recorded", "file": "f.csv"}}, "0,1\n1,nan\n"), "user.file", "non-finite"),
+    ("csv-nan", ({"user": {"kind": "recorded", "file": "f.csv"}}, "0,1\n1,nan\n"), "user.file", "f.csv line 2, column 3: 'nan' is not a decimal number"),
     (
         "csv-binary",
         ({"user": {"kind": "recorded", "file": "f.csv"}}, b"\xff\xfe\x00"),
         "user.file",
-        "cannot read f.csv",
+        "f.csv line 1, column 1: not UTF-8 text",
     ),
     # syntax
     ("toml-syntax", lambda t: t.replace("[machine]", "[machine"), "<string>", "invalid TOML"),

@@ -203,10 +203,11 @@ def run(
                 rows = buf[first : k1 - k + (1 if last else 0) : every]
                 rec[(k + first) // every : (k + first) // every + len(rows)] = rows
                 written = buf[: k1 - k + (1 if last else 0)]
-        except (OverflowError, ZeroDivisionError) as exc:
+        except (OverflowError, ZeroDivisionError, ValueError) as exc:
             if not PURE_PYTHON:
                 raise
-            # uncompiled, math raises where the kernels (error_model="numpy") give inf or nan
+            # uncompiled, math raises (range, domain, division) where the kernels (error_model="numpy") give inf or
+            # nan
             raise DivergenceError(f"a quantity ({type(exc).__name__}: {exc})", k * dt, math.inf, h) from None
         # nan is absorbing: a diverged loop ends its chunk on a non-finite state (a check per chunk, not per step)
         if not np.isfinite(y).all():
