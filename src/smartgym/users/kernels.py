@@ -113,7 +113,9 @@ def user_time_part(up, t):
         ts = BODY + 2
         fs = ts + n
         if t >= up[ts + n - 1] and int(up[BODY + 1]) == AFTER_REPEAT:
-            t = up[ts] + math.fmod(t - up[ts], up[ts + n - 1] - up[ts])
+            period = up[ts + n - 1] - up[ts]
+            u = t - up[ts]
+            t = up[ts] + (u - period * math.floor(u / period))  # math.fmod, which numba lacks
         if t <= up[ts]:
             return up[fs]
         if t >= up[ts + n - 1]:
