@@ -488,9 +488,10 @@ def _record_every(sim: dict) -> int:
 #: MemoryError
 MAX_RECORD_BYTES = 2**32
 #: the most RK4 steps of the plant a run may take, control periods x substeps (an 8 h session at 1 kHz is
-#: 2.9e7): beyond, a run would take hours, so that a substeps or a rate off by orders of magnitude is refused
-#: rather than a process that seems to hang
-MAX_INTEGRATION_STEPS = 10**9
+#: 2.9e7): measured 0.7-2 us a step on top of the controller's update (2-14 us a control period, Part II the
+#: slowest), 1e8 steps are one to a few minutes; beyond, a substeps or a rate off by orders of magnitude would
+#: seem to hang, so it is refused
+MAX_INTEGRATION_STEPS = 10**8
 
 
 def _check_time(duration: float, rate: float) -> None:
