@@ -260,6 +260,14 @@ CASES = [
     ("fault-on-the-torque-sensor", "crank-safety", sub('signal = "all"', 'signal = "torque"'), "faults[0].signal"),
     ("fault-without-start", "crank-safety", sub("start = 8.0\n", ""), "faults[0].start"),
     ("negative-fault-duration", "crank-safety", sub("duration = 0.05", "duration = -0.05"), "faults[0].duration"),
+    # what the step cannot resolve, and the run's budget (issue 12)
+    ("faults-without-safety", "crank-safety", {"safety": DELETE}, "faults"),
+    ("damper-too-stiff-for-the-step", "crank-part1", {"user": {"kind": "damper", "c": 1e4}, "controller.hill": {"a": 20.0, "b": 4.0}}, "user.c"),
+    ("hill-slope-too-stiff-for-the-step", "crank-part1", {"user.b": 1e4}, "user.b"),
+    ("elbow-damping-too-stiff", "elbow-icl", {"machine.b_d": 1e3}, "machine.b_d"),
+    ("substeps-beyond-the-budget", "crank-part1", {"simulation.substeps": 10**8}, "simulation.substeps"),
+    ("delay-longer-than-the-run", "crank-safety", sub('kind = "stale"', 'kind = "delay"\nsize = 1e6'), "faults[0].size"),
+    ("search-log-beyond-the-budget", "kapadia-sec6", {"reference.max_evaluations": 10**12}, "reference.max_evaluations"),
     # recorded data
     ("recorded-file-missing", "crank-part1", {"user": {"kind": "recorded", "file": "missing.csv"}}, "user.file"),
     ("recorded-file-is-a-folder", "crank-part1", {"user": {"kind": "recorded", "file": "."}}, "user.file"),
