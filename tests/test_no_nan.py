@@ -255,3 +255,22 @@ def test_good_recordings_run_as_validated(tmp_path):
         assert read_recording(tmp_path / "f.csv") == expected
         user = RecordedUser.from_csv(tmp_path / "f.csv")
         assert (user.t, user.F) == expected
+
+
+def test_part2_from_a_runaway_start_stops_instead_of_saving_nan(tmp_path):
+    """Found by tests/test_fuzz_runs.py on the code before issue 12: Part II on a unit-inertia crank started at
+    xdot0 = -1000 rad/s, sampled at 2 kHz behind the supervisor, saved a time series whose stored energy ends in
+    nan, with exit 0 ("passive: yes"). Now the run stops: one line, exit 3, no output folder."""
+    d = base("crank-part2", duration=0.02, mode="sampled", control_rate=2000.0, substeps=1)
+    d["machine"] = {"kind": "rotary", "inertia": {"cos": [1.0]}, "x0": 0.0, "xdot0": -1000.0}
+    d["user"] = {"kind": "random", "amplitude": 1.0, "bandwidth": 1.0, "components": 2, "seed": 0}
+    c = d["controller"]
+    c.update(gamma=20.0, energy_margin=1.0, flywheel_inertia=1.0, basis={"kind": "fourier", "size": 1})
+    c["bounds"] = {"a_min": 5.0, "b_min": 1.0, "b_max": 3.0}
+    c["adaptation"] = {"observer_rate": math.e, "forgetting": 1.0, "gain": 1.0}
+    c["training"] = {"v_high": 0.79, "v_low": 0.40, "turns": 1.0, "filter_rate": 1.0}
+    c["supervisor"].update(rule="stochastic", threshold=1.0, gamma1=1.0, seed=0, spline_time=0.0, dwell_turns=1.0)
+    d["safety"] = {"torque_limit": 30.0, "velocity_limit": 30.0, "force_range": 60.0, "watchdog_timeout": 0.005,
+                   "passivity": "tank"}  # fmt: skip
+    result, out = cli_run(tmp_path, d)
+    assert_one_line(result, 3, "error: simulation: the run diverged: ", out)
