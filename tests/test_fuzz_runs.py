@@ -14,8 +14,8 @@ never a traceback, never another exit status. The outcomes are counted, written 
 (default ``/tmp/smartgym-fuzz-runs-counts.json``) and printed at the end of the module (docs/reliability.md).
 
 Cases: the hypothesis profile's (``ci``: 20, ``deep``: 5,000), or ``SMARTGYM_FUZZ_RUNS`` (e.g. 5000). The figures
-cost seconds a case (a run of 0.1 s takes milliseconds): one case in 10 draws them, the others save every file
-but the PNGs (``SMARTGYM_FUZZ_FIGURES=all`` or ``none`` to change that).
+cost seconds a case (a run of 0.1 s takes milliseconds): a drawn share of the cases (about a third, hypothesis
+favouring the first choice) draws them, the others save every file but the PNGs (``SMARTGYM_FUZZ_FIGURES=all`` or ``none`` to change that).
 """
 
 from __future__ import annotations
