@@ -359,7 +359,12 @@ BAD = [
         "does not increase",
     ),
     ("csv-one-row", ({"user": {"kind": "recorded", "file": "f.csv"}}, "t,F\n0,1\n"), "user.file", "needs at least 2"),
-    ("csv-nan", ({"user": {"kind": "recorded", "file": "f.csv"}}, "0,1\n1,nan\n"), "user.file", "f.csv line 2, column 3: 'nan' is not a decimal number"),
+    (
+        "csv-nan",
+        ({"user": {"kind": "recorded", "file": "f.csv"}}, "0,1\n1,nan\n"),
+        "user.file",
+        "f.csv line 2, column 3: 'nan' is not a decimal number",
+    ),
     (
         "csv-binary",
         ({"user": {"kind": "recorded", "file": "f.csv"}}, b"\xff\xfe\x00"),
