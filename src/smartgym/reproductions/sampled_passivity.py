@@ -38,7 +38,9 @@ SUPERVISOR = {
 RANDOM_USER = {"kind": "random", "amplitude": 10.0, "bandwidth": 10.0, "seed": 1}
 
 
-def _scenario(name: str, rate: float | None, encoder: float, layer: bool, user: dict | None = None, **controller):
+def _scenario(
+    name: str, rate: float | None, encoder: float, layer: bool, user: dict | None = None, supervised=True, **controller
+):
     d = copy.deepcopy(load_scenario(builtin_path(name)).data)
     d["simulation"].pop("output_rate", None)
     d["simulation"]["duration"] = DURATION
@@ -53,6 +55,8 @@ def _scenario(name: str, rate: float | None, encoder: float, layer: bool, user: 
         return parse_scenario(d)
     # the plant itself is continuous: integrated at 0.5 ms or finer whatever the controller's rate
     d["simulation"].update(mode="sampled", control_rate=rate, substeps=max(1, int(math.ceil(2000.0 / rate))))
+    if not supervised:  # the law alone, its torque held over each period: the departure sampling itself makes
+        return parse_scenario(d)
     d["safety"] = dict(SUPERVISOR[name], passivity="tank" if layer else "off")
     d["faults"] = [{"kind": "quantization", "signal": "position", "start": 0.0, "size": encoder}] if encoder else []
     return parse_scenario(d)
@@ -159,14 +163,17 @@ def reproduce(outdir: Path, progress=None) -> dict:
             "; ".join(f"{r['rate_hz']:g} Hz: margin {r['margin_J']:.3g} J" for r in stiff),
         )
     )
-    rise = [r for r in rows if r["scenario"] == "kapadia-sec6" and r["case"] == "own user" and r["layer"] == "off"
-            and isinstance(r["rate_hz"], float)]  # fmt: skip
+    # the RISE law alone, without the supervisor: the supervisor sends no torque before two samples agree, and the
+    # user's push over that first period is energy that hides the hold's small departure (the crank starts at rest
+    # against the user's 16 N m)
+    rise = [(rate, simulate(_scenario("kapadia-sec6", rate, 0.0, False, supervised=False))) for rate in RATES]
+    rise = [(rate, r.summary["passivity"]["margin"]) for rate, r in rise]
     checks.append(
         check(
             "and the RISE loop, whose margin on its own user is 0 J in continuous time (Theorem 2), falls below zero "
-            "when sampled (by little)",
-            min(r["margin_J"] for r in rise) < 0.0,
-            "; ".join(f"{r['rate_hz']:g} Hz: {r['margin_J']:.3g} J" for r in rise if r["encoder_rad"] == 0.0),
+            "when sampled (by little; the law alone, its torque held)",
+            min(m for _, m in rise) < 0.0,
+            "; ".join(f"{rate:g} Hz: {m:.3g} J" for rate, m in rise),
         )
     )
     own = [r for r in rows if r["case"] == "own user" and r["scenario"] in ("crank-part1", "crank-part2")
