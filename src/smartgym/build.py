@@ -463,7 +463,7 @@ def _safety(scenario: Scenario, machine, control_rate: float) -> tuple[dict | No
     if d is None:
         if faults:
             # without the supervisor nothing stands between a corrupted sensor and the law: a nan fault reaches
-            # the plant as a nan torque (issue 12)
+            # the plant as a nan torque
             raise ScenarioError(
                 "faults",
                 f"{len(faults)} injected fault(s) but no [safety] table: without the supervisor a faulty "

@@ -130,7 +130,7 @@ def summarize_part2(scenario: Scenario, plan: Plan, df: pd.DataFrame, final_stat
         est["a_best"], est["b_best"] = best["a_best"], best["b_best"]
     out["pinned_bounds"] = P2.pinned(c, theta, truth_a, truth_b)
     out["headline"] = P2.headline(out)
-    # what a person wants to know first (issue 3): the identified strength curve, the optimal exercise and how
+    # what a person wants to know first: the identified strength curve, the optimal exercise and how
     # close the user came to it, how much training it took, and the energy ledger (passivity)
     out["figures"] = [
         "hill_parameters", "optimal_velocity", "reference_modes", "energy_ledger", "velocity_tracking",

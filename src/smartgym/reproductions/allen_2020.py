@@ -9,7 +9,7 @@ exponential decay once they are on, eqs. 27-28 on the stacks, and eq. 43's gains
 Not checked: the tracking statistics (0.14 +/- 1.17 deg, 0.004 +/- 1.18 deg/s, RMS 1.18 and 1.18). The
 simulated muscle is idealized (torque b_m times the pulse width, no activation dynamics), and the run tracks
 12-18x better than the paper: that is not agreement, so the reproduction shows them as NOT COMPARABLE instead
-of a pass, until a physiological muscle (a later issue) makes a comparison in both directions meaningful.
+of a pass, until a physiological muscle model (not in smartgym yet) makes a comparison in both directions meaningful.
 
 Beyond the paper: the same controller in a fixed-rate loop (sampled mode, compared with the continuous run both
 ways), an arm 30% heavier curling 4x faster (whose stacks pass the threshold only with the selection of
@@ -109,7 +109,7 @@ def reproduce(outdir: Path, progress=None) -> dict:
             f"idealized user, {ratio['position']:.0f}x (position) and {ratio['velocity']:.0f}x (velocity) better than "
             f"the paper: {pe['mean']:.4f} +/- {pe['std']:.4f} deg (RMS {pe['rms']:.4f}), {ve['mean']:.4f} +/- "
             f"{ve['std']:.4f} deg/s (RMS {ve['rms']:.4f}). The muscle is b_m times the pulse width (no activation "
-            "dynamics, recruitment or delay): a physiological muscle is a later issue",
+            "dynamics, recruitment or delay): smartgym has no physiological muscle model yet",
         )
     ]
     for which, label in (("motor", "motor theta_e"), ("fes", "FES theta_m")):

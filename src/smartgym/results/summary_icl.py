@@ -34,7 +34,7 @@ def statistics(values: np.ndarray) -> dict:
 IDEALIZED_USER = (
     "idealized user: the muscle's torque is b_m times the delivered pulse width, with no activation dynamics, "
     "no nonlinear recruitment and no delay, and the arm's parameters are the model's, so the tracking errors are "
-    "not comparable with the paper's (a physiological muscle model is a later issue)"
+    "not comparable with the paper's (smartgym has no physiological muscle model yet)"
 )
 
 

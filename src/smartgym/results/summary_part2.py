@@ -219,7 +219,7 @@ def _range(v) -> str:
 
 
 def headline(summary: dict) -> list[dict]:
-    """What a person wants to know first (issue 3): strength, optimum, closeness, training, passivity."""
+    """What a person wants to know first: strength, optimum, closeness, training, passivity."""
     est, sup, opt = summary["estimates"], summary["supervisor"], summary["optimality"]
     items = [
         _item("identified strength a(x), mean (min..max)", _range(est["a_hat"]), "N m"),

@@ -29,7 +29,7 @@ def best_setpoint(user, rho: float, lo: float, hi: float) -> float | None:
 
 
 def extremum(controller, q: np.ndarray, user, t_end: float) -> dict:
-    """``summary["extremum"]`` (issue 4's contract): the final set-point and every experiment of the search."""
+    """``summary["extremum"]`` (the output contract, README): the final set-point and every experiment of the search."""
     r = controller.reference
     out = {
         "method": r.method,
