@@ -557,3 +557,109 @@ def test_save_of_a_run_with_nonfinite_values(tmp_path):
     """The whole folder is written: figures drawn, NaN/inf as null in summary.json."""
     outdir = save_result(_with_nonfinite(make_result()), tmp_path / "out")
     assert len(list((outdir / FIGURES_DIR).glob("*.png"))) == len(figures.render_figures(make_result()))
+
+
+#: the fuzz's case (tests/test_fuzz_runs.py), as it drew it
+FUZZ_ELBOW = """
+name = "elbow-icl"
+faults = []
+
+[simulation]
+duration = 0.02
+mode = "sampled"
+control_rate = 2000.0
+substeps = 1
+seed = 0
+torque_noise = 0.0
+
+[machine]
+kind = "elbow"
+inertia = 0.1
+mgl = 0.0
+theta0 = 1.5707963267948966
+k_e1 = 1.5000818122737702e-273
+k_e2 = 1.8849004555612523
+b_v = 0.0
+b_d = 0.0
+motor_gain = 0.5
+x0 = 0.4858290842491686
+xdot0 = 0.0
+
+[user]
+kind = "fes_muscle"
+effectiveness = 0.05
+pulse_width_max = 100.0
+
+[objective]
+rho = 1.0
+
+[reference]
+kind = "trajectory"
+offset = 0.4858290842491686
+amplitude = 0.23690301137443154
+period = 2.0
+
+[controller]
+kind = "icl_switched"
+k1 = 1.0
+k2 = 149.58677306519448
+k3 = 6.2280784658815564
+k4 = 9.708380139670663
+k_m = 5.0
+alpha = 1.9862675020187903
+gamma_motor = [
+    210.0,
+    5.0,
+    0.05,
+    0.01,
+    2.0,
+]
+gamma_fes = [
+    95.0,
+    20.0,
+    0.05,
+    0.05,
+    15.0,
+]
+theta_motor0 = [
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+]
+theta_fes0 = [
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+]
+eigen_threshold = 0.07798163350582075
+window = 0.4775
+stack_size = 5
+stack_interval = 0.0095
+gain_condition = "refuse"
+
+[safety]
+torque_limit = 10.0
+velocity_limit = 6.0
+force_range = 20.0
+watchdog_timeout = 0.005
+passivity = "tank"
+"""
+
+
+def test_a_figure_of_finite_values_beyond_the_plots_range_still_draws(tmp_path):
+    """Found by the fuzz: an elbow whose true elastic stiffness k_e1 is 1.5e-273 N m/rad, and whose initial
+    estimates are 0, has relative estimate errors near 1e273, finite, and the log axis of Fig. 4 overflowed
+    matplotlib's tick arithmetic (OverflowError, a traceback from `smartgym run`). The run saves whole, every
+    figure included."""
+    import tomllib
+
+    import smartgym
+    from smartgym.scenarios import parse_scenario
+
+    r = smartgym.simulate(parse_scenario(tomllib.loads(FUZZ_ELBOW)))
+    out = r.save(tmp_path / "out")
+    assert (out / "figures" / "icl_estimate_errors.png").stat().st_size > 0

@@ -181,9 +181,10 @@ def render_pngs(result: Result, dpi: int = DPI) -> dict[str, bytes]:
     for name, fig in render_figures(result).items():
         try:
             pngs[name] = figure_to_png(fig, dpi)
-        except Exception as exc:  # drawing, not building, failed on the non-finite data
-            if not bad:
-                raise
+        except Exception as exc:
+            # drawing, not building, failed: on non-finite data, or on finite values beyond what matplotlib's
+            # tick arithmetic can take (a log axis over 1e-12 .. 1e290 overflows it); the run's data is saved
+            # whole, and the figure says why it is not drawn
             with matplotlib.rc_context(STYLE):
                 pngs[name] = figure_to_png(_not_drawn(name, bad, exc), dpi)
     return pngs
@@ -235,12 +236,14 @@ def _note_nonfinite(fig: Figure, bad: Mapping[str, int]) -> None:
 
 
 def _not_drawn(name: str, bad: Mapping[str, int], exc: BaseException) -> Figure:
-    """A figure that says why ``name`` could not be drawn from a run with non-finite values."""
+    """A figure that says why ``name`` could not be drawn (a run with non-finite values, or values beyond what
+    the plotting arithmetic can take)."""
     fig = Figure(layout="constrained")
     ax = fig.add_subplot()
     ax.set_axis_off()
     reason = " ".join(str(exc).split())[:90]
-    ax.text(0.5, 0.5, f"{name}: not drawn\n{_nonfinite_text(bad)}\n({type(exc).__name__}: {reason})",
+    why = _nonfinite_text(bad) if bad else "values beyond what the plot can draw"
+    ax.text(0.5, 0.5, f"{name}: not drawn\n{why}\n({type(exc).__name__}: {reason})",
             ha="center", va="center", fontsize=8.5, wrap=True, transform=ax.transAxes)  # fmt: skip
     return fig
 

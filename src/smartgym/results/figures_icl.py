@@ -145,7 +145,10 @@ def icl_estimate_errors(result: Result) -> Figure | None:
             return None
         for i in range(5):
             err = relative_errors(_col(result, f"theta_{which}_{i}"), truth[i])
-            ax.semilogy(*_envelope(t, np.maximum(err, 1e-12)), color="k", lw=1.0, ls=STYLES[i], label=NAMES[i])
+            # the log axis spans 1e-12 .. 1e12: a relative error beyond it (a true parameter near zero) is off the
+            # scale, not a reason for the figure to fail
+            err = np.clip(err, 1e-12, 1e12)
+            ax.semilogy(*_envelope(t, err), color="k", lw=1.0, ls=STYLES[i], label=NAMES[i])
         ax.axhline(0.05, color="0.4", lw=0.8, ls=":")
         ax.set_ylabel(label + " error")
         ax.set_xlim(t[0], t[-1])
