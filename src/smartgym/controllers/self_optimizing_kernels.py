@@ -174,6 +174,21 @@ def harmonics_offset(cp, n):
 
 
 @kernel(inline=True)
+def _project_blocks(cp, bo, src, so_, dy, tho, n_basis, a_lo, b_lo, b_hi, out, wo, ma, mb, st):
+    """The projection of the update ``dy[tho:]`` of a_hat's and b_hat's blocks (eqs. 24-25) onto the bounds
+    ``a >= a_lo``, ``b_lo <= b <= b_hi`` of the estimate ``src[so_:]``; at an RK4 stage (``st >= 0``) on the facets
+    found at the step's start (:func:`project_update_staged`)."""
+    if st < 0:
+        project_update(cp, bo, src, so_, dy, tho, a_lo, math.inf, out, wo, ma)
+        project_update(cp, bo, src, so_ + n_basis, dy, tho + n_basis, b_lo, b_hi, out, wo, mb)
+    else:
+        ca = candidates_offset(cp, 2 * n_basis)
+        cb = ca + stage_candidates_size(cp, bo)
+        project_update_staged(cp, bo, src, so_, dy, tho, a_lo, math.inf, out, wo, ma, ca, st)
+        project_update_staged(cp, bo, src, so_ + n_basis, dy, tho + n_basis, b_lo, b_hi, out, wo, mb, cb, st)
+
+
+@kernel(inline=True)
 def narrowed(cp, q, t):
     """True while the projection keeps the bounds narrowed around the snapshot theta*_k (``controller.bounds.
     narrowing``; see :meth:`smartgym.controllers.self_optimizing.SelfOptimizingController.on_event`): in a control
@@ -418,23 +433,15 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
     slot = max(st, 0)
     ma = mo + slot * msz
     mb = mo + (N_MEMORIES + slot) * msz
-    # the set projected on: the wide bounds, or those narrowed around the snapshot, for theta_hat - theta*_k
-    src, so_ = y, tho
-    a_lo, b_lo, b_hi = cp[A_MIN], cp[B_MIN], cp[B_MAX]
+    # the set projected on: the wide bounds, or those narrowed around the snapshot, for theta_hat - theta*_k.
+    # Two call sites, each on one array: a projection reading an array that may be y or out (a phi of the two)
+    # was measured 10% slower on the whole Part II run, narrowing off.
     if narrowed(cp, q, t):
         so_ = shift_offset(cp, n)
         shift_estimate(y, tho, q, out, so_, n, 1.0)
-        src = out
-        a_lo, b_lo, b_hi = -q[Q_DA], -q[Q_DB], q[Q_DB]
-    if st < 0:
-        project_update(cp, bo, src, so_, dy, tho, a_lo, math.inf, out, wo, ma)
-        project_update(cp, bo, src, so_ + n_basis, dy, tho + n_basis, b_lo, b_hi, out, wo, mb)
+        _project_blocks(cp, bo, out, so_, dy, tho, n_basis, -q[Q_DA], -q[Q_DB], q[Q_DB], out, wo, ma, mb, st)
     else:
-        # the step's stages project on the facets found at its start (project_update_staged)
-        ca = candidates_offset(cp, n)
-        cb = ca + stage_candidates_size(cp, bo)
-        project_update_staged(cp, bo, src, so_, dy, tho, a_lo, math.inf, out, wo, ma, ca, st)
-        project_update_staged(cp, bo, src, so_ + n_basis, dy, tho + n_basis, b_lo, b_hi, out, wo, mb, cb, st)
+        _project_blocks(cp, bo, y, tho, dy, tho, n_basis, cp[A_MIN], cp[B_MIN], cp[B_MAX], out, wo, ma, mb, st)
     mu = cp[MU]
     for i in range(n):
         dy[tho + i] *= mu
