@@ -15,8 +15,8 @@ import numpy as np
 from smartgym.build import build
 from smartgym.controllers import icl_kernels as icl
 from smartgym.controllers import rise_kernels as rise
-from smartgym.engine import run
 from smartgym.engine.safety import events
+from smartgym.simulate import run_plan
 from test_safety import scenario
 
 OFFSET = 0.05  # rad
@@ -25,8 +25,7 @@ OFFSET = 0.05  # rad
 def _run(name, duration):
     bias = dict(kind="bias", signal="position", start=0.0, duration=1e9, size=OFFSET)
     plan = build(scenario(name, [bias], duration=duration))
-    traj = run(plan.loop, plan.duration, mode=plan.mode, control_rate=plan.control_rate, substeps=plan.substeps,
-               x0=plan.x0, xdot0=plan.xdot0, safety=plan.safety, faults=list(plan.faults))  # fmt: skip
+    traj = run_plan(plan)
     assert not events(traj.io), "the offset must go unseen"
     return plan, traj
 

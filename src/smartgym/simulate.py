@@ -19,12 +19,10 @@ from smartgym.users import HillUser
 GRID = 256
 
 
-def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:
-    """Run a scenario (a :class:`Scenario` or the path of a TOML file) and summarize it."""
-    if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
-    plan = build(scenario)
-    traj = run(
+def run_plan(plan: Plan, progress: Callable[[float], None] | None = None):
+    """The engine's run of a built plan (:func:`smartgym.build.build`), every setting from the plan: the
+    :class:`~smartgym.engine.simulator.Trajectory`, without the summary."""
+    return run(
         plan.loop,
         plan.duration,
         mode=plan.mode,
@@ -39,6 +37,14 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
         safety=plan.safety,
         faults=list(plan.faults),
     )
+
+
+def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:
+    """Run a scenario (a :class:`Scenario` or the path of a TOML file) and summarize it."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    plan = build(scenario)
+    traj = run_plan(plan, progress)
     df = pd.DataFrame(traj.data, columns=list(traj.columns), copy=False)
     if plan.loop.controller.kind == "self_optimizing":
         # categorical: the codes are the kernel's own, so the column costs no string per sample
