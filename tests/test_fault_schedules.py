@@ -22,13 +22,12 @@ Reference values, each derived from the supervisor's rules (smartgym.engine.safe
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
 import smartgym
 from smartgym.build import build
+from smartgym.simulate import run_plan
 from test_safety import ENCODER, SAFETY, WATCHDOG, integration_error, scenario, tank_tolerance
 
 DURATION = 1.0
@@ -43,7 +42,8 @@ JUMPS = [("spike", "position", 0.2), ("spike", "velocity", 5.0), ("spike", "all"
          ("bias", "velocity", -5.0), ("bias", "all", -5.0)]  # fmt: skip
 UNSEEN = [("delay", "position", 0.002), ("delay", "velocity", 0.002), ("delay", "force", 0.002),
           ("delay", "all", 0.002), ("quantization", "position", ENCODER), ("quantization", "velocity", 0.01),
-          ("quantization", "force", 0.05), ("torque_saturation", "torque", 2.0), ("bias", "force", 0.5)]  # fmt: skip
+          ("quantization", "force", 0.05), ("quantization", "all", ENCODER), ("torque_saturation", "torque", 2.0),
+          ("bias", "force", 0.5)]  # fmt: skip
 
 
 def fault_cases():
@@ -109,20 +109,8 @@ SETUPS = [("zero_torque", "tank"), ("brake", "tank"), ("brake", "off")]
 
 
 def run_case(name, faults, safe_state, passivity):
-    sc = scenario(name, faults, duration=DURATION, safe_state=safe_state, brake_gain=2.0, passivity=passivity)
-    plan = build(sc)
-    traj = smartgym.engine.run(
-        plan.loop,
-        plan.duration,
-        mode=plan.mode,
-        control_rate=plan.control_rate,
-        substeps=plan.substeps,
-        x0=plan.x0,
-        xdot0=plan.xdot0,
-        safety=plan.safety,
-        faults=list(plan.faults),
-    )
-    return plan, traj
+    plan = build(scenario(name, faults, duration=DURATION, safe_state=safe_state, brake_gain=2.0, passivity=passivity))
+    return plan, run_plan(plan)
 
 
 @pytest.mark.parametrize(("safe_state", "passivity"), SETUPS)
@@ -193,9 +181,8 @@ def test_the_cases_cover_every_kind_signal_and_start():
         if kind in ("dropout", "stale"):
             signals = ("all",)  # they act on the whole frame
         for signal in signals:
-            assert (kind, signal) in kinds or kind in ("delay", "quantization", "bias"), (kind, signal)
+            assert (kind, signal) in kinds, (kind, signal)
     starts = {f["start"] for faults, _ in CASES for f in faults}
     assert {0.0, MID, DURATION} <= starts
     assert any(f["start"] + f["duration"] > DURATION for faults, _ in CASES for f in faults)
     assert any(len(faults) > 1 for faults, _ in CASES)
-    assert not math.isnan(DURATION)
