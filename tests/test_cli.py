@@ -484,10 +484,13 @@ def test_validate_prints_the_assumptions_it_checked(runner, tmp_path):
 
 def test_validate_prints_each_papers_condition(runner):
     """Part II Theorem 1's band with crank-part2's bounds (a_min 28, b_max 4.4, F_min = 0.05 a_min = 1.4 N m:
-    (28 - 1.4)/4.4 = 6.045 rad/s against v_high = 6); Kapadia eq. 21 with kapadia-sec6's beta = 2; Allen
+    (28 - 1.4)/4.4 = 6.045 rad/s against v_high = 6) and Part I eqs. 13-14 over that band: max M(x) = 0.5 +
+    sqrt(0.08^2 + 0.03^2) = 0.5854 kg m^2, so max 1/2 M V^2 = 10.70 J, and Ebar = 1.25 of it (the default
+    energy_margin 0.25) = 13.37 J; Kapadia eq. 21 with kapadia-sec6's beta = 2; Allen
     eq. 43 with elbow-icl's alpha = 1 against 1/2 and k2 = 25."""
     part2 = runner.invoke(cli, ["validate", "crank-part2"]).stdout
     assert "Part II Theorem 1, V_high < (a_min - F_min)/b_max (F_min = 1.4 N m): 6 rad/s < 6.045 rad/s" in part2
+    assert "Part I eqs. 13-14, Ebar > max_x 1/2 M V^2 over the band V < 6.045 rad/s: 13.37 J > 10.7 J" in part2
     rise = runner.invoke(cli, ["validate", "kapadia-sec6"]).stdout
     assert re.search(r"Kapadia Theorem 1 \(eq\. 21\), beta1 \+ beta2 > zeta1 \+ zeta2 .*: 2 N m/s > ", rise), rise
     icl = runner.invoke(cli, ["validate", "elbow-icl"]).stdout

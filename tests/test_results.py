@@ -475,6 +475,25 @@ def test_stale_cleanup_touches_only_its_own_kind(tmp_path):
     assert (parent / "g" / "summary.json").read_text() == "{}"
 
 
+def test_reproduction_killed_mid_write_is_cleaned_by_the_next(tmp_path):
+    """A reproduction writes its index through the same hidden naming as a save: what a killed one left (a
+    dead pid's folder holding a run's output and a PNG) goes at the next reproduction in that folder; a
+    dead pid's folder holding anything else stays."""
+    from smartgym.reproductions.common import write_index
+    from smartgym.results import save
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = tmp_path / f".repro.tmp-{save._host()}-{int(dead.stdout)}-0123abcd"
+    save_result(make_result(), stale / "run-1")
+    (stale / "comparison.png").write_bytes(b"")
+    foreign = tmp_path / f".other.tmp-{save._host()}-{int(dead.stdout)}-0123abcd"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("precious")
+    write_index(tmp_path / "repro", "a reproduction", [], [], {})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [foreign.name, "repro"]
+    assert (foreign / "notes.txt").read_text() == "precious"
+
+
 # -- figures of runs with non-finite data (issue 12, section 1) -------------------------------------
 def _with_nonfinite(result: Result, whole: str | None = None) -> Result:
     """``result`` with +inf at the first sample (a fault at t = 0), NaN in the middle and -inf at the end of

@@ -416,3 +416,29 @@ def test_estimate_pinned_at_a_min_is_reported_in_the_summary_and_on_the_terminal
     assert pins["a_min"]["truth_beyond_fraction"] == pytest.approx(1 - math.acos(4 / math.sqrt(45)) / math.pi, abs=1e-3)
     lines = _summary_lines(s)
     assert any("pinned at the projection bound a_min" in line and "70.3%" in line for line in lines)
+
+
+def test_offline_fit_of_a_user_who_tired_fits_them_after_the_change():
+    """Part II Sec. V's off-line fit judges the final estimate, so it must fit the user the estimate ends on:
+    samples on F = 20 - 4 v before a step of the effort to 0.8 at t = 150 s and on F = 0.8 (20 - 4 v) = 16 -
+    3.2 v after it (noise-free lines: the least-squares fit is exact). Fitted from the step on (the time
+    ``user_steady_since`` finds from the user's effort), a = 16, b = 3.2; over the whole run it would be a
+    blend of the two people."""
+    import pandas as pd
+
+    from smartgym.results.summary_part2 import offline_fit, user_steady_since
+
+    user = AffineHillUser(P.constant(20.0), P.constant(4.0), effort=Effort("step", at=150.0, factor=0.8))
+    assert user_steady_since(user, 300.0) == pytest.approx(150.0, abs=0.1)
+    assert user_steady_since(AffineHillUser(P.constant(20.0), P.constant(4.0)), 300.0) == 0.0
+    n = 64 * 40
+    t = np.linspace(0.0, 300.0, 2 * n)
+    j = np.arange(2 * n)
+    x = (j % 64 + 0.5) / 64 * 2 * math.pi
+    v = 1.0 + (j // 64 % 40) / 20.0
+    e = np.where(t >= 150.0, 0.8, 1.0)
+    df = pd.DataFrame({"t": t, "x": x, "xdot": v, "observed_force": e * (20.0 - 4.0 * v)})
+    a, b = offline_fit(df, since=user_steady_since(user, 300.0))
+    assert np.allclose(a, 16.0) and np.allclose(b, 3.2)
+    a_all, _ = offline_fit(df)
+    assert not np.allclose(a_all, 16.0, rtol=0.02)

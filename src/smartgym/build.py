@@ -278,7 +278,16 @@ def _design_assumptions(controller) -> tuple[AssumptionCheck, ...]:
         return tuple(checks)
     if controller.kind == "self_optimizing":
         name = f"Part II Theorem 1, V_high < (a_min - F_min)/b_max (F_min = {controller.f_min:.3g} N m)"
-        return (AssumptionCheck(name, controller.training.v_high, "<", controller.v_band, "rad/s"),)
+        return (
+            AssumptionCheck(name, controller.training.v_high, "<", controller.v_band, "rad/s"),
+            AssumptionCheck(
+                f"Part I eqs. 13-14, Ebar > max_x 1/2 M V^2 over the band V < {controller.v_band:.4g} rad/s",
+                controller.energy,
+                ">",
+                controller.kinetic_max,
+                "J",
+            ),
+        )
     return ()
 
 

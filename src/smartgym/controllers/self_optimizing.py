@@ -222,6 +222,12 @@ class SelfOptimizingController(Controller):
     def v_band(self) -> float:
         return (self.bounds.a_min - self.f_min) / self.bounds.b_max
 
+    @property
+    def kinetic_max(self) -> float:
+        """max_x 1/2 M(x) V^2 over Theorem 1's band V < v_band (J): what Ebar must exceed (Part I eqs. 13-14)."""
+        x = np.linspace(0.0, TWO_PI, 512, endpoint=False)
+        return float(np.max(0.5 * self.machine.inertia(x) * self.v_band * self.v_band))
+
     def pack(self) -> np.ndarray:
         basis = self.basis.pack()
         mach = self.machine.pack()

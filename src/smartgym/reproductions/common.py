@@ -6,11 +6,11 @@ import copy
 import html
 import json
 import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
 from smartgym.results import Result, jsonable
+from smartgym.results.save import hidden_name, is_output_folder, remove_stale_temporaries
 from smartgym.scenarios import builtin_path, load_scenario, parse_scenario
 from smartgym.simulate import simulate
 
@@ -64,8 +64,10 @@ def write_index(
     if outdir.exists() and any(outdir.iterdir()) and not is_reproduction_folder(outdir):
         raise ValueError(f"refusing to replace {outdir}: it is not the output of a smartgym reproduction")
     outdir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.", dir=outdir.parent))
-    tmp.chmod(0o755)  # mkdtemp's 0700 would make the result private to this user
+    # Named as a run's save names its hidden folders, so what a killed reproduction left is found and removed.
+    remove_stale_temporaries(outdir.parent, is_ours=holds_only_reproduction_files)
+    tmp = outdir.parent / hidden_name(outdir, "tmp")
+    tmp.mkdir()
     try:
         for r in results:
             r.save(tmp / r.name)
@@ -83,6 +85,20 @@ def write_index(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return summary
+
+
+def holds_only_reproduction_files(folder: Path) -> bool:
+    """True if ``folder`` holds nothing a reproduction does not write (its runs' output folders, its PNGs,
+    CSVs, summary.json and index.html), so a killed reproduction's hidden folder may be removed."""
+    for entry in Path(folder).iterdir():
+        if entry.is_symlink():
+            return False
+        if entry.is_dir():
+            if not is_output_folder(entry):
+                return False
+        elif not (entry.suffix in (".png", ".csv") or entry.name in ("summary.json", "index.html")):
+            return False
+    return True
 
 
 def is_reproduction_folder(folder: Path) -> bool:

@@ -367,6 +367,14 @@ _OFFLINE = dict(color="0.45", ls="-.", lw=1.6, marker="o", ms=3.5, mfc="white")
 _TRUE = dict(color="k", ls="--", lw=1.3)
 
 
+def _offline_label(result: Result) -> str:
+    """The off-line fit's legend, with the window it used when that is not the whole run (a user who tired)."""
+    since = _section(result, "estimates").get("offline_since")
+    if isinstance(since, int | float) and math.isfinite(since) and since > 0:
+        return f"off-line least squares (t >= {since:.4g} s)"
+    return "off-line least squares"
+
+
 @figure(
     "hill_parameters",
     caption="""Off-line and on-line estimates of the Hill parameters against the angle (Li & Horowitz Part
@@ -392,7 +400,7 @@ def hill_parameters(result: Result) -> Figure | None:
         ax.plot(*_closed(grid, curves[f"{p}_hat"]), **_ONLINE, label="on-line estimate (final)")
         if f"{p}_offline" in curves:
             ax.plot(*_closed(grid, curves[f"{p}_offline"]), **_OFFLINE, markevery=every,
-                    label="off-line least squares")  # fmt: skip
+                    label=_offline_label(result))  # fmt: skip
         if f"{p}_true" in curves:
             ax.plot(*_closed(grid, curves[f"{p}_true"]), **_TRUE, label="true")
             best = curves.get(f"{p}_best")

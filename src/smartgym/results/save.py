@@ -36,7 +36,7 @@ from smartgym.results.result import jsonable
 if TYPE_CHECKING:
     from smartgym.results.result import Result
 
-__all__ = ["save_result", "OUTPUT_FILES", "FIGURES_DIR", "is_output_folder", "remove_stale_temporaries"]
+__all__ = ["save_result", "OUTPUT_FILES", "FIGURES_DIR", "is_output_folder", "remove_stale_temporaries", "hidden_name"]
 
 OUTPUT_FILES: tuple[str, ...] = ("summary.json", "timeseries.parquet", "scenario.toml", "report.html")
 FIGURES_DIR = "figures"
@@ -53,7 +53,8 @@ def _host() -> str:
     return hashlib.sha256(socket.gethostname().encode("utf-8", "replace")).hexdigest()[:8]
 
 
-def _hidden_name(outdir: Path, kind: str) -> str:
+def hidden_name(outdir: Path, kind: str) -> str:
+    """The hidden sibling a save of ``outdir`` writes into (``kind`` 'tmp') or moves the old one to ('old')."""
     return f".{outdir.name}.{kind}-{_host()}-{os.getpid()}-{secrets.token_hex(4)}"
 
 
@@ -72,16 +73,18 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_temporaries(parent: str | Path) -> list[Path]:
+def remove_stale_temporaries(parent: str | Path, is_ours=None) -> list[Path]:
     """Remove the hidden folders that saves killed outright left in ``parent``; return what was removed.
 
     Removed: a directory (not a symlink) named as a save names its hidden folders, made on this host by a
-    process that no longer runs, that holds only files a save writes. Of the older naming without a pid:
+    process that no longer runs, that holds only files a save writes (``is_ours(folder)``, default
+    :func:`is_output_folder`; a reproduction passes its own test of what it writes). Of the older naming without a pid:
     the same, once its last change is more than :data:`LEGACY_AGE` seconds old. Anything else is kept. A
     previous output moved aside (``.old-``) by a save killed before it put the new one in place is renamed
     back to its name instead, when that name is free.
     """
     parent = Path(parent)
+    is_ours = is_output_folder if is_ours is None else is_ours
     removed: list[Path] = []
     try:
         entries = list(parent.iterdir())
@@ -96,7 +99,7 @@ def remove_stale_temporaries(parent: str | Path) -> list[Path]:
                     continue
             elif _LEGACY.fullmatch(entry.name) is None or now - entry.lstat().st_mtime < LEGACY_AGE:
                 continue
-            if entry.is_symlink() or not is_output_folder(entry):
+            if entry.is_symlink() or not is_ours(entry):
                 continue
             target = parent / (m["name"] if m is not None else "")
             if m is not None and m["kind"] == "old" and not target.exists() and not target.is_symlink():
@@ -188,7 +191,7 @@ def save_result(result: Result, outdir: str | Path, overwrite: bool = True, dpi:
     remove_stale_temporaries(parent)
 
     # Not tempfile.mkdtemp: its 0700 mode would stick to the output folder; mkdir honours the umask.
-    tmp = parent / _hidden_name(outdir, "tmp")
+    tmp = parent / hidden_name(outdir, "tmp")
     tmp.mkdir()
     try:
         _write_contents(result, tmp, dpi)
@@ -196,7 +199,7 @@ def save_result(result: Result, outdir: str | Path, overwrite: bool = True, dpi:
         _check_target(outdir, overwrite)
         if outdir.exists():
             # A non-empty directory cannot be renamed over: move the old one aside, swap, then delete it.
-            old = parent / _hidden_name(outdir, "old")
+            old = parent / hidden_name(outdir, "old")
             os.rename(outdir, old)
             try:
                 os.rename(tmp, outdir)

@@ -34,14 +34,18 @@ def phases(t: np.ndarray, mode) -> dict:
     }
 
 
-def offline_fit(df: pd.DataFrame, bins: int = 64, min_spread: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def offline_fit(
+    df: pd.DataFrame, bins: int = 64, min_spread: float = 0.5, since: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Sec. V: a least-squares line F = a - b v through the observed (velocity, force) samples at each of
     ``bins`` positions, as the paper's off-line fit; nan where the velocities do not spread enough (fewer than 10
-    samples, or a velocity range below ``min_spread``). The lines of all bins at once, from per-bin sums of the
-    centred samples: slope = S_vf / S_vv, intercept = mean f - slope mean v."""
+    samples, or a velocity range below ``min_spread``). Only the samples from ``since + SETTLE`` on: a user who
+    changed (tired) at ``since`` is fitted as they are after it, not as a blend of two people. The lines of all
+    bins at once, from per-bin sums of the centred samples: slope = S_vf / S_vv, intercept = mean f - slope
+    mean v."""
     x, v, f = (df[c].to_numpy() for c in ("x", "xdot", "observed_force"))
     # a non-finite sample has no bin (np.bincount refuses the index a nan angle gives): it is left out
-    keep = (df["t"].to_numpy() >= SETTLE) & np.isfinite(x) & np.isfinite(v) & np.isfinite(f)
+    keep = (df["t"].to_numpy() >= since + SETTLE) & np.isfinite(x) & np.isfinite(v) & np.isfinite(f)
     x, v, f = np.mod(x[keep], 2 * math.pi), v[keep], f[keep]
     idx = np.minimum((x / (2 * math.pi) * bins).astype(int), bins - 1)
     count = np.bincount(idx, minlength=bins)
@@ -65,13 +69,31 @@ def estimates(c, df: pd.DataFrame, theta_final: np.ndarray, user) -> dict:
     r = c.rho / (c.rho + 1.0)
     out = {"x": GRID, "a_hat": a_hat(GRID), "b_hat": b_hat(GRID)}
     out["v_star_hat"] = r * out["a_hat"] / out["b_hat"]
-    a_off, b_off = offline_fit(df)
-    out |= {"a_offline": a_off, "b_offline": b_off, "v_star_offline": r * a_off / b_off}
+    since = user_steady_since(user, float(df["t"].iloc[-1]))
+    a_off, b_off = offline_fit(df, since=since)
+    out |= {"a_offline": a_off, "b_offline": b_off, "v_star_offline": r * a_off / b_off, "offline_since": since}
     truth_a, truth_b = truth_functions(user, df)
     if truth_a is not None:
         out["a_true"], out["b_true"] = truth_a(GRID), truth_b(GRID)
         out["v_star_true"] = r * out["a_true"] / out["b_true"]
     return out
+
+
+def user_steady_since(user, t_end: float, tolerance: float = 0.01, samples: int = 4001) -> float:
+    """The time (s) from which the user's effort factor stays within ``tolerance`` (relative) of its value at
+    ``t_end``: 0 for a user without an effort change or whose effort only fluctuates around 1 (the truth the run
+    is judged against is then its mean, :func:`truth_functions`); the step's time for a step; for a decay, when
+    it has come within ``tolerance`` of where it ends. Only to judge the run (the controller never reads it)."""
+    effort = getattr(user, "effort", None)
+    if effort is None or effort.kind == "fluctuating" or not hasattr(user, "pack"):
+        return 0.0
+    from smartgym.users.kernels import effort_factor
+
+    packed = user.pack()
+    t = np.linspace(0.0, t_end, samples)
+    e = np.array([effort_factor(packed, float(ti)) for ti in t])
+    away = np.nonzero(np.abs(e - e[-1]) > tolerance * abs(e[-1]))[0]
+    return 0.0 if away.size == 0 else float(t[min(away[-1] + 1, samples - 1)])
 
 
 def truth_functions(user, df: pd.DataFrame):
