@@ -237,8 +237,9 @@ CASES = [
     # mismatched kinds
     ("elbow-with-hill-user", "elbow-icl", {"user": {"kind": "hill", "a": 20.0, "b": 4.0}}, "user.kind"),
     ("elbow-with-rise", "elbow-icl", {"controller": {"kind": "rise"}}, "controller.kind"),
-    ("crank-with-icl", "crank-part1", {"controller": {"kind": "icl_switched"}}, "machine.kind"),
-    ("crank-with-trajectory", "crank-part1", {"reference": {"kind": "trajectory"}}, "machine.kind"),
+    # the machine, user and reference of a crank: the controller is the odd one out
+    ("crank-with-icl", "crank-part1", {"controller": {"kind": "icl_switched"}}, "controller.kind"),
+    ("crank-with-trajectory", "crank-part1", {"reference": {"kind": "trajectory"}}, "reference.kind"),
     ("search-for-a-field-controller", "kapadia-sec6", {"controller": {"kind": "dynamic_damping"}}, "reference.kind"),
     ("pvfc-key-on-elbow", "elbow-icl", {"controller.gamma": 1.0}, "controller.gamma"),
     ("noise-on-elbow", "elbow-icl", {"simulation.torque_noise": 0.1, "simulation.mode": "sampled"}, "simulation.torque_noise"),

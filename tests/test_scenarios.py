@@ -23,7 +23,7 @@ from smartgym.scenarios import (
     parse_scenario,
     render_markdown,
 )
-from smartgym.scenarios.schema import ArrayOf, Integer, Number, Periodic, iter_fields, iter_kinds
+from smartgym.scenarios.schema import POSITIVE, ArrayOf, Field, Integer, Kind, Number, Periodic, iter_fields, iter_kinds
 
 GOOD = """
 name = "test-crank"
@@ -429,18 +429,32 @@ def test_every_field_is_documented():
     assert md.count("## `[user.effort]`") == 1
 
 
+#: the [controller] table of the test's own family (a family names its schema as "module:attribute")
+PROBE_KINDS = {"probe": Kind("Test kind.", (Field("k", POSITIVE, "1", "A gain."),))}
+
+
 def test_schema_extends_by_entries(monkeypatch):
-    """A new kind and a new array of tables are entries, not code: the way later issues extend it."""
+    """A new kind and a new array of tables are entries, not code: the way later issues extend it. A controller
+    kind comes with its family (smartgym.families): registered, its [controller] table is valid."""
+    from smartgym import families
     from smartgym.scenarios import schema as sc
 
-    monkeypatch.setitem(
-        sc.CONTROLLER.kinds, "rise", sc.Kind("Test kind.", (sc.Field("k", sc.POSITIVE, "1", "A gain."),))
-    )
+    families.register(families.Family("probe", ("probe",), "test_scenarios:PROBE_KINDS", "-", "-"))
     probe = sc.KindTable({"sensor_dropout": sc.Kind("Test probe.", (sc.Field("at", sc.NONNEGATIVE, "s", "When."),))})
     probes = sc.Field("probes", sc.ArrayOf(probe), "", "Test probes.", [])
     monkeypatch.setattr(sc, "SCHEMA", sc.Table((*sc.SCHEMA.fields, probes)))
+    try:
+        _extended_schema_checks(sc)
+    finally:
+        families.unregister("probe")
+    with pytest.raises(ScenarioError) as err:
+        parse_scenario(GOOD, overrides=["controller.kind=probe"])
+    assert err.value.key == "controller.kind"
+
+
+def _extended_schema_checks(sc):
     s = parse_scenario(
-        GOOD + '[[probes]]\nkind = "sensor_dropout"\nat = 2\n', overrides=["controller.kind=rise", "controller.k=3"]
+        GOOD + '[[probes]]\nkind = "sensor_dropout"\nat = 2\n', overrides=["controller.kind=probe", "controller.k=3"]
     )
     assert s.get("probes") == [{"kind": "sensor_dropout", "at": 2.0}] and s.get("probes.0.at") == 2.0
     assert s.get("controller.k") == 3.0 and parse_scenario(s.to_toml()).data == s.data
@@ -450,8 +464,8 @@ def test_schema_extends_by_entries(monkeypatch):
     assert err.value.key == "probes[0].at"
     with pytest.raises(ScenarioError) as err:
         parse_scenario(GOOD, overrides=["controller.k=3"])
-    assert err.value.key == "controller.k" and "only by kind 'rise'" in str(err.value)
-    assert "`[[probes]]`" in sc.render_markdown(sc.SCHEMA) and 'controller.kind = "rise"' in sc.render_markdown(
+    assert err.value.key == "controller.k" and "only by kind 'probe'" in str(err.value)
+    assert "`[[probes]]`" in sc.render_markdown(sc.SCHEMA) and 'controller.kind = "probe"' in sc.render_markdown(
         sc.SCHEMA
     )
 

@@ -10,28 +10,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from smartgym.circle import PeriodicFunction
-from smartgym.circle.basis import PeriodicBasis
-from smartgym.controllers import DesignError, VelocityFieldController
-from smartgym.controllers.icl import IclSwitchedController
-from smartgym.controllers.rise import ConstantSetpoint, ExtremumSearch, RiseController
-from smartgym.controllers.self_optimizing import (
-    Adaptation,
-    Bounds,
-    SelfOptimizingController,
-    Supervisor,
-    Training,
-)
 from smartgym.engine import ClosedLoop
 from smartgym.engine.closed_loop import BASE_COLUMNS
 from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, TANK_THRESHOLD_DEFAULT
 from smartgym.machines import ConstantInertiaMachine, ElbowMachine, RotaryMachine
 from smartgym.objectives import ModifiedPower
-from smartgym.references import ConstantField, PeriodicField, VelocityField
-from smartgym.references.trajectory import CurlTrajectory
 from smartgym.scenarios import Scenario, ScenarioError
 from smartgym.users import (
     AffineHillUser,
@@ -89,6 +77,7 @@ class Plan:
     safety: dict | None = None  # the supervisor's settings (engine.safety.make_io), None: no supervisor
     faults: tuple = ()
     assumptions: tuple[AssumptionCheck, ...] = ()  # what build checked, with its margins (smartgym validate)
+    family: Any = None  # the controller's family (smartgym.families.Family)
 
 
 def build_machine(d: dict) -> RotaryMachine | ElbowMachine:
@@ -132,266 +121,82 @@ def build_user(d: dict, seed: int, base_dir: Path) -> User:
     raise ScenarioError("user.kind", f"unknown user kind {kind!r}")
 
 
-def assumed_hill(scenario: Scenario, user: User) -> HillUser:
-    """The Hill surface the controller is designed for: [controller.hill], else the user's own."""
-    spec = scenario.get("controller.hill")
-    if spec is not None:
-        return build_hill(spec)
-    if isinstance(user, HillUser):
-        return user.without_effort()
+@dataclass(frozen=True)
+class Parts:
+    """What a family's ``build`` is given besides the scenario: the true machine (what the controller knows of it
+    is the family's to say), the simulated user (the truth: a family reads only what a machine would know of
+    its user, e.g. a stimulator's range), the objective and the control rate (Hz)."""
+
+    machine: RotaryMachine | ElbowMachine
+    user: User
+    objective: ModifiedPower
+    control_rate: float
+
+
+#: the scenario keys a family declares what it takes of (Family.accepts), in the order errors name them
+_PART_KEYS = ("machine.kind", "user.kind", "reference.kind")
+
+
+def _family(scenario: Scenario):
+    """The family of ``controller.kind``, once the machine, the user and the reference are kinds it takes. A
+    mismatch names the key to change: the one kind the family does not take, or, when several do not fit and
+    another family takes them all, the controller."""
+    from smartgym.families import families, family_of
+
+    kind = scenario.get("controller.kind")
+    family = family_of(kind)
+    given = {key: scenario.get(key, "optimal" if key == "reference.kind" else None) for key in _PART_KEYS}
+    wrong = [key for key in _PART_KEYS if key in family.accepts and given[key] not in family.accepts[key]]
+    if not wrong:
+        return family
+    fitting = [k for f in families() if all(given[key] in f.accepts.get(key, (given[key],)) for key in _PART_KEYS)
+               for k in f.kinds]  # fmt: skip
+    if len(wrong) > 1 and fitting:
+        raise ScenarioError(
+            "controller.kind",
+            f"is {kind!r}, but the "
+            + ", ".join(f"{key} = {given[key]!r}" for key in wrong)
+            + " are those of controller.kind = "
+            + " or ".join(map(repr, fitting)),
+            f"set controller.kind to one of {', '.join(map(repr, fitting))}, or change those kinds",
+        )
+    key = wrong[0]
+    accepted = family.accepts[key]
+    why = family.why.get(key)
+    takers = [k for f in families() if given[key] in f.accepts.get(key, ()) for k in f.kinds]
+    other = f"; {given[key]!r} is taken by controller.kind = " + " or ".join(map(repr, takers)) if takers else ""
     raise ScenarioError(
-        "controller.hill",
-        f"the user (kind = {scenario.get('user.kind')!r}) follows no Hill surface, so the controller cannot "
-        "assume its own; add a [controller.hill] table with the surface to design for",
-    )
-
-
-def build_reference(d: dict, objective: ModifiedPower, hill: HillUser) -> VelocityField:
-    """The desired velocity field of [reference]; "optimal" is V* of the assumed Hill surface (eq. 6)."""
-    kind = d.get("kind", "optimal")
-    if kind == "constant":
-        return ConstantField(float(d["value"]))
-    if kind == "field":
-        return PeriodicField(PeriodicFunction.from_spec(d["v"]))
-    return objective.optimal_field(hill)
-
-
-def build_self_optimizing(scenario: Scenario, machine: RotaryMachine, rho: float) -> SelfOptimizingController:
-    """Part II: the design from [controller] and its sub-tables; the user's table is never read here."""
-    c = scenario.data["controller"]
-    if scenario.get("reference.kind", "optimal") != "optimal":
-        raise ScenarioError(
-            "reference.kind",
-            "the self-optimizing controller generates its own reference (Part II Sec. IV)",
-            "use kind = 'optimal' or remove the [reference] table",
-        )
-    try:
-        basis = PeriodicBasis(c["basis"]["kind"], int(c["basis"]["size"]))
-    except ValueError as err:
-        raise ScenarioError("controller.basis.size", str(err)) from None
-    b = c["bounds"]
-    if not b["b_min"] < b["b_max"]:
-        raise ScenarioError("controller.bounds.b_max", f"must exceed b_min = {b['b_min']:g}", "give b_min < b_max")
-    return SelfOptimizingController.design(
-        machine,  # M(x) is known to the controller (Part II Sec. II-A)
-        basis,
-        Bounds(b["a_min"], b["b_min"], b["b_max"], float(b.get("narrowing", 0.0))),
-        Adaptation(**c["adaptation"]),
-        Training(**c["training"]),
-        Supervisor(**c["supervisor"]),
-        rho=rho,
-        flywheel_inertia=float(c["flywheel_inertia"]),
-        energy=c.get("energy"),
-        gamma=float(c["gamma"]),
-        energy_margin=float(c["energy_margin"]),
-        f_min=b.get("f_min"),
-    )
-
-
-def build_rise(scenario: Scenario, rho: float) -> RiseController:
-    """Kapadia et al.: the RISE design from [controller] and its reference, a constant set-point or the online
-    extremum search; neither the machine nor the user is read here (J is unknown, tau is measured)."""
-    c = scenario.data["controller"]
-    ref = scenario.data.get("reference", {})
-    kind = ref.get("kind", "optimal")
-    if kind == "extremum_search":
-        reference = ExtremumSearch(
-            (float(ref["bracket"][0]), float(ref["bracket"][1])),
-            float(ref["settle_time"]),
-            float(ref["average_time"]),
-            float(ref["tolerance"]),
-            float(ref["smoothing"]),
-            int(ref["max_evaluations"]),
-            ref["method"],
-        )
-    elif kind == "constant":
-        reference = ConstantSetpoint(float(ref["value"]))
-    else:
-        raise ScenarioError(
-            "reference.kind",
-            f"the rise controller tracks a velocity set-point, not a field (kind = {kind!r})",
-            "use kind = 'extremum_search' (Kapadia et al. Sec. V) or 'constant'",
-        )
-    return RiseController.design(float(c["ks"]), float(c["beta"]), reference, rho)
-
-
-def _check_gain_conditions(
-    scenario: Scenario, plan_machine, user, controller, xdot0: float
-) -> tuple[AssumptionCheck, ...]:
-    """Theorem 1's gain conditions where they need the simulated truth: Kapadia et al. eq. 21 for the machine's
-    inertia (on a real machine, an upper bound of J), Allen et al. eq. 43 for the muscle's B_m = b_m k_m.
-    Refused when they fail and ``controller.gain_condition = "refuse"``; returned either way."""
-
-    refuse = scenario.get("controller.gain_condition", "report") == "refuse"
-    fix = "or set controller.gain_condition = 'report' (the condition is sufficient, not necessary)"
-    if controller.kind == "rise":
-        inertia = plan_machine.inertia_bounds()[1]
-        t1 = controller.theorem1(inertia, xdot0)
-        need = t1.zeta1 + t1.zeta2
-        if refuse and not t1.holds:
-            raise ScenarioError(
-                "controller.beta",
-                f"Theorem 1's gain condition (eq. 21) fails: beta = {t1.beta:.4g} <= zeta1 + zeta2 = {need:.4g} N m/s "
-                f"for J <= {inertia:g} kg m^2 and set-point steps up to {t1.max_step:g} rad/s",
-                f"give beta > {need:.4g}, smooth the set-point more (reference.smoothing), {fix}",
-            )
-        name = (
-            f"Kapadia Theorem 1 (eq. 21), beta1 + beta2 > zeta1 + zeta2 = {t1.zeta1:.4g} + {t1.zeta2:.4g}, "
-            f"for J <= {inertia:g} kg m^2 and set-point steps <= {t1.max_step:g} rad/s"
-        )
-        return (AssumptionCheck(name, t1.beta, ">", need, "N m/s", refuse),)
-    if controller.kind == "icl_switched":
-        b_min = user.least_effectiveness(float(scenario.get("simulation.duration")))
-        t1 = controller.theorem1(b_min * controller.k_m)
-        need = 1.0 / (2.0 * t1.b_min)
-        if refuse and not t1.holds:
-            raise ScenarioError(
-                "controller.k2",
-                f"Theorem 1's gain condition (eq. 43) fails: k2 = {t1.k2:g} <= 1/(2 c_b) = {need:.4g} for the muscle's "
-                f"B_m = b_m k_m = {t1.b_min:.4g}",
-                f"give k2 > {need:.4g}, {fix}",
-            )
-        return (
-            AssumptionCheck("Allen Theorem 1 (eq. 43), alpha > 1/2", t1.alpha, ">", 0.5, "", refuse),
-            AssumptionCheck(
-                f"Allen Theorem 1 (eq. 43), k2 > 1/(2 c_b) for c_b = b_m k_m = {t1.b_min:.4g}",
-                t1.k2,
-                ">",
-                need,
-                "",
-                refuse,
-            ),
-        )
-    return ()
-
-
-def _design_assumptions(controller) -> tuple[AssumptionCheck, ...]:
-    """What the controller's design checked (it refuses a design that breaks them), with the values it found."""
-    a1 = getattr(controller, "assumption1", None)
-    if controller.kind in ("pvfc", "dynamic_damping") and a1 is not None:
-        checks = [AssumptionCheck("Part I Assumption 1.2, V_d > 0 on the circle", a1.v_min, ">", 0.0, "rad/s")]
-        if controller.kind == "dynamic_damping":
-            checks.append(AssumptionCheck("Part I Assumption 1.3, min_x F_d V_d = P_min > 0", a1.p_min, ">", 0.0, "W"))
-        checks.append(
-            AssumptionCheck("Part I eqs. 13-14, Ebar > max_x 1/2 M V_d^2", controller.energy, ">", a1.kinetic_max, "J")
-        )
-        return tuple(checks)
-    if controller.kind == "self_optimizing":
-        name = f"Part II Theorem 1, V_high < (a_min - F_min)/b_max (F_min = {controller.f_min:.3g} N m)"
-        return (
-            AssumptionCheck(name, controller.training.v_high, "<", controller.v_band, "rad/s"),
-            AssumptionCheck(
-                f"Part I eqs. 13-14, Ebar > max_x 1/2 M V^2 over the band V < {controller.v_band:.4g} rad/s",
-                controller.energy,
-                ">",
-                controller.kinetic_max,
-                "J",
-            ),
-        )
-    return ()
-
-
-#: the kinds that make up the switched FES/motor elbow (Allen, Stubbs & Dixon): all or none
-_ELBOW_KINDS = {"machine.kind": "elbow", "user.kind": "fes_muscle", "controller.kind": "icl_switched",
-                "reference.kind": "trajectory"}  # fmt: skip
-
-
-def _check_elbow_kinds(scenario: Scenario) -> bool:
-    """An elbow needs a stimulated muscle, the ICL controller and a position trajectory, and they need it."""
-    given = {key: scenario.get(key, "optimal" if key == "reference.kind" else None) for key in _ELBOW_KINDS}
-    hits = [key for key, kind in _ELBOW_KINDS.items() if given[key] == kind]
-    if hits and len(hits) < len(_ELBOW_KINDS):
-        key = next(key for key in _ELBOW_KINDS if key not in hits)
-        raise ScenarioError(
-            key,
-            f"is {given[key]!r}, but {hits[0]} = {_ELBOW_KINDS[hits[0]]!r} belongs to the switched FES/motor elbow "
-            "(Allen, Stubbs & Dixon), which needs all of " + ", ".join(f"{k} = {v!r}" for k, v in _ELBOW_KINDS.items()),
-            f"set {key} = {_ELBOW_KINDS[key]!r}, or use none of them",
-        )
-    return bool(hits)
-
-
-def build_icl(scenario: Scenario, machine: ElbowMachine, user: FesMuscle, control_rate: float) -> IclSwitchedController:
-    """Allen, Stubbs & Dixon: the design from [controller] and the curl of [reference]; of the machine and the
-    user only what the controller knows is read: theta0, the motor's gain and the stimulator's range."""
-    c = scenario.data["controller"]
-    r = scenario.data["reference"]
-    names = ("k1", "k2", "k3", "k4", "k_m", "alpha", "eigen_threshold", "window", "stack_interval")
-    return IclSwitchedController.design(
-        CurlTrajectory(float(r["offset"]), float(r["amplitude"]), float(r["period"])),
-        **{n: float(c[n]) for n in names},
-        gamma_motor=tuple(c["gamma_motor"]),
-        gamma_fes=tuple(c["gamma_fes"]),
-        theta_motor0=tuple(c["theta_motor0"]),
-        theta_fes0=tuple(c["theta_fes0"]),
-        stack_size=int(c["stack_size"]),
-        theta0=machine.theta0,
-        motor_gain=machine.motor_gain,
-        pulse_width_max=user.pulse_width_max,
-        control_rate=control_rate,
+        key,
+        f"is {given[key]!r}, but controller.kind = {kind!r} takes "
+        + " or ".join(map(repr, accepted))
+        + (f": {why}" if why else ""),
+        f"set {key} to one of {', '.join(map(repr, accepted))}{other}",
     )
 
 
 def build(scenario: Scenario) -> Plan:
-    """Build the closed loop of a scenario, checking the assumptions of the controller's paper."""
+    """Build the closed loop of a scenario, checking the assumptions of the controller's paper. The controller is
+    its family's (:mod:`smartgym.families`): built, and its assumptions checked, by the family."""
     sim = scenario.data["simulation"]
+    family = _family(scenario)
     machine = build_machine(scenario.data["machine"])
     user = build_user(scenario.data["user"], int(sim.get("seed", 0)), scenario.base_dir)
     objective = ModifiedPower(float(scenario.get("objective.rho", 1.0)))
-    c = scenario.data["controller"]
-    elbow = _check_elbow_kinds(scenario)
-    m0 = scenario.data["machine"]
-    try:
-        if elbow:
-            controller = build_icl(scenario, machine, user, float(sim["control_rate"]))
-        elif c["kind"] == "self_optimizing":
-            controller = build_self_optimizing(scenario, machine, objective.rho)
-        elif c["kind"] == "rise":
-            controller = build_rise(scenario, objective.rho)
-        elif scenario.get("reference.kind") == "trajectory":
-            raise ScenarioError(
-                "reference.kind",
-                "a position trajectory is tracked by the icl_switched controller on an elbow",
-                "use a velocity reference ('optimal', 'constant', 'field'), or the elbow's kinds",
-            )
-        else:
-            if scenario.get("reference.kind", "optimal") == "extremum_search":
-                raise ScenarioError(
-                    "reference.kind",
-                    "the extremum search sets a velocity for the rise controller; a velocity field controller "
-                    "tracks a field",
-                    "use controller.kind = 'rise', or a reference of kind 'optimal', 'constant' or 'field'",
-                )
-            hill = assumed_hill(scenario, user) if c["kind"] == "dynamic_damping" or _needs_hill(scenario) else None
-            field = build_reference(scenario.data.get("reference", {}), objective, hill)
-            controller = VelocityFieldController.design(
-                c["kind"],
-                machine,  # Part I Sec. II-A: M(x) is known to the controller
-                field,
-                hill,
-                flywheel_inertia=float(c["flywheel_inertia"]),
-                energy=c.get("energy"),
-                gamma=float(c["gamma"]),
-                energy_margin=float(c["energy_margin"]),
-                flywheel_v0=c.get("flywheel_v0"),
-            )
-    except DesignError as err:
-        raise ScenarioError(_design_key(scenario, err.key), str(err).split(": ", 1)[1]) from None
+    parts = Parts(machine, user, objective, float(sim["control_rate"]))
+    controller = family.load("build")(scenario, parts)
     _check_time(float(sim["duration"]), float(sim["control_rate"]))
     record_every = _record_every(sim)
     _check_budget(scenario, controller, user, len(BASE_COLUMNS) + len(controller.output_columns), record_every)
     _check_plant_step(scenario, machine, user)
     if isinstance(user, RecordedUser):
         _check_recording(scenario, user)
-    assumptions = _design_assumptions(controller)
-    assumptions += _check_gain_conditions(scenario, machine, user, controller, float(m0.get("xdot0", 0.0)))
-    if hasattr(controller, "gamma"):
-        assumptions += (_check_step(controller, float(sim["control_rate"]), int(sim["substeps"]), sim["mode"]),)
+    check = family.load("assumptions")
+    assumptions = tuple(check(scenario, parts, controller)) if check is not None else ()
     noise = float(sim.get("torque_noise", 0.0))
-    if noise and elbow:
+    if noise and not family.measures_force:
         raise ScenarioError(
             "simulation.torque_noise",
-            "the ICL controller measures no torque (it identifies the muscle instead)",
+            f"the {family.name} controller measures no user torque",
             "remove simulation.torque_noise",
         )
     if noise and sim["mode"] != "sampled":
@@ -417,6 +222,7 @@ def build(scenario: Scenario) -> Plan:
         safety,
         faults,
         assumptions,
+        family,
     )
 
 
@@ -646,10 +452,7 @@ def _check_budget(scenario: Scenario, controller, user: User, columns: int, ever
     if isinstance(user, RecordedUser):
         items.append((2.0 * len(user.t) * 8.0, "user.file", f"the recording ({len(user.t)} rows)",
                       "give a shorter recording"))  # fmt: skip
-    if getattr(controller, "kind", "") == "rise" and controller.searching:
-        n = int(controller.reference.max_evaluations)
-        items.append((2.0 * n * 8.0, "reference.max_evaluations", f"the log of {n:g} experiments",
-                      "give fewer max_evaluations"))  # fmt: skip
+    items += list(getattr(controller, "memory_items", lambda: [])())
     total = sum(b for b, *_ in items)
     if total > MAX_RECORD_BYTES:
         size, key, what, fix = max(items, key=lambda item: item[0])
@@ -785,51 +588,3 @@ def _check_plant_step(scenario: Scenario, machine, user: User) -> None:
 #: largest (fastest controller rate) x (integration step) accepted; RK4 is accurate well inside its
 #: stability limit of about 2.8, and the energy ledger needs that accuracy
 MAX_RATE_STEP = 0.5
-
-
-def _check_step(controller, rate: float, substeps: int, mode: str) -> AssumptionCheck:
-    """The PVFC coupling converges at up to ``4 gamma Ebar`` 1/s (Part I eq. 29); the step must resolve it."""
-    fastest = 4.0 * controller.gamma * controller.energy
-    step = 1.0 / (rate * (substeps if mode == "continuous" else 1))
-    if not math.isfinite(fastest * step):  # no step resolves it: the gain is the culprit
-        raise ScenarioError(
-            "controller.gamma",
-            f"the PVFC coupling rate 4 gamma Ebar overflows (gamma = {controller.gamma:.4g}, "
-            f"Ebar = {controller.energy:.4g} J)",
-            "give a gamma (and an energy) of a moderate size, e.g. gamma = 1",
-        )
-    if fastest * step > MAX_RATE_STEP:
-        need = math.ceil(fastest * step * (substeps if mode == "continuous" else 1) / MAX_RATE_STEP)
-        key, fix = (
-            ("simulation.substeps", f"use substeps >= {need} or a smaller controller.gamma")
-            if mode == "continuous"
-            else ("simulation.control_rate", f"use control_rate >= {rate * need:g} Hz or a smaller gamma")
-        )
-        raise ScenarioError(
-            key,
-            f"the PVFC coupling rate 4 gamma Ebar = {fastest:.4g} 1/s is too fast for a step of {step:.3g} s "
-            f"(rate x step = {fastest * step:.3g} > {MAX_RATE_STEP})",
-            fix,
-        )
-    return AssumptionCheck(
-        f"PVFC coupling rate resolved by the step, 4 gamma Ebar x step (step {step:.3g} s)",
-        fastest * step,
-        "<",
-        MAX_RATE_STEP,
-    )
-
-
-#: the key of the velocity a reference of each kind gives, named when the design refuses "reference"
-_REFERENCE_VALUE = {"constant": "reference.value", "field": "reference.v"}
-
-
-def _design_key(scenario: Scenario, key: str) -> str:
-    """The scenario key a design error names: Part I's checks of V_d (Assumption 1) name the [reference]
-    table; for a given velocity, name the key that holds it."""
-    if key == "reference":
-        return _REFERENCE_VALUE.get(scenario.get("reference.kind", "optimal"), key)
-    return key
-
-
-def _needs_hill(scenario: Scenario) -> bool:
-    return scenario.get("reference.kind", "optimal") == "optimal"

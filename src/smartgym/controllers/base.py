@@ -34,6 +34,11 @@ class Controller:
     def initial_discrete_state(self) -> np.ndarray:
         return np.zeros(1)
 
+    def memory_items(self) -> list[tuple[float, str, str, str]]:
+        """What the design allocates that grows with its settings, as (bytes, scenario key, what, fix), for the
+        run's memory budget checked at loading (:func:`smartgym.build.build`); none by default."""
+        return []
+
     def on_start(self, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
         """Complete the discrete state before the first step, from the controller's initial state in y(0) and
         the first ``measured`` (position, velocity): the supervised sample at t = 0 in the sampled mode, the

@@ -174,6 +174,15 @@ class RiseController(Controller):
         d2, d3 = k.smoothing_derivative_bounds(self.omega)
         return Theorem1Check(float(inertia), float(step), inertia * step * d2, inertia * step * d3, self.beta)
 
+    def memory_items(self) -> list[tuple[float, str, str, str]]:
+        """What the design allocates that grows with its settings, for the run's budget (:mod:`smartgym.build`):
+        (bytes, key, what, fix) of the search's log, two values per experiment."""
+        if not self.searching:
+            return []
+        n = int(self.reference.max_evaluations)
+        return [(2.0 * n * 8.0, "reference.max_evaluations", f"the log of {n:g} experiments",
+                 "give fewer max_evaluations")]  # fmt: skip
+
     def evaluations(self, q: np.ndarray) -> list[dict]:
         """The experiments of the search so far, from the discrete state: each set-point and its measured
         average objective."""

@@ -24,36 +24,50 @@ class Reproduction:
         return self.runner(Path(outdir), progress)
 
 
-REPRODUCTIONS: dict[str, Reproduction] = {
-    r.name: r
-    for r in (
-        Reproduction(
-            "li-horowitz-part1",
-            "Li & Horowitz 1997 Part I: Theorem 1 (PVFC), Theorem 2 (decay >= zeta/2), passivity for non-Hill users",
-            li_horowitz_part1.reproduce,
-        ),
-        Reproduction(
-            "li-horowitz-part2",
-            "Li & Horowitz 1997 Part II Sec. V: identification, optimal exercise, training rarer, fatigue, Figs. 3-8",
-            li_horowitz_part2.reproduce,
-        ),
-        Reproduction(
-            "kapadia-2009",
-            "Kapadia, Tatlicioglu & Dawson 2009 Sec. VI: RISE tracking, the online Brent search, Figs. 1-5",
-            kapadia_2009.reproduce,
-        ),
-        Reproduction(
-            "allen-2020",
-            "Allen, Stubbs & Dixon 2020 Sec. V: switched FES/motor curls with ICL, both subsystems identified",
-            allen_2020.reproduce,
-        ),
-        Reproduction(
-            "sampled-passivity",
-            "Sampled control: passivity of every controller sampled from 2 kHz to 50 Hz, with an encoder, with and "
-            "without the passivity layer",
-            sampled_passivity.reproduce,
-        ),
-    )
-}
+LI_HOROWITZ_PART1 = Reproduction(
+    "li-horowitz-part1",
+    "Li & Horowitz 1997 Part I: Theorem 1 (PVFC), Theorem 2 (decay >= zeta/2), passivity for non-Hill users",
+    li_horowitz_part1.reproduce,
+)
+LI_HOROWITZ_PART2 = Reproduction(
+    "li-horowitz-part2",
+    "Li & Horowitz 1997 Part II Sec. V: identification, optimal exercise, training rarer, fatigue, Figs. 3-8",
+    li_horowitz_part2.reproduce,
+)
+KAPADIA_2009 = Reproduction(
+    "kapadia-2009",
+    "Kapadia, Tatlicioglu & Dawson 2009 Sec. VI: RISE tracking, the online Brent search, Figs. 1-5",
+    kapadia_2009.reproduce,
+)
+ALLEN_2020 = Reproduction(
+    "allen-2020",
+    "Allen, Stubbs & Dixon 2020 Sec. V: switched FES/motor curls with ICL, both subsystems identified",
+    allen_2020.reproduce,
+)
+#: across the families: no one family's
+SAMPLED_PASSIVITY = Reproduction(
+    "sampled-passivity",
+    "Sampled control: passivity of every controller sampled from 2 kHz to 50 Hz, with an encoder, with and "
+    "without the passivity layer",
+    sampled_passivity.reproduce,
+)
 
-__all__ = ["REPRODUCTIONS", "Reproduction"]
+
+def _registered() -> dict[str, Reproduction]:
+    """Every family's reproductions (:mod:`smartgym.families`), a plug-in's too, then those across families."""
+    from smartgym.families.registry import families, load_object
+
+    found = [load_object(spec) for family in families() for spec in family.reproductions]
+    return {r.name: r for r in (*found, SAMPLED_PASSIVITY)}
+
+
+REPRODUCTIONS: dict[str, Reproduction] = _registered()
+__all__ = [
+    "ALLEN_2020",
+    "KAPADIA_2009",
+    "LI_HOROWITZ_PART1",
+    "LI_HOROWITZ_PART2",
+    "REPRODUCTIONS",
+    "Reproduction",
+    "SAMPLED_PASSIVITY",
+]

@@ -76,3 +76,30 @@ def decay(t, error_norm, zeta) -> dict:
     out["worst_ratio_to_bound"] = float(ratio.max()) if ratio.size else 0.0
     out["bound_holds"] = bool(out["worst_ratio_to_bound"] <= 1.0 + 1e-6)
     return out
+
+
+# -- what every family's summary starts from -----------------------------------------------------------
+def header(scenario, plan) -> dict:
+    """What every summary starts with: which scenario, controller and time settings."""
+    return {
+        "name": scenario.name,
+        "controller": plan.loop.controller.kind,
+        "mode": plan.mode,
+        "duration": plan.duration,
+        "control_rate": plan.control_rate,
+    }
+
+
+def common(scenario, plan, df) -> dict:
+    """What every run reports: passivity (Part I eq. 7), the energy ledger and the tracking error."""
+    t = df["t"].to_numpy()
+    col = {k: df[k].to_numpy() for k in ("supplied_energy", "stored_energy", "dissipated_energy", "motor_work")}
+    out = header(scenario, plan) | {
+        "passivity": passivity(t, col["supplied_energy"], col["stored_energy"]),
+        "ledger": ledger(col["supplied_energy"], col["stored_energy"], col["dissipated_energy"], col["motor_work"]),
+        "tracking": tracking(t, df["e1"].to_numpy()),
+    }
+    limit = plan.loop.machine.torque_limit
+    if math.isfinite(limit):
+        out["saturated_samples"] = int(np.sum(np.abs(df["motor_torque"].to_numpy()) >= limit * (1 - 1e-12)))
+    return out

@@ -2,9 +2,10 @@
 
 A scenario is a TOML document; this module says, as data, which keys it may hold, of which type, with
 which unit, default and one-line doc. Nothing here is specific to one controller, machine or user: a new
-kind is one more :class:`Kind` entry in the ``kinds`` of its table (see ``CONTROLLER``, ``MACHINE``...),
-a new table is one more :class:`Field` in :data:`SCHEMA`. The same entries drive validation
-(:func:`validate`), the error messages and the reference documentation (:func:`render_markdown`).
+kind is one more :class:`Kind` entry in the ``kinds`` of its table (see ``MACHINE``, ``USER``...; the
+[controller] kinds are those of the registered families, each family's own ``schema``), a new table is one
+more :class:`Field` in :data:`SCHEMA`. The same entries drive validation (:func:`validate`), the error
+messages and the reference documentation (:func:`render_markdown`).
 
 Field types: :class:`Number`, :class:`Integer`, :class:`Boolean`, :class:`String`, :class:`Choice`,
 :class:`Periodic`, :class:`FilePath`, and the containers :class:`Table`, :class:`KindTable` (a table whose
@@ -35,6 +36,7 @@ __all__ = [
     "Context",
     "Field",
     "FieldType",
+    "GAIN_CONDITION",
     "FilePath",
     "Integer",
     "Kind",
@@ -511,7 +513,7 @@ class KindTable(FieldType):
     """A table whose ``kind`` key selects the fields: those of ``kinds[kind]`` plus ``common``.
     ``default`` is the kind when ``kind`` is absent (None: ``kind`` is required)."""
 
-    kinds: dict[str, Kind]
+    kinds: Mapping[str, Kind]
     common: tuple[Field, ...] = ()
     default: str | None = None
 
@@ -795,111 +797,7 @@ REFERENCE = KindTable(
     default="optimal",
 )
 
-CONTROLLER_HILL = KindTable(
-    {
-        "hill": Kind(
-            "Hill surface tau = a(x) - b(x) xdot.",
-            (
-                Field("a", Periodic(), "N m", "Isometric torque a(x)."),
-                Field("b", Periodic(), "N m s/rad", "Velocity slope b(x)."),
-            ),
-        ),
-        "exponential": Kind(
-            "Exponential law tau = b exp(-a xdot).",
-            (
-                Field("a", POSITIVE, "s/rad", "Velocity decay constant a."),
-                Field("b", POSITIVE, "N m", "Isometric torque b."),
-            ),
-        ),
-    },
-    default="hill",
-)
-
-_PART1_FIELDS = (
-    Field("flywheel_v0", ANY, "rad/s", "Initial flywheel velocity (absent: chosen by the design).", OPTIONAL),
-    Field("hill", CONTROLLER_HILL, "", "The Hill surface the controller assumes (absent: the user's).", OPTIONAL),
-)
-
-BASIS = Table(
-    (
-        Field(
-            "kind",
-            Choice(("fourier", "bspline")),
-            "",
-            "Basis of a(x), b(x): orthonormal Fourier or periodic B-splines (Part II Sec. II-B).",
-            "fourier",
-        ),
-        Field(
-            "size", Integer(ge=1, le=64), "1", "Number of basis functions per Hill parameter (N; >= 4 for bspline).", 5
-        ),
-    )
-)
-BOUNDS = Table(
-    (
-        Field("a_min", POSITIVE, "N m", "Lower bound of a(x) kept by the projection (Part II Assumption 1).", REQUIRED),
-        Field("b_min", POSITIVE, "N m s/rad", "Lower bound of b(x).", REQUIRED),
-        Field("b_max", POSITIVE, "N m s/rad", "Upper bound of b(x).", REQUIRED),
-        Field(
-            "f_min", POSITIVE, "N m", "F_min of Theorem 1: the least F_d_hat allowed (absent: 5% of a_min).", OPTIONAL
-        ),
-        Field(
-            "narrowing",
-            Number(ge=0, lt=1),
-            "1",
-            "After each training phase, narrow the bounds around the identified surface for the control phase: "
-            "a_hat >= a* - narrowing min a*, |b_hat - b*| <= narrowing min b* (inside the wide bounds); Theorem 1's "
-            "band is then recomputed from them, pointwise, so that wide bounds covering a tired user do not cap V* "
-            "(docs/self-optimizing.md). 0: off.",
-            0.0,
-        ),
-    )
-)
-ADAPTATION = Table(
-    (
-        Field("observer_rate", POSITIVE, "1/s", "Force observer bandwidth lambda (eq. 11).", 20.0),
-        Field("forgetting", POSITIVE, "1/s", "Forgetting factor of P and d (eqs. 22-23).", 0.05),
-        Field("gain", POSITIVE, "1", "Adaptation gain mu (eq. 21).", 1.0),
-    )
-)
-TRAINING = Table(
-    (
-        Field("v_high", POSITIVE, "rad/s", "Upper training velocity V_high (eq. 28).", 6.0),
-        Field("v_low", POSITIVE, "rad/s", "Lower training velocity V_low (eq. 28).", 2.5),
-        Field("turns", POSITIVE, "1", "Turns n at each training level before switching (eq. 30; paper: 3).", 3.0),
-        Field("filter_rate", POSITIVE, "1/s", "Rate lambda_L of the training weights' filter (eq. 29).", 5.0),
-    )
-)
-SUPERVISOR = Table(
-    (
-        Field("rule", Choice(("stochastic", "deterministic")), "", "Transition rule: eq. 36 or eq. 35.", "stochastic"),
-        Field(
-            "threshold",
-            POSITIVE,
-            "1",
-            "Delta^2 of eq. 35, or the scale of w(e) = 1 - exp(-e/threshold) in eq. 36.",
-            0.02,
-        ),
-        Field("gamma1", POSITIVE, "1/W", "Weight gamma1 of g1 in e_opt = gamma1 g1 + g2 (eq. 32).", 0.5),
-        Field("seed", SEED, "1", "Seed of the stochastic rule's uniform draws zeta_k.", Ref("simulation.seed")),
-        Field("spline_time", NONNEGATIVE, "s", "T_sp: the smooth blend between two commanded fields.", 1.0),
-        Field("dwell_turns", POSITIVE, "1", "T_dwell in turns of the optimal field (paper: 3).", 3.0),
-    )
-)
-
-_FLYWHEEL_FIELDS = (
-    Field("flywheel_inertia", POSITIVE, "kg m^2", "Inertia M2 of the virtual flywheel.", 1.0),
-    Field(
-        "energy",
-        POSITIVE,
-        "J",
-        "Total kinetic energy Ebar of the augmented system (absent: chosen automatically).",
-        OPTIONAL,
-    ),
-    Field("energy_margin", POSITIVE, "1", "Relative margin of the automatic Ebar over its lower bound.", 0.25),
-    Field("gamma", NONNEGATIVE, "1", "Convergence gain gamma of the velocity field controller.", 1.0),
-)
-
-_GAIN_CONDITION = Field(
+GAIN_CONDITION = Field(
     "gain_condition",
     Choice(("refuse", "report")),
     "",
@@ -908,97 +806,46 @@ _GAIN_CONDITION = Field(
     "refuse",
 )
 
-CONTROLLER = KindTable(
-    {
-        "pvfc": Kind(
-            "Passive velocity field control with a virtual flywheel (Li & Horowitz Part I).",
-            _FLYWHEEL_FIELDS + _PART1_FIELDS,
-        ),
-        "dynamic_damping": Kind(
-            "Passive velocity field control by dynamic damping (Part I).", _FLYWHEEL_FIELDS + _PART1_FIELDS
-        ),
-        "self_optimizing": Kind(
-            "Self-optimizing control: adaptive dynamic damping, force observer, training and optimal fields "
-            "switched by an excitation supervisor (Li & Horowitz Part II). Never reads the user's true surface.",
-            _FLYWHEEL_FIELDS
-            + (
-                Field("basis", BASIS, "", "The basis of the Hill estimates.", {}),
-                Field("bounds", BOUNDS, "", "The bounds the projection keeps.", REQUIRED),
-                Field("adaptation", ADAPTATION, "", "Observer and parameter adaptation.", {}),
-                Field("training", TRAINING, "", "The training field.", {}),
-                Field("supervisor", SUPERVISOR, "", "The excitation supervisor.", {}),
-            ),
-        ),
-        "rise": Kind(
-            "Robust (RISE) velocity tracking u = T - tau with the auxiliary input of eq. 18 (Kapadia, Tatlicioglu "
-            "& Dawson). Knows neither the machine's inertia nor the user: tau is measured. Its reference is "
-            "kind = 'extremum_search' or 'constant'.",
-            (
-                Field("ks", POSITIVE, "1/s", "Gain ks of eq. 18.", 5.0),
-                Field("beta", POSITIVE, "N m/s", "beta1 + beta2 of eq. 18 (Theorem 1: beta1 > zeta1 + zeta2).", 2.0),
-                _GAIN_CONDITION,
-            ),
-        ),
-        "icl_switched": Kind(
-            "Switched FES (flexion, qd_d >= 0) and motor (extension) control with integral concurrent learning of "
-            "both subsystems' parameters (Allen, Stubbs & Dixon eqs. 11-38). Knows theta0, the motor's gain and the "
-            "stimulator's range, not the arm or the muscle. Its reference is kind = 'trajectory'.",
-            (
-                Field("k1", POSITIVE, "N m s/rad", "Motor feedback gain k1 (eq. 37).", 15.0),
-                Field("k2", POSITIVE, "s/rad", "FES feedback gain k2 (eq. 38; Theorem 1: k2 > 1/(2 c_b)).", 25.0),
-                Field("k3", POSITIVE, "1", "Concurrent-learning gain k3 of the motor estimator (eq. 17).", 5.0),
-                Field("k4", POSITIVE, "1", "Concurrent-learning gain k4 of the FES estimator (eq. 18).", 10.0),
-                Field("k_m", POSITIVE, "us", "Pulse width per unit of u_FES, k_m (eq. 5).", 20.0),
-                Field(
-                    "alpha",
-                    Number(gt=0.5),
-                    "1/s",
-                    "Gain alpha of e2 = e1dot + alpha e1 (eq. 12; Theorem 1: > 1/2).",
-                    1.0,
-                ),
-                Field(
-                    "gamma_motor",
-                    ArrayOf(POSITIVE, 5, 5),
-                    "theta_i^2/(N m rad)",
-                    "Diagonal of Gamma_e (eq. 17), for [J, mgl, k_e1, b, -k_e1 k_e2].",
-                    [210.0, 5.0, 0.05, 0.01, 2.0],
-                ),
-                Field(
-                    "gamma_fes",
-                    ArrayOf(POSITIVE, 5, 5),
-                    "theta_i^2/(N m rad)",
-                    "Diagonal of Gamma_m (eq. 18).",
-                    [95.0, 20.0, 0.05, 0.05, 15.0],
-                ),
-                Field(
-                    "theta_motor0",
-                    ArrayOf(ANY, 5, 5),
-                    "kg m^2, N m, N m/rad, N m s/rad, N m",
-                    "Initial estimate of theta_e.",
-                    [0.0, 0.0, 0.0, 0.0, 2.0],
-                ),
-                Field(
-                    "theta_fes0",
-                    ArrayOf(ANY, 5, 5),
-                    "those of theta_motor0 per unit of B_m",
-                    "Initial estimate of theta_m.",
-                    [0.0, 0.0, 0.0, 0.0, 2.0],
-                ),
-                Field(
-                    "eigen_threshold",
-                    POSITIVE,
-                    "units of Y^T Y",
-                    "lambda_e = lambda_m: lambda_min of a stack that turns its learning switch on (eqs. 21-22).",
-                    0.01,
-                ),
-                Field("window", POSITIVE, "s", "Integration window Delta t of the ICL terms (eqs. 23-26).", 0.5),
-                Field("stack_size", Integer(ge=5, le=100_000), "1", "Entries N_e = N_m of each history stack.", 500),
-                Field("stack_interval", POSITIVE, "s", "Time between two candidates for a stack.", 0.01),
-                _GAIN_CONDITION,
-            ),
-        ),
-    },
-)
+
+class RegisteredKinds(Mapping):
+    """The kinds of [controller]: those of the registered families (:mod:`smartgym.families`), each family's
+    ``schema``, read when first needed (so that this module imports no family, and a family registered later,
+    a plug-in, is a valid kind as soon as it is registered)."""
+
+    def __init__(self) -> None:
+        self._kinds: dict[str, Kind] | None = None
+
+    def _all(self) -> dict[str, Kind]:
+        if self._kinds is None:
+            from smartgym.families.registry import families
+
+            kinds: dict[str, Kind] = {}
+            for family in families():
+                kinds.update(family.kind_schemas())
+            self._kinds = kinds
+        return self._kinds
+
+    def forget(self) -> None:
+        self._kinds = None
+
+    def __getitem__(self, kind: str) -> Kind:
+        return self._all()[kind]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._all())
+
+    def __len__(self) -> int:
+        return len(self._all())
+
+
+_CONTROLLER_KINDS = RegisteredKinds()
+CONTROLLER = KindTable(_CONTROLLER_KINDS)
+
+
+def forget_controller_kinds() -> None:
+    """Called by the family registry when a family is registered: the kinds are read again."""
+    _CONTROLLER_KINDS.forget()
+
 
 SAFETY = Table(
     (

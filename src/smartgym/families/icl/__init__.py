@@ -1,0 +1,22 @@
+"""Switched FES/motor control with integral concurrent learning (Allen, Stubbs & Dixon 2020)."""
+
+from smartgym.families.registry import Family
+
+FAMILY = Family(
+    name="icl",
+    kinds=("icl_switched",),
+    schema="smartgym.families.icl.scenario:SCHEMA",
+    build="smartgym.families.icl.scenario:build",
+    assumptions="smartgym.families.icl.scenario:assumptions",
+    summarize="smartgym.families.icl.summary:summarize",
+    figures=("smartgym.results.figures_icl",),
+    reproductions=("smartgym.reproductions:ALLEN_2020",),
+    accepts={"machine.kind": ("elbow",), "user.kind": ("fes_muscle",), "reference.kind": ("trajectory",)},
+    why={
+        "machine.kind": "the switched FES/motor controller drives an elbow (Allen, Stubbs & Dixon eqs. 1-5)",
+        "user.kind": "it stimulates the user's muscle (eq. 4)",
+        "reference.kind": "it tracks a position trajectory (eq. 11)",
+    },
+    measures_force=False,
+    doc="Allen, Stubbs & Dixon: switched motor/FES curls with integral concurrent learning.",
+)

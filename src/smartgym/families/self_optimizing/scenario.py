@@ -1,0 +1,156 @@
+"""Part II's family in a scenario (Li & Horowitz 1997, Part II): its [controller] table and sub-tables, the design
+from them (the user's table is never read), and the assumptions the design checks (Theorem 1's band, eqs. 13-14
+over it, the coupling rate)."""
+
+from __future__ import annotations
+
+from smartgym.families.velocity_field.scenario import FLYWHEEL_FIELDS, check_step
+from smartgym.scenarios import Scenario, ScenarioError
+from smartgym.scenarios.schema import (
+    NONNEGATIVE,
+    OPTIONAL,
+    POSITIVE,
+    REQUIRED,
+    SEED,
+    Choice,
+    Field,
+    Integer,
+    Kind,
+    Number,
+    Ref,
+    Table,
+)
+
+BASIS = Table(
+    (
+        Field(
+            "kind",
+            Choice(("fourier", "bspline")),
+            "",
+            "Basis of a(x), b(x): orthonormal Fourier or periodic B-splines (Part II Sec. II-B).",
+            "fourier",
+        ),
+        Field(
+            "size", Integer(ge=1, le=64), "1", "Number of basis functions per Hill parameter (N; >= 4 for bspline).", 5
+        ),
+    )
+)
+BOUNDS = Table(
+    (
+        Field("a_min", POSITIVE, "N m", "Lower bound of a(x) kept by the projection (Part II Assumption 1).", REQUIRED),
+        Field("b_min", POSITIVE, "N m s/rad", "Lower bound of b(x).", REQUIRED),
+        Field("b_max", POSITIVE, "N m s/rad", "Upper bound of b(x).", REQUIRED),
+        Field(
+            "f_min", POSITIVE, "N m", "F_min of Theorem 1: the least F_d_hat allowed (absent: 5% of a_min).", OPTIONAL
+        ),
+        Field(
+            "narrowing",
+            Number(ge=0, lt=1),
+            "1",
+            "After each training phase, narrow the bounds around the identified surface for the control phase: "
+            "a_hat >= a* - narrowing min a*, |b_hat - b*| <= narrowing min b* (inside the wide bounds); Theorem 1's "
+            "band is then recomputed from them, pointwise, so that wide bounds covering a tired user do not cap V* "
+            "(docs/self-optimizing.md). 0: off.",
+            0.0,
+        ),
+    )
+)
+ADAPTATION = Table(
+    (
+        Field("observer_rate", POSITIVE, "1/s", "Force observer bandwidth lambda (eq. 11).", 20.0),
+        Field("forgetting", POSITIVE, "1/s", "Forgetting factor of P and d (eqs. 22-23).", 0.05),
+        Field("gain", POSITIVE, "1", "Adaptation gain mu (eq. 21).", 1.0),
+    )
+)
+TRAINING = Table(
+    (
+        Field("v_high", POSITIVE, "rad/s", "Upper training velocity V_high (eq. 28).", 6.0),
+        Field("v_low", POSITIVE, "rad/s", "Lower training velocity V_low (eq. 28).", 2.5),
+        Field("turns", POSITIVE, "1", "Turns n at each training level before switching (eq. 30; paper: 3).", 3.0),
+        Field("filter_rate", POSITIVE, "1/s", "Rate lambda_L of the training weights' filter (eq. 29).", 5.0),
+    )
+)
+SUPERVISOR = Table(
+    (
+        Field("rule", Choice(("stochastic", "deterministic")), "", "Transition rule: eq. 36 or eq. 35.", "stochastic"),
+        Field(
+            "threshold",
+            POSITIVE,
+            "1",
+            "Delta^2 of eq. 35, or the scale of w(e) = 1 - exp(-e/threshold) in eq. 36.",
+            0.02,
+        ),
+        Field("gamma1", POSITIVE, "1/W", "Weight gamma1 of g1 in e_opt = gamma1 g1 + g2 (eq. 32).", 0.5),
+        Field("seed", SEED, "1", "Seed of the stochastic rule's uniform draws zeta_k.", Ref("simulation.seed")),
+        Field("spline_time", NONNEGATIVE, "s", "T_sp: the smooth blend between two commanded fields.", 1.0),
+        Field("dwell_turns", POSITIVE, "1", "T_dwell in turns of the optimal field (paper: 3).", 3.0),
+    )
+)
+
+
+SCHEMA = {
+    "self_optimizing": Kind(
+        "Self-optimizing control: adaptive dynamic damping, force observer, training and optimal fields "
+        "switched by an excitation supervisor (Li & Horowitz Part II). Never reads the user's true surface.",
+        FLYWHEEL_FIELDS
+        + (
+            Field("basis", BASIS, "", "The basis of the Hill estimates.", {}),
+            Field("bounds", BOUNDS, "", "The bounds the projection keeps.", REQUIRED),
+            Field("adaptation", ADAPTATION, "", "Observer and parameter adaptation.", {}),
+            Field("training", TRAINING, "", "The training field.", {}),
+            Field("supervisor", SUPERVISOR, "", "The excitation supervisor.", {}),
+        ),
+    ),
+}
+
+
+def build(scenario: Scenario, parts):
+    """Part II: the design from [controller] and its sub-tables; the user's table is never read here."""
+    from smartgym.circle.basis import PeriodicBasis
+    from smartgym.controllers import DesignError
+    from smartgym.controllers.self_optimizing import Adaptation, Bounds, SelfOptimizingController, Supervisor, Training
+
+    c = scenario.data["controller"]
+    try:
+        basis = PeriodicBasis(c["basis"]["kind"], int(c["basis"]["size"]))
+    except ValueError as err:
+        raise ScenarioError("controller.basis.size", str(err)) from None
+    b = c["bounds"]
+    if not b["b_min"] < b["b_max"]:
+        raise ScenarioError("controller.bounds.b_max", f"must exceed b_min = {b['b_min']:g}", "give b_min < b_max")
+    try:
+        return SelfOptimizingController.design(
+            parts.machine,  # M(x) is known to the controller (Part II Sec. II-A)
+            basis,
+            Bounds(b["a_min"], b["b_min"], b["b_max"], float(b.get("narrowing", 0.0))),
+            Adaptation(**c["adaptation"]),
+            Training(**c["training"]),
+            Supervisor(**c["supervisor"]),
+            rho=parts.objective.rho,
+            flywheel_inertia=float(c["flywheel_inertia"]),
+            energy=c.get("energy"),
+            gamma=float(c["gamma"]),
+            energy_margin=float(c["energy_margin"]),
+            f_min=b.get("f_min"),
+        )
+    except DesignError as err:
+        raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
+
+
+def assumptions(scenario: Scenario, parts, controller) -> tuple:
+    """Theorem 1's band ``V_high < (a_min - F_min)/b_max`` and Part I eqs. 13-14 over it (the design refuses
+    either), and the PVFC coupling rate the step resolves."""
+    from smartgym.build import AssumptionCheck
+
+    name = f"Part II Theorem 1, V_high < (a_min - F_min)/b_max (F_min = {controller.f_min:.3g} N m)"
+    return (
+        AssumptionCheck(name, controller.training.v_high, "<", controller.v_band, "rad/s"),
+        AssumptionCheck(
+            f"Part I eqs. 13-14, Ebar > max_x 1/2 M V^2 over the band V < {controller.v_band:.4g} rad/s",
+            controller.energy,
+            ">",
+            controller.kinetic_max,
+            "J",
+        ),
+        check_step(scenario, controller),
+    )

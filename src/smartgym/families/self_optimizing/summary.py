@@ -1,0 +1,62 @@
+"""The summary of a self-optimizing run (Li & Horowitz Part II): the estimates against the truth and the basis's
+best fit, the supervisor's phases, the optimality of the exercise, the bounds the estimates pinned."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from smartgym.results import summary as S
+from smartgym.results import summary_part2 as P2
+
+
+def summarize(scenario, plan, df: pd.DataFrame, trajectory) -> dict:
+    """The summary.json of a self-optimizing run (Part II): estimates, supervisor, optimality, headline. Adds the
+    categorical ``mode`` column (train/control) to ``df``."""
+    from smartgym.controllers.self_optimizing_kernels import state_offsets
+    from smartgym.engine.closed_loop import N_PLANT
+
+    # categorical: the codes are the kernel's own, so the column costs no string per sample
+    df["mode"] = pd.Categorical.from_codes((df["mode"].to_numpy() == 1.0).astype(np.int8), ["train", "control"])
+    final_state = trajectory.final_state
+    c = plan.loop.controller
+    out = S.common(scenario, plan, df)
+    th = N_PLANT + state_offsets(c.n_params)[3]
+    est = P2.estimates(c, df, final_state[th : th + c.n_params], plan.loop.user)
+    sup = {"rule": c.supervisor.rule} | P2.phases(df["t"].to_numpy(), df["mode"])
+    out |= {
+        "design": {
+            "flywheel_inertia": c.flywheel_inertia,
+            "Ebar": c.energy,
+            "gamma": c.gamma,
+            "basis": {"kind": c.basis.kind, "size": c.basis.size},
+            "theorem1_velocity_band": c.v_band,
+            "narrowing": c.bounds.narrowing,
+            "T_max": c.training.t_max,
+        },
+        "estimates": est,
+        "snapshots": P2.snapshots(c, df, sup["control_starts"]),
+        "supervisor": sup,
+        "optimality": P2.optimality(df, est, settle=c.supervisor.spline_time + 2.0),
+    }
+    theta = final_state[th : th + c.n_params]
+    truth_a = truth_b = None
+    if "a_true" in est:
+        out["estimate_errors"] = {
+            "a": P2.relative_error(est["a_hat"], est["a_true"]),
+            "b": P2.relative_error(est["b_hat"], est["b_true"]),
+            "v_star": P2.relative_error(est["v_star_hat"], est["v_star_true"]),
+        }
+        truth_a, truth_b = P2.truth_functions(plan.loop.user, df)
+        out["identification"] = P2.identification(c, theta, truth_a, truth_b)
+        best = P2.best_fit(c, truth_a, truth_b)
+        est["a_best"], est["b_best"] = best["a_best"], best["b_best"]
+    out["pinned_bounds"] = P2.pinned(c, theta, truth_a, truth_b)
+    out["headline"] = P2.headline(out)
+    # what a person wants to know first: the identified strength curve, the optimal exercise and how
+    # close the user came to it, how much training it took, and the energy ledger (passivity)
+    out["figures"] = [
+        "hill_parameters", "optimal_velocity", "reference_modes", "energy_ledger", "velocity_tracking",
+        "force_velocity", "hill_surfaces", "supervisor", "tracking_error", "torques",
+    ]  # fmt: skip
+    return out

@@ -1,0 +1,21 @@
+"""Passive velocity field control (Li & Horowitz 1997, Part I): PVFC with a virtual flywheel (Theorem 1) and its
+dynamic damping form (Theorem 2), tracking a given or the power-optimal velocity field."""
+
+from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+
+FAMILY = Family(
+    name="velocity_field",
+    kinds=("pvfc", "dynamic_damping"),
+    schema="smartgym.families.velocity_field.scenario:SCHEMA",
+    build="smartgym.families.velocity_field.scenario:build",
+    assumptions="smartgym.families.velocity_field.scenario:assumptions",
+    summarize="smartgym.families.velocity_field.summary:summarize",
+    reproductions=("smartgym.reproductions:LI_HOROWITZ_PART1",),
+    accepts={
+        "machine.kind": CRANK_MACHINES,
+        "user.kind": CRANK_USERS,
+        "reference.kind": ("optimal", "constant", "field"),
+    },  # fmt: skip
+    why={"reference.kind": "a velocity field controller tracks a velocity field (Part I Sec. II-C)"},
+    doc="Li & Horowitz Part I: PVFC and dynamic damping.",
+)
