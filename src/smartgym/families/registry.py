@@ -41,6 +41,8 @@ BUILTIN: tuple[str, ...] = (
     "smartgym.families.self_optimizing",
     "smartgym.families.rise",
     "smartgym.families.icl",
+    "smartgym.families.isokinetic",
+    "smartgym.families.isotonic",
 )
 
 #: the entry-point group through which installed packages register families

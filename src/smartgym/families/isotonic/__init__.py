@@ -1,0 +1,17 @@
+"""Isotonic exercise (constant resisting torque), as weight stacks and braked ergometers: a baseline every
+comparison needs."""
+
+from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+
+FAMILY = Family(
+    name="isotonic",
+    kinds=("isotonic",),
+    schema="smartgym.families.isotonic.scenario:SCHEMA",
+    build="smartgym.families.isotonic.scenario:build",
+    assumptions="smartgym.families.isotonic.scenario:assumptions",
+    summarize="smartgym.families.isotonic.summary:summarize",
+    accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": ("optimal",)},
+    why={"reference.kind": "an isotonic load imposes a torque and follows no reference: leave out [reference]"},
+    measures_force=False,
+    doc="Constant resisting torque (weight stacks, braked ergometers).",
+)
