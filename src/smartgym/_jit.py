@@ -36,6 +36,12 @@ def _cache_dir() -> str:
     return str(base / "smartgym" / "numba" / digest.hexdigest()[:16])
 
 
+def cache_folder() -> Path:
+    """The folder of this install's compiled cache (numba's, keyed by smartgym's sources; ``NUMBA_CACHE_DIR`` if
+    set), where generated sources (a plug-in's loops, :mod:`smartgym.plugins`) are written too."""
+    return Path(os.environ.get("NUMBA_CACHE_DIR") or _cache_dir())
+
+
 if PURE_PYTHON:
 
     def kernel(func=None, *, inline: bool = False, cache: bool = True, reassociate: bool = False):

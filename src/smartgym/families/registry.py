@@ -43,6 +43,7 @@ BUILTIN: tuple[str, ...] = (
     "smartgym.families.icl",
     "smartgym.families.isokinetic",
     "smartgym.families.isotonic",
+    "smartgym.families.plugin",
 )
 
 #: the entry-point group through which installed packages register families

@@ -43,6 +43,7 @@ __all__ = [
     "KindTable",
     "Name",
     "Number",
+    "NumberMap",
     "Periodic",
     "Ref",
     "ScenarioError",
@@ -498,6 +499,26 @@ class Table(FieldType):
         if not isinstance(value, Mapping):
             fail(key, f"expected a table, got {what(value)}", f"write it as a [{key}] table")
         return _check_fields(self.fields, value, key, ctx)
+
+
+@dataclass(frozen=True)
+class NumberMap(FieldType):
+    """A table of named numbers whose names are not fixed by the schema (a plug-in's parameters, which the
+    plug-in declares and checks): each key an identifier, each value a finite number (normalized to float)."""
+
+    def describe(self) -> str:
+        return "a table of name = number"
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> dict:
+        if not isinstance(value, Mapping):
+            fail(key, f"expected a table, got {what(value)}", f"write it as a [{key}] table of name = number")
+        out = {}
+        for name, v in value.items():
+            sub = join(key, str(name))
+            if not (isinstance(name, str) and name.isidentifier()):
+                fail(sub, f"{show(name)} is not a name", "use letters, digits and '_', not starting with a digit")
+            out[name] = Number().check(v, sub, unit, ctx)
+        return out
 
 
 @dataclass(frozen=True)

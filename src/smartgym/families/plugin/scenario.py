@@ -1,0 +1,44 @@
+"""A plug-in controller in a scenario: ``kind = "plugin"`` with the file or module and the class, and the
+plug-in's own parameters in [controller.params] (:mod:`smartgym.plugins`)."""
+
+from __future__ import annotations
+
+from smartgym.scenarios import Scenario, ScenarioError
+from smartgym.scenarios.schema import OPTIONAL, REQUIRED, Field, FilePath, Kind, NumberMap, String
+
+SCHEMA = {
+    "plugin": Kind(
+        "A controller of your own, compiled, from a file or a module (smartgym.plugins: the protocol, and "
+        "check_family to check it). The safety supervisor and the passivity layer stay between it and the plant.",
+        (
+            Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
+            Field("module", String(nonempty=True), "", "The plug-in's importable module (or give file).", OPTIONAL),
+            Field(
+                "class",
+                String(nonempty=True),
+                "",
+                "The plug-in's class, a smartgym.plugins.CompiledController.",
+                REQUIRED,
+            ),  # fmt: skip
+            Field("params", NumberMap(), "", "Values of the plug-in's parameters (absent: its defaults).", {}),
+        ),
+    ),
+}
+
+
+def build(scenario: Scenario, parts):
+    """Load, check and compile the plug-in; any breach of the protocol is one ScenarioError naming it."""
+    from smartgym.families.plugin.loader import design, load
+    from smartgym.plugins import PluginError
+
+    c = scenario.data["controller"]
+    key = "controller.file" if "file" in c else ("controller.module" if "module" in c else "controller.class")
+    try:
+        plugin = load(c.get("file"), c.get("module"), c["class"])
+        return design(plugin, c.get("params", {}))
+    except PluginError as err:
+        if "parameter" in err.problem and "has no" in err.problem:
+            key = "controller.params"
+        elif err.problem.startswith("no class") or "CompiledController" in err.problem:
+            key = "controller.class"
+        raise ScenarioError(key, str(err)) from None
