@@ -45,19 +45,10 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle
+from smartgym.engine.period import crank_act, measure
 from smartgym.engine.plant import N_PLANT
-from smartgym.engine.safety import (
-    actuate,
-    actuator,
-    book_applied,
-    hold_sample,
-    pending,
-    record_status,
-    sense,
-    supervise,
-    take_sample,
-)
-from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy, saturate_torque
+from smartgym.engine.safety import pending, record_status
+from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy
 from smartgym.users.kernels import time_part_from_sines, time_sinusoids, user_force, user_time_part
 
 BASE_COLUMNS = (
@@ -318,32 +309,6 @@ def _plant_rhs(t, y, dy, mp, up, torque):
 
 
 @kernel(inline=True)
-def _controller_sample(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
-    """One RK4 step of the controller's state ``y[N_PLANT:]`` with its measured inputs held; ``out``
-    keeps the outputs at the sample itself (the first stage)."""
-    n = y.shape[0]
-    s1 = work[0]
-    s2 = work[1]
-    s3 = work[2]
-    s4 = work[3]
-    ys = work[4]
-    tmp = work[5]
-    o = N_PLANT
-    law(cp, q, t, ang, xd, f_meas, y, s1, o, out, True)
-    for i in range(o, n):
-        ys[i] = y[i] + 0.5 * dt * s1[i]
-    law(cp, q, t + 0.5 * dt, ang, xd, f_meas, ys, s2, o, tmp, False)
-    for i in range(o, n):
-        ys[i] = y[i] + 0.5 * dt * s2[i]
-    law(cp, q, t + 0.5 * dt, ang, xd, f_meas, ys, s3, o, tmp, False)
-    for i in range(o, n):
-        ys[i] = y[i] + dt * s3[i]
-    law(cp, q, t + dt, ang, xd, f_meas, ys, s4, o, tmp, False)
-    for i in range(o, n):
-        y[i] += dt / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
-
-
-@kernel(inline=True)
 def sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """Sampled-data loop: sense, supervise, compute, hold the torque, step the controller, integrate the plant,
     then sense the next sample and make the period's discrete update on what was measured.
@@ -358,63 +323,52 @@ def sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out,
     computes at each sample (its own account); the sampled mode's departure from the continuous energy balance
     shows up as the ledger residual."""
     h = dt / nsub
-    s1 = work[6]
-    s2 = work[7]
-    s3 = work[8]
-    s4 = work[9]
-    ys = work[10]
     if not pending(io):
         _measure(t0 + k0 * dt, dt, y, up, io)
     for k in range(k0, k1):
         t = t0 + k * dt
-        force, torque = _sample(law, True, t, dt, y, mp, up, cp, q, out, work, io)
+        force, torque = crank_act(law, True, t, dt, y, mp, cp, q, out, work, io)
         _record(rec, k, t, y, force, torque, out, mp, io)
         y[4] += out[2] * dt
-        for sub in range(nsub):
-            ts = t + sub * h
-            _plant_rhs(ts, y, s1, mp, up, torque)
-            for i in range(4):
-                ys[i] = y[i] + 0.5 * h * s1[i]
-            _plant_rhs(ts + 0.5 * h, ys, s2, mp, up, torque)
-            for i in range(4):
-                ys[i] = y[i] + 0.5 * h * s2[i]
-            _plant_rhs(ts + 0.5 * h, ys, s3, mp, up, torque)
-            for i in range(4):
-                ys[i] = y[i] + h * s3[i]
-            _plant_rhs(ts + h, ys, s4, mp, up, torque)
-            for i in range(4):
-                y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
+        hold_torque_steps(t, h, nsub, y, mp, up, torque, work)
         t_next = t0 + (k + 1) * dt
         xs, xds = _measure(t_next, dt, y, up, io)
         update(cp, q, t_next, y, N_PLANT, out, xs, xds)
     if final:
         # the last sample: the law on it, no update
         t = t0 + k1 * dt
-        force, torque = _sample(law, False, t, dt, y, mp, up, cp, q, out, work, io)
+        force, torque = crank_act(law, False, t, dt, y, mp, cp, q, out, work, io)
         _record(rec, k1, t, y, force, torque, out, mp, io)
 
 
 @kernel(inline=True)
-def _measure(t, dt, y, up, io):
-    """Take the sample at t: the user's true torque, the sensors and the supervisor (kept in io until the law
-    runs on it). Returns the supervised (position, velocity)."""
-    force = user_force(up, t, angle(y[0]), y[1])
-    xm, xdm, fm, fresh = sense(io, t, dt, y[0], y[1], force)
-    xs, xds, _fs = supervise(io, t, dt, xm, xdm, fm, fresh)
-    hold_sample(io, force)
-    return xs, xds
+def hold_torque_steps(t, h, nsub, y, mp, up, torque, work):
+    """The crank between two samples: ``nsub`` RK4 steps of h from t of the machine and the user's and motor's
+    work, ``y[:4]``, with the torque held (zero-order hold); rows 6-10 of ``work`` hold the stages. The sampled
+    loop's plant, and :class:`smartgym.runtime.VirtualMachine`'s."""
+    s1 = work[6]
+    s2 = work[7]
+    s3 = work[8]
+    s4 = work[9]
+    ys = work[10]
+    for sub in range(nsub):
+        ts = t + sub * h
+        _plant_rhs(ts, y, s1, mp, up, torque)
+        for i in range(4):
+            ys[i] = y[i] + 0.5 * h * s1[i]
+        _plant_rhs(ts + 0.5 * h, ys, s2, mp, up, torque)
+        for i in range(4):
+            ys[i] = y[i] + 0.5 * h * s2[i]
+        _plant_rhs(ts + 0.5 * h, ys, s3, mp, up, torque)
+        for i in range(4):
+            ys[i] = y[i] + h * s3[i]
+        _plant_rhs(ts + h, ys, s4, mp, up, torque)
+        for i in range(4):
+            y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
 
 @kernel(inline=True)
-def _sample(law, step, t, dt, y, mp, up, cp, q, out, work, io):
-    """One sample, taken by :func:`_measure`: the law on the supervised measurement (its state stepped when
-    ``step``), the supervisor's torque through the actuator. Returns (true force, applied torque)."""
-    xs, xds, fs, force = take_sample(io)
-    ang = angle(xs)
-    if step:
-        _controller_sample(law, cp, q, t, dt, ang, xds, fs, y, out, work)
-    else:
-        law(cp, q, t, ang, xds, fs, y, work[0], N_PLANT, out, True)
-    torque = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, out[0], out[3])))
-    book_applied(io, xs, torque)
-    return force, torque
+def _measure(t, dt, y, up, io):
+    """Take the sample at t (:func:`smartgym.engine.period.measure`) of the simulated truth: the machine's state
+    and the user's torque there. Returns the supervised (position, velocity)."""
+    return measure(t, dt, y[0], y[1], user_force(up, t, angle(y[0]), y[1]), True, io)

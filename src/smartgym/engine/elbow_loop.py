@@ -23,21 +23,11 @@ muscle's torque is the user model's response to it (:func:`smartgym.users.kernel
 from __future__ import annotations
 
 from smartgym._jit import kernel
-from smartgym.engine.closed_loop import _controller_sample, write_row
+from smartgym.engine.closed_loop import write_row
+from smartgym.engine.period import elbow_act, measure
 from smartgym.engine.plant import N_PLANT, port_torque
-from smartgym.engine.safety import (
-    actuate,
-    actuator,
-    book_applied,
-    hold_sample,
-    pending,
-    running,
-    sense,
-    supervise,
-    take_sample,
-)
+from smartgym.engine.safety import pending
 from smartgym.machines.elbow_kernels import elbow_acceleration, elbow_dissipation, elbow_stored_energy
-from smartgym.machines.kernels import saturate_torque
 from smartgym.users.kernels import muscle_torque
 
 
@@ -79,63 +69,46 @@ def elbow_sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q
     :func:`smartgym.engine.closed_loop.sampled_steps`: the update sees only what was measured). The supervisor
     acts on the motor; a fault, or a measurement it cannot trust, also stops the stimulation (no pulse)."""
     h = dt / nsub
-    s1 = work[6]
-    s2 = work[7]
-    s3 = work[8]
-    s4 = work[9]
-    ys = work[10]
     if not pending(io):
-        _elbow_measure(t0 + k0 * dt, dt, y, io)
+        measure(t0 + k0 * dt, dt, y[0], y[1], 0.0, True, io)
     for k in range(k0, k1):
         t = t0 + k * dt
-        pulse, command = _elbow_sample(law, True, t, dt, y, mp, cp, q, out, work, io)
-        muscle, motor = elbow_plant_derivatives(mp, up, t, y[0], y[1], pulse, command, s1)
+        pulse, command = elbow_act(law, True, t, dt, y, mp, cp, q, out, work, io)
+        muscle, motor = elbow_plant_derivatives(mp, up, t, y[0], y[1], pulse, command, work[6])
         elbow_record(rec, k, t, y, muscle, motor, out, mp, io)
-        for sub in range(nsub):
-            ts = t + sub * h
-            elbow_plant_derivatives(mp, up, ts, y[0], y[1], pulse, command, s1)
-            for i in range(N_PLANT):
-                ys[i] = y[i] + 0.5 * h * s1[i]
-            elbow_plant_derivatives(mp, up, ts + 0.5 * h, ys[0], ys[1], pulse, command, s2)
-            for i in range(N_PLANT):
-                ys[i] = y[i] + 0.5 * h * s2[i]
-            elbow_plant_derivatives(mp, up, ts + 0.5 * h, ys[0], ys[1], pulse, command, s3)
-            for i in range(N_PLANT):
-                ys[i] = y[i] + h * s3[i]
-            elbow_plant_derivatives(mp, up, ts + h, ys[0], ys[1], pulse, command, s4)
-            for i in range(N_PLANT):
-                y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
+        elbow_hold_steps(t, h, nsub, y, mp, up, pulse, command, work)
         # the discrete update at the end of the period, on the measurement at t + dt
         t_next = t0 + (k + 1) * dt
-        xs, xds = _elbow_measure(t_next, dt, y, io)
+        xs, xds = measure(t_next, dt, y[0], y[1], 0.0, True, io)
         update(cp, q, t_next, y, N_PLANT, out, xs, xds)
     if final:
         t = t0 + k1 * dt
-        pulse, command = _elbow_sample(law, False, t, dt, y, mp, cp, q, out, work, io)
+        pulse, command = elbow_act(law, False, t, dt, y, mp, cp, q, out, work, io)
         muscle, motor = elbow_plant_derivatives(mp, up, t, y[0], y[1], pulse, command, work[1])
         elbow_record(rec, k1, t, y, muscle, motor, out, mp, io)
 
 
 @kernel(inline=True)
-def _elbow_measure(t, dt, y, io):
-    """Take the sample at t: sensors and supervisor on (q, qd), kept in io until the law runs on it. Returns the
-    supervised (q, qd)."""
-    xm, xdm, fm, fresh = sense(io, t, dt, y[0], y[1], 0.0)
-    xs, xds, _fs = supervise(io, t, dt, xm, xdm, fm, fresh)
-    hold_sample(io, 0.0)
-    return xs, xds
-
-
-@kernel(inline=True)
-def _elbow_sample(law, step, t, dt, y, mp, cp, q, out, work, io):
-    """One sample, taken by :func:`_elbow_measure`: the law on the supervised (q, qd) (its state stepped when
-    ``step``), the supervisor's motor torque through the actuator. Returns (pulse width, motor command)."""
-    xs, xds, _fs, _f = take_sample(io)
-    if step:
-        _controller_sample(law, cp, q, t, dt, xs, xds, 0.0, y, out, work)
-    else:
-        law(cp, q, t, xs, xds, 0.0, y, work[0], N_PLANT, out, True)
-    command = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, out[0], out[3])))
-    book_applied(io, xs, command)
-    pulse = out[2] if running(io) else 0.0
-    return pulse, command
+def elbow_hold_steps(t, h, nsub, y, mp, up, pulse, command, work):
+    """The elbow between two samples: ``nsub`` RK4 steps of h from t of the arm and its ledger, ``y[:N_PLANT]``,
+    with the pulse width and the motor torque held; rows 6-10 of ``work`` hold the stages. The sampled loop's
+    plant, and :class:`smartgym.runtime.VirtualMachine`'s."""
+    s1 = work[6]
+    s2 = work[7]
+    s3 = work[8]
+    s4 = work[9]
+    ys = work[10]
+    for sub in range(nsub):
+        ts = t + sub * h
+        elbow_plant_derivatives(mp, up, ts, y[0], y[1], pulse, command, s1)
+        for i in range(N_PLANT):
+            ys[i] = y[i] + 0.5 * h * s1[i]
+        elbow_plant_derivatives(mp, up, ts + 0.5 * h, ys[0], ys[1], pulse, command, s2)
+        for i in range(N_PLANT):
+            ys[i] = y[i] + 0.5 * h * s2[i]
+        elbow_plant_derivatives(mp, up, ts + 0.5 * h, ys[0], ys[1], pulse, command, s3)
+        for i in range(N_PLANT):
+            ys[i] = y[i] + h * s3[i]
+        elbow_plant_derivatives(mp, up, ts + h, ys[0], ys[1], pulse, command, s4)
+        for i in range(N_PLANT):
+            y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])

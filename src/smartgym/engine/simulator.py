@@ -103,6 +103,14 @@ def _diverged(y: np.ndarray, rows: np.ndarray, columns: tuple[str, ...], t_rows:
 DECIMATION_CHUNK = 10000
 
 
+def torque_noise_samples(torque_noise: float, seed: int, n_steps: int) -> np.ndarray | None:
+    """The torque sensor's Gaussian error (N m) at each of the run's n_steps + 1 samples, drawn from ``seed``; None
+    without noise (``torque_noise = 0``)."""
+    if not torque_noise:
+        return None
+    return torque_noise * np.random.default_rng([seed, 1]).standard_normal(n_steps + 1)
+
+
 def initial_state(loop: ClosedLoop, x0: float, xdot0: float) -> np.ndarray:
     """y(0) = [x0, xdot0, 0, 0, 0, z0]: the ledger starts at zero, the controller at its own z0."""
     z0 = loop.controller.initial_state(x0, xdot0)
@@ -175,10 +183,7 @@ def run(
     # Every row is written by the loop, so the record needs no initial fill.
     rec = np.empty((n_steps // every + 1, len(columns)), order="F")
     step = ctrl.continuous_loop if mode == "continuous" else ctrl.sampled_loop
-    noise = None
-    if torque_noise:
-        noise = torque_noise * np.random.default_rng([seed, 1]).standard_normal(n_steps + 1)
-    io = make_io(n_steps, dt, noise, safety, faults)
+    io = make_io(n_steps, dt, torque_noise_samples(torque_noise, seed, n_steps), safety, faults)
     sampled = mode == "sampled"
 
     def measured() -> tuple[float, float]:
