@@ -23,6 +23,7 @@ __version__ = "0.1.0"
 __all__ = [
     "DivergenceError",
     "Result",
+    "Runtime",
     "Scenario",
     "ScenarioError",
     "builtin_names",
@@ -30,4 +31,14 @@ __all__ = [
     "load_scenario",
     "parse_scenario",
     "simulate",
+    "VirtualMachine",
 ]
+
+
+def __getattr__(name: str):
+    """``Runtime`` and ``VirtualMachine`` (:mod:`smartgym.runtime`), imported when first asked for."""
+    if name in ("Runtime", "VirtualMachine"):
+        from smartgym import runtime
+
+        return getattr(runtime, name)
+    raise AttributeError(f"module 'smartgym' has no attribute {name!r}")

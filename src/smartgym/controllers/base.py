@@ -28,11 +28,19 @@ class Controller:
     #: the engine's two loops for this family, compiled with its kernels (see closed_loop's docstring)
     continuous_loop = None
     sampled_loop = None
+    #: one control period on a measurement, with the family's law and update (:mod:`smartgym.engine.period`), for
+    #: :class:`smartgym.runtime.Runtime`
+    period = None
     #: scratch the law needs after its outputs in ``out`` (a law may not allocate)
     scratch_size = 0
 
     def initial_discrete_state(self) -> np.ndarray:
         return np.zeros(1)
+
+    def state_names(self) -> tuple[str, ...]:
+        """The names of the continuous state z's entries, in order (``z0``, ``z1``, ... unless the family names
+        them)."""
+        return tuple(f"z{i}" for i in range(len(self.initial_state(0.0, 0.0))))
 
     def on_start(self, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
         """Complete the discrete state before the first step, from the controller's initial state in y(0) and

@@ -102,6 +102,7 @@ class IclSwitchedController(Controller):
     update = staticmethod(k.icl_update)
     continuous_loop = staticmethod(k.icl_continuous)
     sampled_loop = staticmethod(k.icl_sampled)
+    period = staticmethod(k.icl_period)
 
     @classmethod
     def design(cls, trajectory: CurlTrajectory, **p) -> IclSwitchedController:
@@ -178,6 +179,14 @@ class IclSwitchedController(Controller):
         z[k.S_THE : k.S_THE + k.P] = self.theta_motor0
         z[k.S_THM : k.S_THM + k.P] = self.theta_fes0
         return z
+
+    def state_names(self) -> tuple[str, ...]:
+        """z (:data:`~smartgym.controllers.icl_kernels.N_STATE`): the integrals of cos(q - theta0), q and the two
+        inputs (eqs. 23-34), the period's gradient integrals of both estimators, then theta_e_hat and theta_m_hat."""
+        vectors = ("grad_motor", "grad_fes", "theta_motor", "theta_fes")
+        return ("int_cos", "int_q", "int_motor_input", "int_fes_input") + tuple(
+            f"{v}_{i}" for v in vectors for i in range(k.P)
+        )
 
     def initial_discrete_state(self) -> np.ndarray:
         cp = self.pack()

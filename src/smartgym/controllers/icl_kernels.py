@@ -52,6 +52,7 @@ import math
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import recorded_steps
 from smartgym.engine.elbow_loop import elbow_record, elbow_rhs, elbow_sampled_steps
+from smartgym.engine.period import elbow_period
 from smartgym.numerics.symmetric_eigen import jacobi_eigen
 from smartgym.references.trajectory import curl_trajectory
 
@@ -538,3 +539,11 @@ def icl_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, f
 def icl_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`smartgym.engine.elbow_loop.elbow_sampled_steps`)."""
     elbow_sampled_steps(icl_control, icl_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)
+
+
+@kernel
+def icl_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
+    """One control period of this family on a measurement (:func:`~smartgym.engine.period.elbow_period`), for
+    :class:`smartgym.runtime.Runtime`: the same law and update as the sampled loop, named here so that it is
+    cached."""
+    return elbow_period(icl_control, icl_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)

@@ -101,6 +101,7 @@ class RiseController(Controller):
     update = staticmethod(k.rise_update)
     continuous_loop = staticmethod(k.rise_continuous)
     sampled_loop = staticmethod(k.rise_sampled)
+    period = staticmethod(k.rise_period)
 
     @classmethod
     def design(cls, ks: float, beta: float, reference, rho: float = 1.0) -> RiseController:
@@ -147,6 +148,11 @@ class RiseController(Controller):
         z = np.zeros(k.N_STATE)
         z[k.S_F1 : k.S_F4 + 1] = xdot0  # the filter at rest at the initial velocity: e(t0) = 0
         return z
+
+    def state_names(self) -> tuple[str, ...]:
+        """z: the integrals of e and sgn(e) of eq. 18, the set-point filter's four lags (the last is qd_d) and the
+        integral of the measured objective (module docstring of :mod:`smartgym.controllers.rise_kernels`)."""
+        return ("int_e", "int_sign_e", "filter_1", "filter_2", "filter_3", "v_desired", "int_objective")
 
     def initial_discrete_state(self) -> np.ndarray:
         n = self.reference.max_evaluations if self.searching else 0

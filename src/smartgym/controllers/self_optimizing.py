@@ -124,6 +124,7 @@ class SelfOptimizingController(Controller):
     update = staticmethod(k.self_optimizing_update)
     continuous_loop = staticmethod(k.self_optimizing_continuous)
     sampled_loop = staticmethod(k.self_optimizing_sampled)
+    period = staticmethod(k.self_optimizing_period)
 
     # -- design ------------------------------------------------------------------------------------
     @classmethod
@@ -270,6 +271,14 @@ class SelfOptimizingController(Controller):
         z[th : th + n] = self.theta0
         z[lw] = 1.0  # the training field starts at V_high
         return z
+
+    def state_names(self) -> tuple[str, ...]:
+        """z (:func:`~smartgym.controllers.self_optimizing_kernels.state_offsets`): v2, the observer's w, the
+        filtered regressor rho, d, the estimates theta, the training weights L1, L2, then P row by row."""
+        n = self.n_params
+        r = range(n)
+        return ("flywheel_velocity", "observer_w", *(f"rho_{i}" for i in r), *(f"d_{i}" for i in r),
+                *(f"theta_{i}" for i in r), "L1", "L2", *(f"P_{i}_{j}" for i in r for j in r))  # fmt: skip
 
     def initial_discrete_state(self) -> np.ndarray:
         """q_0 = train at T_0 = 0 (Sec. IV-B); the first transition at T_1 = T_max."""

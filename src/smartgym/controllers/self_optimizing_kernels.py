@@ -73,6 +73,7 @@ from smartgym.circle.basis_kernels import (
 from smartgym.circle.packed import periodic_eval
 from smartgym.controllers.velocity_field_kernels import damping_outputs, dynamic_damping
 from smartgym.engine.closed_loop import linear_rk4_weights, sampled_steps, split_steps
+from smartgym.engine.period import crank_period
 from smartgym.engine.plant import N_PLANT, closed_loop_rhs, closed_loop_stage_rhs
 from smartgym.machines.kernels import INERTIA_OFFSET, TORQUE_LIMIT
 
@@ -697,4 +698,14 @@ def self_optimizing_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, wo
         work,
         io,
         final,
+    )
+
+
+@kernel
+def self_optimizing_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
+    """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
+    :class:`smartgym.runtime.Runtime`: the same law and update as the sampled loop, named here so that it is
+    cached."""
+    return crank_period(
+        self_optimizing_control, self_optimizing_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
     )

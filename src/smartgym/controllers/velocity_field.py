@@ -86,6 +86,7 @@ class VelocityFieldController(Controller):
     update = staticmethod(k.no_update)
     continuous_loop = staticmethod(k.velocity_field_continuous)
     sampled_loop = staticmethod(k.velocity_field_sampled)
+    period = staticmethod(k.velocity_field_period)
 
     @classmethod
     def design(
@@ -182,6 +183,10 @@ class VelocityFieldController(Controller):
         if self.flywheel_v0 is not None:
             return np.array([self.flywheel_v0])
         return np.array([self.flywheel_desired(x0)])
+
+    def state_names(self) -> tuple[str, ...]:
+        """z = [v2], the flywheel's velocity (eq. 8)."""
+        return ("flywheel_velocity",)
 
     # -- design quantities -------------------------------------------------------------------------
     def flywheel_desired(self, x: float, t: float = 0.0) -> float:

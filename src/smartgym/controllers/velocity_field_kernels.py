@@ -30,6 +30,7 @@ import math
 from smartgym._jit import kernel
 from smartgym.circle.packed import periodic_eval
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps
+from smartgym.engine.period import crank_period
 from smartgym.engine.plant import closed_loop_rhs
 from smartgym.machines.kernels import INERTIA_OFFSET, TORQUE_LIMIT
 from smartgym.references.kernels import reference_eval
@@ -163,3 +164,13 @@ def velocity_field_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, 
 def velocity_field_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
     sampled_steps(velocity_field_control, no_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)
+
+
+@kernel
+def velocity_field_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
+    """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
+    :class:`smartgym.runtime.Runtime`: the same law and update as the sampled loop, named here so that it is
+    cached."""
+    return crank_period(
+        velocity_field_control, no_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
+    )
