@@ -234,7 +234,7 @@ def test_state_is_named_read_only_and_copied_by_snapshot():
 
 
 def test_bad_inputs_are_one_line_errors():
-    with pytest.raises(ScenarioError, match="^scenario: 'crank-part3' is neither .* did you mean 'crank-part2'"):
+    with pytest.raises(ScenarioError, match="^scenario: 'crank-part3' is neither .*did you mean 'crank-part2'"):
         Runtime.from_scenario("crank-part3")
     with pytest.raises(ScenarioError, match="^safety.tank_threshold: belongs to the continuous"):
         Runtime.from_scenario(
