@@ -36,6 +36,11 @@ process for Part II). The family's kernels:
   the sampled mode, the state itself in the continuous mode (perfect sensors). An update reads the plant
   only through x and xd, never from ``y[:N_PLANT]``, which is the simulated truth.
 
+The sampled loop is built from the pieces of one control period in :mod:`smartgym.engine.period` (the sample, the
+discrete update, the law and the actuator), which each family also compiles on their own as a third kernel,
+``<family>_period``, for :class:`smartgym.runtime.Runtime`: stepped from outside, the controller runs the very
+operations of this loop.
+
 The state is addressed by offset, not by slice: a slice costs an array header on every call.
 """
 
