@@ -28,6 +28,7 @@ class IsokineticController(Controller):
     update = staticmethod(k.isokinetic_update)
     continuous_loop = staticmethod(k.isokinetic_continuous)
     sampled_loop = staticmethod(k.isokinetic_sampled)
+    period = staticmethod(k.isokinetic_period)
 
     def pack(self) -> np.ndarray:
         cp = np.zeros(k.HEADER)
@@ -36,3 +37,6 @@ class IsokineticController(Controller):
 
     def initial_state(self, x0: float, xdot0: float) -> np.ndarray:
         return np.zeros(k.N_STATE)
+
+    def state_names(self) -> tuple[str, ...]:
+        return ("velocity_error_integral",)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps
+from smartgym.engine.period import crank_period
 from smartgym.engine.plant import closed_loop_rhs
 
 ISOKINETIC = 5.0
@@ -83,3 +84,12 @@ def isokinetic_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, i
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
     sampled_steps(isokinetic_control, isokinetic_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io,
                   final)  # fmt: skip
+
+
+@kernel
+def isokinetic_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
+    """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
+    :class:`smartgym.runtime.Runtime`."""
+    return crank_period(
+        isokinetic_control, isokinetic_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
+    )

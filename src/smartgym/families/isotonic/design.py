@@ -25,6 +25,7 @@ class IsotonicController(Controller):
     update = staticmethod(k.isotonic_update)
     continuous_loop = staticmethod(k.isotonic_continuous)
     sampled_loop = staticmethod(k.isotonic_sampled)
+    period = staticmethod(k.isotonic_period)
 
     def pack(self) -> np.ndarray:
         cp = np.zeros(k.HEADER)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps
+from smartgym.engine.period import crank_period
 from smartgym.engine.plant import closed_loop_rhs
 
 ISOTONIC = 6.0
@@ -62,3 +63,12 @@ def isotonic_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, 
 def isotonic_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
     sampled_steps(isotonic_control, isotonic_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)
+
+
+@kernel
+def isotonic_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
+    """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
+    :class:`smartgym.runtime.Runtime`."""
+    return crank_period(
+        isotonic_control, isotonic_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
+    )

@@ -52,6 +52,13 @@ class PluginController(Controller):
         return self.loops.sampled_loop
 
     @property
+    def period(self):
+        return self.loops.period
+
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(self.plugin_class.states)
+
+    @property
     def params(self) -> dict[str, float]:
         return dict(zip(self.plugin_class.params, self.p, strict=True))
 

@@ -24,7 +24,7 @@ import numpy as np
 from smartgym.plugins import CompiledController, PluginError
 
 #: bumped when the generated module changes, so that an old generated file is never reused
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 #: the engine's plant slots before a controller's states (smartgym.engine.plant.N_PLANT)
 N_PLANT = 5
 
@@ -240,6 +240,7 @@ def _source(plugin: LoadedPlugin, law_name: str, upd_name: str | None) -> str:
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps
+from smartgym.engine.period import crank_period
 from smartgym.engine.plant import closed_loop_rhs
 from {plugin.module.__name__} import {law_name} as PLUGIN_LAW
 {update_import}
@@ -266,6 +267,11 @@ def continuous_loop(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, 
 @kernel
 def sampled_loop(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)
+
+
+@kernel
+def period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
+    return crank_period(law, update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)
 '''
 
 
