@@ -315,7 +315,7 @@ def test_figure_selection_order_and_unknown_names():
 
 
 def test_figure_decorator_registers(monkeypatch):
-    monkeypatch.setattr(figures, "REGISTRY", dict(figures.REGISTRY))
+    monkeypatch.setattr(figures, "REGISTRY", dict(figures.registry()))  # the families registered first
 
     @figures.figure("flywheel_test", caption="Flywheel velocity against time.")
     def flywheel(result):

@@ -4,30 +4,70 @@
 >>> scenario = smartgym.load_scenario(smartgym.builtin_path("crank-part1"))
 >>> result = smartgym.simulate(scenario)
 >>> result.save("out")
+
+The public names load on first use (PEP 562): ``import smartgym`` costs a few milliseconds and loads
+neither numba, numpy's heavier neighbours, pandas nor matplotlib; the scenario loader needs none of them,
+``simulate`` loads numba and pandas, saving a run loads matplotlib.
 """
 
-from smartgym.engine import DivergenceError
-from smartgym.results import Result
-from smartgym.scenarios import (
-    Scenario,
-    ScenarioError,
-    builtin_names,
-    builtin_path,
-    load_scenario,
-    parse_scenario,
-)
-from smartgym.simulate import simulate
+from __future__ import annotations
+
+import importlib as _importlib
+import sys as _sys
+import types as _types
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "DivergenceError",
-    "Result",
-    "Scenario",
-    "ScenarioError",
-    "builtin_names",
-    "builtin_path",
-    "load_scenario",
-    "parse_scenario",
-    "simulate",
-]
+#: public name -> the module that defines it (imported when the name is first used)
+_LAZY: dict[str, str] = {
+    "DivergenceError": "smartgym.engine.simulator",
+    "Result": "smartgym.results.result",
+    "Scenario": "smartgym.scenarios.loader",
+    "ScenarioError": "smartgym.scenarios.schema",
+    "builtin_names": "smartgym.scenarios.loader",
+    "builtin_path": "smartgym.scenarios.loader",
+    "load_scenario": "smartgym.scenarios.loader",
+    "parse_scenario": "smartgym.scenarios.loader",
+    "simulate": "smartgym.simulate",
+}
+
+__all__ = sorted(_LAZY)
+
+if TYPE_CHECKING:  # what a type checker sees ("X as X": re-exported)
+    from smartgym.engine.simulator import DivergenceError as DivergenceError
+    from smartgym.results.result import Result as Result
+    from smartgym.scenarios.loader import Scenario as Scenario
+    from smartgym.scenarios.loader import builtin_names as builtin_names
+    from smartgym.scenarios.loader import builtin_path as builtin_path
+    from smartgym.scenarios.loader import load_scenario as load_scenario
+    from smartgym.scenarios.loader import parse_scenario as parse_scenario
+    from smartgym.scenarios.schema import ScenarioError as ScenarioError
+    from smartgym.simulate import simulate as simulate
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'smartgym' has no attribute {name!r}")
+    value = getattr(_importlib.import_module(module), name)
+    globals()[name] = value  # once: later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*__all__, "__version__", *(n for n in globals() if n.startswith("__"))})
+
+
+class _Package(_types.ModuleType):
+    """The package's module type. Importing a submodule sets the package's attribute of that name to the
+    submodule; ``smartgym.simulate`` is a function *and* a submodule, so whichever imports the submodule first
+    (``from smartgym.simulate import run_plan``) would leave the module where the function was expected."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if isinstance(value, _types.ModuleType) and _LAZY.get(name) == value.__name__ == f"{__name__}.{name}":
+            value = getattr(value, name)
+        super().__setattr__(name, value)
+
+
+_sys.modules[__name__].__class__ = _Package

@@ -7,18 +7,24 @@ claims as numbers: ``run(outdir)`` returns ``{"checks": [{"name", "passed", "det
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from smartgym.reproductions import allen_2020, kapadia_2009, li_horowitz_part1, li_horowitz_part2, sampled_passivity
-
 
 @dataclass(frozen=True)
 class Reproduction:
+    """A reproduction: its name, a one-line description, and the module whose ``reproduce(outdir, progress)``
+    runs it (imported only then: listing the reproductions loads none of them, nor numba or matplotlib)."""
+
     name: str
     description: str
-    runner: Callable[..., dict]
+    module: str
+
+    @property
+    def runner(self) -> Callable[..., dict]:
+        return importlib.import_module(f"smartgym.reproductions.{self.module}").reproduce
 
     def run(self, outdir: Path, progress: Callable[[float], None] | None = None) -> dict:
         return self.runner(Path(outdir), progress)
@@ -30,28 +36,28 @@ REPRODUCTIONS: dict[str, Reproduction] = {
         Reproduction(
             "li-horowitz-part1",
             "Li & Horowitz 1997 Part I: Theorem 1 (PVFC), Theorem 2 (decay >= zeta/2), passivity for non-Hill users",
-            li_horowitz_part1.reproduce,
+            "li_horowitz_part1",
         ),
         Reproduction(
             "li-horowitz-part2",
             "Li & Horowitz 1997 Part II Sec. V: identification, optimal exercise, training rarer, fatigue, Figs. 3-8",
-            li_horowitz_part2.reproduce,
+            "li_horowitz_part2",
         ),
         Reproduction(
             "kapadia-2009",
             "Kapadia, Tatlicioglu & Dawson 2009 Sec. VI: RISE tracking, the online Brent search, Figs. 1-5",
-            kapadia_2009.reproduce,
+            "kapadia_2009",
         ),
         Reproduction(
             "allen-2020",
             "Allen, Stubbs & Dixon 2020 Sec. V: switched FES/motor curls with ICL, both subsystems identified",
-            allen_2020.reproduce,
+            "allen_2020",
         ),
         Reproduction(
             "sampled-passivity",
             "Sampled control: passivity of every controller sampled from 2 kHz to 50 Hz, with an encoder, with and "
             "without the passivity layer",
-            sampled_passivity.reproduce,
+            "sampled_passivity",
         ),
     )
 }

@@ -4,26 +4,58 @@
 ``timeseries.parquet``, ``scenario.toml``, ``figures/*.png`` and ``report.html``. New figures are added with
 the :func:`figure` decorator; a controller selects and orders them with ``summary["figures"]`` and leads
 the report with ``summary["headline"]``.
+
+The names load on first use (PEP 562): the figures, and matplotlib with them, only when a run is drawn or
+saved; the families' figures register when the registry is first read (:func:`figures.registry`).
 """
 
-# imported for their side effect: they register the Part II, the RISE and the ICL figures
-from smartgym.results import figures_icl, figures_part2, figures_rise  # noqa: F401
-from smartgym.results.figures import REGISTRY, FigureSpec, figure, render_figures, render_pngs
-from smartgym.results.report import GlanceItem, glance_items, render_report
-from smartgym.results.result import Result, jsonable
-from smartgym.results.save import is_output_folder, save_result
+from __future__ import annotations
 
-__all__ = [
-    "Result",
-    "save_result",
-    "is_output_folder",
-    "figure",
-    "FigureSpec",
-    "REGISTRY",
-    "render_figures",
-    "render_pngs",
-    "render_report",
-    "glance_items",
-    "GlanceItem",
-    "jsonable",
-]
+import importlib as _importlib
+from typing import TYPE_CHECKING, Any
+
+#: public name -> the module that defines it (imported when the name is first used)
+_LAZY: dict[str, str] = {
+    "Result": "smartgym.results.result",
+    "jsonable": "smartgym.results.result",
+    "save_result": "smartgym.results.save",
+    "is_output_folder": "smartgym.results.save",
+    "figure": "smartgym.results.figures",
+    "FigureSpec": "smartgym.results.figures",
+    "REGISTRY": "smartgym.results.figures",
+    "render_figures": "smartgym.results.figures",
+    "render_pngs": "smartgym.results.figures",
+    "render_report": "smartgym.results.report",
+    "glance_items": "smartgym.results.report",
+    "GlanceItem": "smartgym.results.report",
+}
+
+__all__ = list(_LAZY)
+
+if TYPE_CHECKING:  # what a type checker sees ("X as X": re-exported)
+    from smartgym.results.figures import REGISTRY as REGISTRY
+    from smartgym.results.figures import FigureSpec as FigureSpec
+    from smartgym.results.figures import figure as figure
+    from smartgym.results.figures import render_figures as render_figures
+    from smartgym.results.figures import render_pngs as render_pngs
+    from smartgym.results.report import GlanceItem as GlanceItem
+    from smartgym.results.report import glance_items as glance_items
+    from smartgym.results.report import render_report as render_report
+    from smartgym.results.result import Result as Result
+    from smartgym.results.result import jsonable as jsonable
+    from smartgym.results.save import is_output_folder as is_output_folder
+    from smartgym.results.save import save_result as save_result
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'smartgym.results' has no attribute {name!r}")
+    loaded = _importlib.import_module(module)
+    value = loaded.registry() if name == "REGISTRY" else getattr(loaded, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*__all__, *(n for n in globals() if n.startswith("__"))})

@@ -21,6 +21,7 @@ global figure state leaks between runs.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import io
 import math
 from collections.abc import Callable, Iterable, Mapping
@@ -43,6 +44,7 @@ __all__ = [
     "FigureFunc",
     "FigureSpec",
     "REGISTRY",
+    "registry",
     "STYLE",
     "DPI",
     "figure",
@@ -93,8 +95,24 @@ class FigureSpec:
     caption: str
 
 
-#: All registered figures, in registration order (the default order of the report).
+#: All registered figures, in registration order (the default order of the report). Read it through
+#: :func:`registry`, which first imports the families' figures.
 REGISTRY: dict[str, FigureSpec] = {}
+
+#: The modules that register the families' figures: imported on the registry's first use, not by
+#: ``smartgym.results``, so that nothing loads matplotlib before a run is drawn.
+FAMILY_FIGURES: tuple[str, ...] = (
+    "smartgym.results.figures_part2",
+    "smartgym.results.figures_rise",
+    "smartgym.results.figures_icl",
+)
+
+
+def registry() -> dict[str, FigureSpec]:
+    """:data:`REGISTRY`, with the families' figures registered."""
+    for module in FAMILY_FIGURES:
+        importlib.import_module(module)
+    return REGISTRY
 
 
 def figure(name: str, caption: str) -> Callable[[FigureFunc], FigureFunc]:
@@ -117,7 +135,7 @@ def figure(name: str, caption: str) -> Callable[[FigureFunc], FigureFunc]:
 
 def caption_of(name: str) -> str:
     """The caption of a registered figure ('' for an unknown name)."""
-    spec = REGISTRY.get(name)
+    spec = registry().get(name)
     return spec.caption if spec else ""
 
 
@@ -128,14 +146,15 @@ def selected_names(result: Result) -> list[str]:
         ValueError: if the summary names a figure that is not registered (a typo should not pass silently).
     """
     chosen = result.summary.get("figures") if isinstance(result.summary, Mapping) else None
+    registered = registry()
     if chosen is None:
-        return list(REGISTRY)
+        return list(registered)
     if isinstance(chosen, str) or not isinstance(chosen, Iterable):
         raise ValueError(f'summary["figures"] must be a list of figure names, got {chosen!r}')
     names = [str(n) for n in chosen]
-    unknown = [n for n in names if n not in REGISTRY]
+    unknown = [n for n in names if n not in registered]
     if unknown:
-        raise ValueError(f"summary names unknown figures {unknown}; registered: {list(REGISTRY)}")
+        raise ValueError(f"summary names unknown figures {unknown}; registered: {list(registered)}")
     return list(dict.fromkeys(names))  # keep the order, drop repeats
 
 
@@ -152,7 +171,7 @@ def render_figures(result: Result, names: Iterable[str] | None = None) -> dict[s
     with matplotlib.rc_context(STYLE):
         for name in selected_names(result) if names is None else names:
             try:
-                fig = REGISTRY[name].func(masked)
+                fig = registry()[name].func(masked)
             except Exception as exc:
                 if not bad:
                     raise

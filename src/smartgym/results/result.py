@@ -12,12 +12,14 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
-import pandas as pd
 
 from smartgym.engine.closed_loop import BASE_COLUMNS
+
+if TYPE_CHECKING:
+    import pandas as pd  # a Result holds a DataFrame but needs no pandas of its own
 
 __all__ = ["Result", "ScenarioLike", "TIMESERIES_CORE", "TIMESERIES_OPTIONAL", "FIELD_KEYS", "jsonable"]
 
