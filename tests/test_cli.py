@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import click
 import pytest
 from click.testing import CliRunner
 
@@ -149,7 +150,11 @@ def test_run_writes_a_valid_folder(runner, in_tmp):
     assert (out / "report.html").is_file()
     assert "passive: yes" in result.stdout
     assert str(Path("smartgym-runs") / DEFAULT_SCENARIO / "report.html") in result.stdout
-    assert result.stderr == ""  # no progress bar when stderr is not a terminal
+    # stderr is not a terminal: no bar, only the plain progress lines (and the compile notice on a first run)
+    assert all(
+        re.match(r"(simulating crank-part2: \d+%|compiling |compiled in |writing )", ln)
+        for ln in result.stderr.splitlines()
+    )
     assert json.loads((out / "summary.json").read_text())["duration"] == 2.0
     if CHECK_OUTPUT.is_file():
         check = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(out)], capture_output=True, text=True)
@@ -293,6 +298,29 @@ def test_reproduce_internal_error_keeps_traceback(runner, in_tmp, monkeypatch):
     assert isinstance(result.exception, ZeroDivisionError)
 
 
+def test_reproduce_prints_each_check_as_it_is_computed(runner, in_tmp, monkeypatch):
+    """A check made with reproductions.common.check is printed at once, before the runs after it (it used
+    to wait for the whole reproduction); each check is printed once, then the count."""
+    from smartgym.reproductions.common import check
+
+    class Streaming(FakeReproduction):
+        def run(self, outdir, progress=None):
+            (Path(outdir) / "run-1").mkdir(parents=True)
+            first = check("first run passive", True, "margin 1 J")
+            click.echo("-- the second run starts")
+            return {"checks": [first, check("second run decays", False, "2 < 3")]}
+
+    monkeypatch.setattr(cli_module, "_reproductions", lambda: {"streaming": Streaming("streaming")})
+    result = runner.invoke(cli, ["reproduce", "streaming"])
+    assert result.exit_code == 1, result.output
+    assert result.stdout.splitlines()[:4] == [
+        "PASS  first run passive: margin 1 J",
+        "-- the second run starts",
+        "FAIL  second run decays: 2 < 3",
+        f"1/2 checks passed; output in {Path('smartgym-runs') / 'reproduce-streaming'}",
+    ]
+
+
 def test_list_shows_reproductions(runner, fake_registry):
     result = runner.invoke(cli, ["list"])
     assert result.exit_code == 0
@@ -318,15 +346,6 @@ def test_registry_from_the_reproductions_module(runner, monkeypatch):
 class TTY(io.StringIO):
     def isatty(self):
         return True
-
-
-def test_progress_bar_silent_when_not_a_tty():
-    stream = io.StringIO()
-    clock = iter(range(100)).__next__
-    with ProgressBar("x", stream=stream, delay=0.0, clock=clock) as bar:
-        for k in range(1, 11):
-            bar(k / 10)
-    assert stream.getvalue() == ""
 
 
 def test_progress_bar_on_a_tty_waits_then_draws_and_clears():
@@ -429,7 +448,10 @@ def test_ctrl_c_during_a_save_keeps_the_previous_output(tmp_path, runner, monkey
     before = {p.relative_to(tmp_path): p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()}
     proc = _interrupt(tmp_path, "save", "run", "crank-part1", "--set", "simulation.duration=2", "--out", "out")
     assert proc.returncode == 130, proc.stderr
-    assert proc.stderr.startswith("interrupted (Ctrl-C)") and len(proc.stderr.strip().splitlines()) == 1
+    # one interrupted line, after what a log shows of the run (its progress, then the save's "writing out...")
+    *logged, last = proc.stderr.strip().splitlines()
+    assert last.startswith("interrupted (Ctrl-C)") and "Traceback" not in proc.stderr
+    assert all(re.match(r"(simulating crank-part1: \d+%|writing out\.\.\.$)", ln) for ln in logged), logged
     after = {p.relative_to(tmp_path): p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()}
     assert after == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "save.started"]

@@ -5,8 +5,15 @@ one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, 
 output folder written. A run that diverges (its state becomes nan or infinite, smartgym.DivergenceError) is
 one ``error: simulation: ...`` line too, exit status 3, and no output folder. An unexpected internal error
 keeps its traceback (exit status 1). Ctrl-C (SIGINT) is one ``interrupted`` line and exit status 130 (128 +
-SIGINT, the shells' convention); a save it stops is undone, so no half-written folder is left. A progress bar
-is drawn on stderr for runs that take more than about a second, and only when stderr is a terminal.
+SIGINT, the shells' convention); a save it stops is undone, so no half-written folder is left.
+
+Progress goes to stderr for runs that take more than about a second: a bar on a terminal, a plain line every
+10% otherwise (a log, a CI job). Before numba compiles a family's loop (the first run after an install or an
+edit) one line says so and for about how long; the ETA leaves the compilation out. A reproduction prints
+each check as soon as the runs it needs are done.
+
+Startup: this module imports click and nothing heavy; each command imports what it needs, so that
+``smartgym --help`` answers at once (numba, pandas and matplotlib load only for a run).
 """
 
 from __future__ import annotations
@@ -21,14 +28,14 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 import click
 
 import smartgym
-from smartgym.results.summary_safety import first_stop, not_applicable
-from smartgym.scenarios import Scenario, ScenarioError, builtin_description, builtin_names, builtin_path
-from smartgym.scenarios import load_scenario as _load_file
+
+if TYPE_CHECKING:
+    from smartgym.scenarios import Scenario
 
 __all__ = ["DEFAULT_SCENARIO", "OUT_ROOT", "ProgressBar", "cli", "main"]
 
@@ -119,10 +126,13 @@ def _isatty(stream: Any) -> bool:
 
 
 class ProgressBar:
-    """A one-line progress bar fed by a ``progress(fraction)`` callback.
+    """Progress fed by a ``progress(fraction)`` callback: a one-line bar on a terminal, else a plain line at
+    every 10% (``label: 30%, 12 s left``), so that a log or a CI job shows the run advancing too.
 
-    It draws nothing unless ``stream`` is a terminal, and nothing during the first ``delay`` seconds, so a
-    short run stays silent. Use it as a context manager: leaving clears the line.
+    Nothing is shown during the first ``delay`` seconds, so a short run stays silent. The ETA is the rate
+    since :meth:`restart` (or since the start): restarted after a compilation, it leaves the compilation
+    out. :meth:`echo` prints a line on stdout above the bar. Use it as a context manager: leaving clears the
+    bar.
     """
 
     def __init__(
@@ -135,23 +145,57 @@ class ProgressBar:
     ):
         self.label, self.delay, self.width, self.clock = label, delay, width, clock
         self.stream = stream if stream is not None else sys.stderr
-        self.enabled = _isatty(self.stream)
+        self.tty = _isatty(self.stream)
         self.start = clock()
-        self.drawn = 0  # length of the line on screen (0: nothing drawn)
+        self.origin = (self.start, 0.0)  # (time, fraction) the rate is measured from
+        self.restarting = False  # the next progress report becomes the origin
+        self.fraction = 0.0
+        self.tenths = 0  # on a stream that is not a terminal: the last 10% step written
+        self.drawn = 0  # on a terminal: the length of the line on screen (0: nothing drawn)
+
+    def _eta(self, now: float, f: float) -> str:
+        t0, f0 = self.origin
+        if not f0 < f < 1:
+            return ""
+        return f"{(now - t0) * (1 - f) / (f - f0):.0f} s left"
 
     def __call__(self, fraction: float) -> None:
-        if not self.enabled:
-            return
-        elapsed = self.clock() - self.start
-        if elapsed < self.delay:
-            return
         f = min(max(float(fraction), 0.0), 1.0)
+        self.fraction = f
+        now = self.clock()
+        if self.restarting:
+            self.origin, self.restarting = (now, f), False
+        if now - self.start < self.delay:
+            return
+        eta = self._eta(now, f)
+        if not self.tty:
+            tenths = math.floor(f * 10 + 1e-9)
+            if tenths > self.tenths:
+                self.tenths = tenths
+                self.stream.write(f"{self.label}: {tenths * 10}%{', ' + eta if eta else ''}\n")
+                self.stream.flush()
+            return
         filled = round(f * self.width)
-        eta = f"  {elapsed * (1 - f) / f:4.0f} s left" if 0 < f < 1 else ""
-        line = f"{self.label} [{'#' * filled}{'-' * (self.width - filled)}] {f:4.0%}{eta}"
+        line = f"{self.label} [{'#' * filled}{'-' * (self.width - filled)}] {f:4.0%}{'  ' + eta if eta else ''}"
         self.stream.write("\r" + line.ljust(self.drawn))
         self.stream.flush()
         self.drawn = max(self.drawn, len(line))
+
+    def restart(self) -> None:
+        """Measure the rate from the next progress report on: after a compilation, which says nothing of the
+        run's pace (nor does numba's writing of its cache, which follows it before the run goes on)."""
+        self.restarting = True
+
+    def note(self, message: str) -> None:
+        """A line on the bar's stream (stderr), above the bar."""
+        self.close()
+        self.stream.write(message + "\n")
+        self.stream.flush()
+
+    def echo(self, message: str) -> None:
+        """A line on stdout, above the bar (which is redrawn at the next progress)."""
+        self.close()
+        click.echo(message)
 
     def close(self) -> None:
         if self.drawn:
@@ -167,10 +211,29 @@ class ProgressBar:
 
 
 @contextlib.contextmanager
+def _compile_notice(bar: ProgressBar) -> Iterator[None]:
+    """Say so before numba compiles an engine loop (a first run), and keep the compilation out of the ETA."""
+    from smartgym._compiling import about, watch
+
+    def before(label: str, seconds: float | None) -> None:
+        bar.note(f"compiling {label}, once{about(seconds)} (numba keeps it in its cache for the next runs)")
+
+    def after(seconds: float) -> None:
+        bar.note(f"compiled in {seconds:.0f} s")
+        bar.restart()
+
+    with watch(before, after):
+        yield
+
+
+@contextlib.contextmanager
 def _status(message: str, stream: TextIO | None = None) -> Iterator[None]:
-    """A transient ``message...`` line on a terminal's stderr while a step without progress runs."""
+    """A transient ``message...`` line on a terminal's stderr while a step without progress runs (a plain line
+    when stderr is not a terminal)."""
     stream = stream if stream is not None else sys.stderr
     if not _isatty(stream):
+        stream.write(f"{message}...\n")
+        stream.flush()
         yield
         return
     stream.write(f"{message}...")
@@ -185,6 +248,9 @@ def _status(message: str, stream: TextIO | None = None) -> Iterator[None]:
 # -- helpers -----------------------------------------------------------------------------------------
 def _load(spec: str, overrides: Iterable[str]) -> Scenario:
     """A scenario from a TOML file's path or a built-in's name."""
+    from smartgym.scenarios import builtin_names, builtin_path
+    from smartgym.scenarios import load_scenario as _load_file
+
     path = Path(spec).expanduser()
     names = builtin_names()
     if path.is_file():
@@ -264,6 +330,8 @@ def _fmt(value: Any) -> str:
 
 def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
     """The few numbers worth a glance: passivity, then the headline (or tracking and the theorem's rates)."""
+    from smartgym.results.summary_safety import first_stop, not_applicable
+
     lines = []
     p = summary.get("passivity")
     if isinstance(p, Mapping) and p.get("applies") is False:
@@ -314,7 +382,7 @@ def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
 def _run_and_save(scenario: Scenario, out: Path) -> None:
     """Simulate, save, and print the summary. Nothing is written unless the whole run succeeds."""
     _check_out(out)
-    with ProgressBar(f"simulating {scenario.name}") as bar:
+    with ProgressBar(f"simulating {scenario.name}") as bar, _compile_notice(bar):
         result = smartgym.simulate(scenario, progress=bar)
     try:
         with _status(f"writing {_shown(out)}"):
@@ -346,17 +414,26 @@ def _reproductions() -> Mapping[str, Any]:
     return getattr(module, "REPRODUCTIONS", {}) or {}
 
 
+def _raised(exc: BaseException, module: str, name: str) -> bool:
+    """``exc`` is a ``module.name``; an exception class of a module not loaded yet cannot have been raised,
+    so checking does not load the module (the engine's, which loads numba)."""
+    loaded = sys.modules.get(module)
+    return loaded is not None and isinstance(exc, getattr(loaded, name))
+
+
 def _bad_input(f: Callable[..., Any]) -> Callable[..., Any]:
-    """Report a :class:`ScenarioError` raised anywhere in a command as bad input."""
+    """Report a :class:`ScenarioError` raised anywhere in a command as bad input, a divergence as exit 3."""
 
     @functools.wraps(f)
     def wrapped(*args: Any, **kwargs: Any) -> Any:
         try:
             return f(*args, **kwargs)
-        except ScenarioError as exc:
-            raise InputError(str(exc)) from None
-        except smartgym.DivergenceError as exc:
-            raise DivergedRun(f"simulation: {exc}") from None
+        except Exception as exc:
+            if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
+                raise InputError(str(exc)) from None
+            if _raised(exc, "smartgym.engine.simulator", "DivergenceError"):
+                raise DivergedRun(f"simulation: {exc}") from None
+            raise
 
     return wrapped
 
@@ -412,20 +489,26 @@ def reproduce(name: str, out: Path | None) -> None:
         raise InputError(f"NAME: unknown reproduction {name!r}{extra}; choose one of: {', '.join(names)}")
     out = out if out is not None else OUT_ROOT / f"reproduce-{_safe_name(name)}"
     _check_reproduction_out(out)
-    with ProgressBar(f"reproducing {name}") as bar:
+    from smartgym.reproductions.common import reporting
+
+    shown: list[Mapping[str, Any]] = []
+    with ProgressBar(f"reproducing {name}") as bar, _compile_notice(bar):
+
+        def show(check: Mapping[str, Any]) -> None:  # each check as soon as it is computed
+            shown.append(check)
+            bar.echo(_check_line(check))
+
         try:
-            summary = registry[name].run(out, progress=bar)
-        except ScenarioError:
-            raise
+            with reporting(show):
+                summary = registry[name].run(out, progress=bar)
         except (ValueError, FileExistsError) as exc:
-            if _is_refusal(exc):
-                raise InputError(f"--out: {exc}") from None
-            raise
+            if _raised(exc, "smartgym.scenarios.schema", "ScenarioError") or not _is_refusal(exc):
+                raise
+            raise InputError(f"--out: {exc}") from None
     checks = list(summary.get("checks", []))
     for check in checks:
-        mark = check.get("status") or ("PASS" if check.get("passed") else "FAIL")
-        detail = f": {check['detail']}" if check.get("detail") else ""
-        click.echo(f"{mark}  {check.get('name', '?')}{detail}")
+        if not any(check is c for c in shown):  # a reproduction that did not report it as it went
+            click.echo(_check_line(check))
     checks = [c for c in checks if "status" not in c]  # the others are shown, not checked
     failed = sum(1 for c in checks if not c.get("passed"))
     click.echo(f"{len(checks) - failed}/{len(checks)} checks passed; output in {_shown(out)}")
@@ -433,10 +516,18 @@ def reproduce(name: str, out: Path | None) -> None:
         sys.exit(1)
 
 
+def _check_line(check: Mapping[str, Any]) -> str:
+    mark = check.get("status") or ("PASS" if check.get("passed") else "FAIL")
+    detail = f": {check['detail']}" if check.get("detail") else ""
+    return f"{mark}  {check.get('name', '?')}{detail}"
+
+
 @cli.command(name="list")
 @_bad_input
 def list_() -> None:
     """List the built-in scenarios and the reproductions."""
+    from smartgym.scenarios import builtin_description, builtin_names
+
     scenarios = {n: builtin_description(n) for n in builtin_names()}
     reproductions = {n: r.description for n, r in sorted(_reproductions().items())}
     width = max((len(n) for n in (*scenarios, *reproductions)), default=0) + 2

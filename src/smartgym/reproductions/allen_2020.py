@@ -96,8 +96,7 @@ def lyapunov_terms(result, which: str) -> tuple[np.ndarray, np.ndarray]:
 
 def reproduce(outdir: Path, progress=None) -> dict:
     """Run, check and save the Allen, Stubbs & Dixon reproduction into outdir."""
-    results = run_all(scenarios(), progress)
-    by = {r.name: r for r in results}
+    by = run_all(scenarios(), progress)  # each run simulated when a check first asks for it
     s = by["paper"].summary
     tr = s["tracking"]
     pe, ve = tr["position_error_deg"], tr["velocity_error_deg_s"]
@@ -233,12 +232,12 @@ def reproduce(outdir: Path, progress=None) -> dict:
             f"{ws['tracking']['position_error_deg']['rms']:.2f} deg",
         )
     )
-    for r in results:
+    for r in by.values():
         for line in r.summary["stacks"]["never_learning"]:
             checks.append(unchecked(f"{r.name}: a learning switch never turned on", "NOTE", line))
     figures = paper_figures(by["paper"], PAPER_FIGURES)
     figures["estimate_convergence"] = _convergence_figure(by)
-    return write_index(outdir, "Allen, Stubbs & Dixon 2020, Sec. V in simulation", results, checks, figures)
+    return write_index(outdir, "Allen, Stubbs & Dixon 2020, Sec. V in simulation", list(by.values()), checks, figures)
 
 
 def _when(t) -> str:

@@ -1,12 +1,20 @@
-"""What every reproduction does: run scenario variants, save them, write an index with the checks."""
+"""What every reproduction does: run scenario variants, save them, write an index with the checks.
+
+Checks are reported as they are computed: :func:`check` hands each one to the callback of the enclosing
+:func:`reporting` block (the CLI prints it), and :func:`run_all` simulates each run only when it is first
+asked for, so a reproduction written as "run everything, then check" still checks each run as soon as the
+runs that check needs are done.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import copy
 import html
 import json
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 from smartgym.results import Result, jsonable
@@ -27,13 +35,67 @@ def variant(base: str, name: str, description: str, changes: dict) -> object:
     return parse_scenario(data)
 
 
-def run_all(scenarios: list, progress: Callable[[float], None] | None) -> list[Result]:
-    """Simulate each scenario, reporting progress over the whole set."""
-    results = []
-    for i, sc in enumerate(scenarios):
-        sub = None if progress is None else (lambda f, i=i: progress((i + f) / len(scenarios)))
-        results.append(simulate(sc, progress=sub))
-    return results
+class Progress:
+    """Progress over a reproduction's ``total`` runs, in whichever order they are simulated."""
+
+    def __init__(self, progress: Callable[[float], None] | None, total: int):
+        self.progress, self.total, self.done = progress, total, 0
+
+    def simulate(self, scenario) -> Result:
+        p = self.progress
+        result = simulate(scenario, progress=None if p is None else (lambda f: p((self.done + f) / self.total)))
+        self.done += 1
+        return result
+
+
+class Runs(Mapping):
+    """The results of a reproduction's runs by scenario name, each simulated when first asked for (``by[name]``),
+    so that the checks on one run come out before the next run starts. ``values()`` gives the results in the
+    scenarios' order, each run simulated as the iteration reaches it."""
+
+    def __init__(self, scenarios: list, progress: Progress):
+        self._scenarios = {sc.name: sc for sc in scenarios}
+        if len(self._scenarios) != len(scenarios):
+            raise ValueError("a reproduction's runs need distinct names")
+        self._progress, self._done = progress, {}
+
+    def __getitem__(self, name: str) -> Result:
+        if name not in self._done:
+            self._done[name] = self._progress.simulate(self._scenarios[name])
+        return self._done[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._scenarios)
+
+    def __len__(self) -> int:
+        return len(self._scenarios)
+
+
+def run_all(scenarios: list, progress: Callable[[float], None] | Progress | None) -> Runs:
+    """The runs of ``scenarios`` (:class:`Runs`), progress reported over the whole set (or over a
+    :class:`Progress` shared with other runs)."""
+    return Runs(scenarios, progress if isinstance(progress, Progress) else Progress(progress, len(scenarios)))
+
+
+#: the callback of the enclosing :func:`reporting` block
+_REPORT: contextvars.ContextVar[Callable[[dict], None] | None] = contextvars.ContextVar("report", default=None)
+
+
+@contextlib.contextmanager
+def reporting(callback: Callable[[dict], None]) -> Iterator[None]:
+    """Within the block, every :func:`check` and :func:`unchecked` is passed to ``callback`` once computed."""
+    token = _REPORT.set(callback)
+    try:
+        yield
+    finally:
+        _REPORT.reset(token)
+
+
+def _report(item: dict) -> dict:
+    callback = _REPORT.get()
+    if callback is not None:
+        callback(item)
+    return item
 
 
 def paper_figures(result: Result, pairs) -> dict:
@@ -46,13 +108,13 @@ def paper_figures(result: Result, pairs) -> dict:
 
 def check(name: str, passed: bool, detail: str) -> dict:
     """One claim of the paper, checked: name, passed, and the numbers behind it."""
-    return {"name": name, "passed": bool(passed), "detail": detail}
+    return _report({"name": name, "passed": bool(passed), "detail": detail})
 
 
 def unchecked(name: str, status: str, detail: str) -> dict:
     """A result shown beside the checks but not a check (``passed`` is None): ``status`` says why, e.g. "NOT
     COMPARABLE" for a figure of the paper that the simulation cannot reproduce, "NOTE" for a fact worth a line."""
-    return {"name": name, "passed": None, "status": status, "detail": detail}
+    return _report({"name": name, "passed": None, "status": status, "detail": detail})
 
 
 def write_index(

@@ -89,8 +89,7 @@ def scenarios() -> list:
 
 def reproduce(outdir: Path, progress=None) -> dict:
     """Run, check and save the Kapadia et al. reproduction into outdir."""
-    results = run_all(scenarios(), progress)
-    by = {r.name: r for r in results}
+    by = run_all(scenarios(), progress)  # each run simulated when a check first asks for it
     checks = []
     for name in ("paper", "inertia-0.3", "inertia-3", "affine-user", "position-dependent-user", "rho-2"):
         s = by[name].summary
@@ -140,7 +139,9 @@ def reproduce(outdir: Path, progress=None) -> dict:
     figures = paper_figures(by["paper"], PAPER_FIGURES)
     figures["inertia_velocity_error"] = _inertia_figure(by)
     figures["searches"] = _search_figure(by)
-    return write_index(outdir, "Kapadia, Tatlicioglu & Dawson 2009, Sec. VI in simulation", results, checks, figures)
+    return write_index(
+        outdir, "Kapadia, Tatlicioglu & Dawson 2009, Sec. VI in simulation", list(by.values()), checks, figures
+    )
 
 
 def _inertia_figure(by: dict) -> Figure:

@@ -77,10 +77,9 @@ def _dd_with_hill() -> dict:
 
 def reproduce(outdir: Path, progress=None) -> dict:
     """Run, check and save the Part I reproduction into outdir."""
-    results = run_all(scenarios(), progress)
-    by = {r.name: r for r in results}
+    by = run_all(scenarios(), progress)  # each run simulated when a check first asks for it
     checks = []
-    for r in results:
+    for r in by.values():
         s = r.summary
         if r.name.startswith("theorem1"):
             t1 = s["theorem1"]
@@ -120,7 +119,7 @@ def reproduce(outdir: Path, progress=None) -> dict:
         "passivity": _passivity_figure(by),
         "realization": realization["figure"],
     }
-    return write_index(outdir, "Li & Horowitz 1997, Part I, in simulation", results, checks, figures)
+    return write_index(outdir, "Li & Horowitz 1997, Part I, in simulation", list(by.values()), checks, figures)
 
 
 def _realization(r) -> dict:

@@ -26,10 +26,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy.signal import lfilter
 
-from smartgym.reproductions.common import check, run_all, variant, write_index
+from smartgym.reproductions.common import Progress, check, run_all, variant, write_index
 from smartgym.results.figures import render_figures
 from smartgym.scenarios import builtin_path, load_scenario
-from smartgym.simulate import simulate
 
 MAIN = "crank-part2"
 FATIGUE = "crank-part2-fatigue"
@@ -70,15 +69,11 @@ def ensemble_scenario(seed: int):
 def reproduce(outdir: Path, progress=None) -> dict:
     """Run, check and save the Part II reproduction into outdir."""
     runs = scenarios()
-    n_total = len(runs) + len(ENSEMBLE_SEEDS)
-    main_progress = None if progress is None else (lambda f: progress(f * len(runs) / n_total))
-    results = run_all(runs, main_progress)
-    by = {r.name: r for r in results}
-    ensemble = []
-    for i, seed in enumerate(ENSEMBLE_SEEDS):
-        sub = None if progress is None else (lambda f, i=i: progress((len(runs) + i + f) / n_total))
-        ensemble.append((seed, simulate(ensemble_scenario(seed), progress=sub).summary))
-    checks = _experiment_checks(by["experiment"]) + _ensemble_checks(ensemble) + _fatigue_checks(by["fatigue"])
+    done = Progress(progress, len(runs) + len(ENSEMBLE_SEEDS))
+    by = run_all(runs, done)  # each run simulated when a check first asks for it
+    checks = _experiment_checks(by["experiment"])
+    ensemble = [(seed, done.simulate(ensemble_scenario(seed)).summary) for seed in ENSEMBLE_SEEDS]
+    checks += _ensemble_checks(ensemble) + _fatigue_checks(by["fatigue"])
     checks += _measured_checks(by["measured"])
     checks += [_pinned_check(name, by[name].summary) for name in ("experiment", "fatigue", "measured")]
     figures = {name: fig for name, fig in _paper_figures(by["experiment"]).items()}
@@ -88,7 +83,7 @@ def reproduce(outdir: Path, progress=None) -> dict:
     figures["fatigue_optimal_velocity"] = render_figures(by["fatigue"], ["optimal_velocity"])["optimal_velocity"]
     figures["measured_hill_parameters"] = render_figures(by["measured"], ["hill_parameters"])["hill_parameters"]
     title = "Li & Horowitz 1997, Part II, Sec. V in simulation"
-    return write_index(outdir, title, results, checks, figures, {"ensemble.csv": _ensemble_csv(ensemble)})
+    return write_index(outdir, title, list(by.values()), checks, figures, {"ensemble.csv": _ensemble_csv(ensemble)})
 
 
 # -- checks -----------------------------------------------------------------------------------------------

@@ -1,0 +1,137 @@
+"""Saying so before numba compiles a family's loop, and for about how long.
+
+The engine's loops (a controller's ``continuous_loop`` and ``sampled_loop``, :mod:`smartgym.engine.closed_loop`)
+are compiled with every kernel they call on the first run after an install or an edit: tens of seconds, in the
+first chunk of the run, which used to pass in silence. numba keeps them in its on-disk cache (one folder per
+hash of the sources, :func:`smartgym._jit._cache_dir`), so this happens once.
+
+What is not guessed: numba announces each real compilation, never a load from its cache, with a
+``"numba:compile"`` event (:mod:`numba.core.event`) whose data names the dispatcher. :func:`watch` listens
+for the loops' events, so the notice comes exactly when a loop starts compiling and only when it is not in
+the cache, and times the compilation, which the progress bar then leaves out of its ETA.
+
+What is estimated: how long the compilation takes. The time measured on this machine the last time the
+same loop compiled is kept in ``compile-seconds.json`` beside the cache (in its parent folder, so that it
+survives the new cache folder of an edit or an upgrade, which is exactly when it is needed); before any
+measurement the table :data:`ESTIMATES` gives it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+#: A loop's kernel name -> what the notice calls it and the seconds its compilation took on the reference
+#: machine (2 cores shared with two other compiling processes: benchmarks/README.md, "First run"), used until
+#: this machine has measured its own.
+ESTIMATES: dict[str, tuple[str, float]] = {
+    "velocity_field_continuous": ("the Part I loop", 15.0),
+    "velocity_field_sampled": ("the Part I loop", 20.0),
+    "self_optimizing_continuous": ("the Part II loop", 60.0),
+    "self_optimizing_sampled": ("the Part II loop", 110.0),
+    "rise_continuous": ("the RISE loop", 20.0),
+    "rise_sampled": ("the RISE loop", 25.0),
+    "icl_continuous": ("the ICL loop", 35.0),
+    "icl_sampled": ("the ICL loop", 40.0),
+}
+
+
+def timings_file() -> Path:
+    """Where the measured compilation times are kept: beside the numba cache, outside its hashed folder."""
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "smartgym" / "numba" / "compile-seconds.json"
+
+
+def _key(dispatcher: Any) -> str:
+    func = dispatcher.py_func
+    return f"{func.__module__}.{func.__qualname__}"
+
+
+def _measured() -> dict[str, float]:
+    try:
+        data = json.loads(timings_file().read_text())
+    except (OSError, ValueError):
+        return {}
+    return {k: float(v) for k, v in data.items() if isinstance(v, int | float)} if isinstance(data, dict) else {}
+
+
+def _record(dispatcher: Any, seconds: float) -> None:
+    """Keep the time for the next estimate; a cache that cannot be written only loses the estimate."""
+    path = timings_file()
+    data = _measured() | {_key(dispatcher): round(seconds, 1)}
+    tmp = path.with_name(f".{path.name}.{os.getpid()}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+        tmp.replace(path)  # atomic: a concurrent run reads the old or the new file, never half of one
+    except OSError:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def describe(dispatcher: Any) -> tuple[str, float | None]:
+    """What the notice calls the loop, and about how many seconds it takes to compile (None: unknown)."""
+    name = dispatcher.py_func.__name__
+    label, table = ESTIMATES.get(name, (f"the {name} loop", None))
+    return label, _measured().get(_key(dispatcher), table)
+
+
+def about(seconds: float | None) -> str:
+    """'about 90 s': a rounded duration for a person (', about N s', or '' when unknown)."""
+    if seconds is None:
+        return ""
+    step = 1 if seconds < 10 else 5 if seconds < 60 else 10
+    return f", about {max(step, step * round(seconds / step)):.0f} s"
+
+
+def _loops() -> list[Any]:
+    """The engine's loops of every controller class defined so far (a loop compiles only once its class is)."""
+    from smartgym.controllers.base import Controller
+
+    found, stack = [], [Controller]
+    while stack:
+        cls = stack.pop()
+        stack.extend(cls.__subclasses__())
+        found.extend(d for d in (cls.__dict__.get("continuous_loop"), cls.__dict__.get("sampled_loop")) if d)
+    return [getattr(d, "__func__", d) for d in found]  # staticmethod objects hold the dispatcher
+
+
+@contextlib.contextmanager
+def watch(
+    before: Callable[[str, float | None], None],
+    after: Callable[[float], None],
+    clock: Callable[[], float] = time.perf_counter,
+) -> Iterator[None]:
+    """Within the block, call ``before(label, estimated_seconds)`` when numba starts compiling an engine loop
+    (a cache miss) and ``after(seconds)`` when it is done. Nothing on the pure-Python path."""
+    from smartgym._jit import PURE_PYTHON
+
+    if PURE_PYTHON:
+        yield
+        return
+    from numba.core import event
+
+    class Listener(event.Listener):
+        current: tuple[Any, float] | None = None
+
+        def on_start(self, ev: event.Event) -> None:
+            dispatcher = ev.data["dispatcher"]
+            if self.current is None and any(dispatcher is loop for loop in _loops()):
+                before(*describe(dispatcher))
+                self.current = (dispatcher, clock())  # after the notice: its printing is not compilation
+
+        def on_end(self, ev: event.Event) -> None:
+            if self.current is not None and ev.data["dispatcher"] is self.current[0]:
+                dispatcher, start = self.current
+                self.current = None
+                seconds = clock() - start
+                _record(dispatcher, seconds)
+                after(seconds)
+
+    with event.install_listener("numba:compile", Listener()):
+        yield
