@@ -197,3 +197,38 @@ def test_each_check_is_reported_before_the_next_run(monkeypatch):
     assert events == [("run", "a"), ("check", "a"), ("run", "b"), ("check", "b")]
     assert [c["name"] for c in checks] == ["a", "b"] and fractions == [0.5, 1.0]
     assert by["a"] is by["a"] and len(events) == 4  # each run once
+
+
+# -- what the first run compiles ----------------------------------------------------------------------
+def _cached_signatures(pattern: str) -> list[tuple]:
+    """The argument types of every overload numba cached for the kernels whose index files match ``pattern``
+    in this source tree's cache folder (an index is a pickled format version, then the pickled overloads)."""
+    import pickle
+    from pathlib import Path
+
+    from numba import config
+
+    found = []
+    for path in Path(config.CACHE_DIR).glob(pattern):
+        with path.open("rb") as f:
+            pickle.load(f)
+            _stamp, overloads = pickle.loads(f.read())
+        found += [key[0] for key in overloads]
+    return found
+
+
+@pytest.mark.skipif(PURE_PYTHON, reason="numba's specializations")
+def test_a_continuous_loop_compiles_its_right_hand_side_once():
+    """The continuous loops call the family's right-hand side at every step and once more for the run's last
+    sample. That last call passed literals (True; Part II's stage index 0), and numba compiles a call with
+    literal arguments as a specialization of its own: the whole right-hand side again, a quarter of Part II's
+    first compilation (benchmarks/README.md). No cached overload of a right-hand side has a literal argument."""
+    from numba.core import types
+
+    smartgym.simulate(smartgym.load_scenario(smartgym.builtin_path("crank-part1"), ["simulation.duration=0.01"]))
+    signatures = _cached_signatures("controllers_*/velocity_field_kernels.velocity_field_rhs-*.nbi")
+    # Part II's, when the CLI tests have run its demo scenario with this tree (its compilation takes minutes)
+    signatures += _cached_signatures("controllers_*/self_optimizing_kernels.self_optimizing_stage_rhs-*.nbi")
+    assert signatures, "the loop's right-hand side is not in numba's cache"
+    literal = [s for s in signatures if any(isinstance(t, types.Literal) for t in s)]
+    assert not literal, literal

@@ -174,7 +174,9 @@ def recorded_steps(rhs, update, record, k0, k1, t0, dt, nsub, y, rec, mp, up, cp
         update(cp, q, t + dt, y, N_PLANT, out, y[0], y[1])
     if final:
         t = t0 + k1 * dt
-        force, torque = rhs(t, y, work[0], mp, up, cp, q, out, True)
+        # ``final`` (True here), not the literal True: numba specializes a call on literal arguments, which
+        # compiled the family's whole right-hand side a second time
+        force, torque = rhs(t, y, work[0], mp, up, cp, q, out, final)
         record(rec, k1, t, y, force, torque, out, mp, io)
 
 
@@ -287,7 +289,11 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
         update(cp, q, t + dt, y, N_PLANT, out, y[0], y[1])
     if final:
         t = t0 + k1 * dt
-        force, torque = rhs(0, h, t, user_time_part(up, t), y, y, work[0], mp, up, cp, q, out, True)
+        # stage 0 and "record" typed as in the loop (an int, a bool), not as the literals 0 and True: numba
+        # specializes a call on literal arguments, and that second copy of the family's closed loop was a
+        # quarter of Part II's first compilation (benchmarks/README.md, "First demo")
+        stage0 = k1 - k1
+        force, torque = rhs(stage0, h, t, user_time_part(up, t), y, y, work[0], mp, up, cp, q, out, final)
         _record(rec, k1, t, y, force, torque, out, mp, io)
 
 
