@@ -126,6 +126,11 @@ def test_the_eta_leaves_the_compilation_out():
         now[0] = 106.0 + 4.9
         bar(0.5)
         assert stream.getvalue().endswith(" 50%  5 s left"), stream.getvalue()
+        now[0] += 20.0
+        bar.exclude(20.0)  # a kernel of the run's first event compiled (a compile notice's listener says so)
+        now[0] += 1.0
+        bar(0.6)
+        assert stream.getvalue().endswith(" 60%  4 s left"), stream.getvalue()
 
 
 # -- the compile notice -------------------------------------------------------------------------------
@@ -152,8 +157,8 @@ def test_a_compiled_loop_is_announced_once_and_timed(tmp_path, monkeypatch):
 
     stream = io.StringIO()
     with ProgressBar("simulating probe", stream=stream) as bar, _compile_notice(bar):
-        helper(1.0)  # not a loop: no notice
-        assert stream.getvalue() == ""
+        helper(1.0)  # not a loop: no notice, but its time is left out of the ETA
+        assert stream.getvalue() == "" and bar.excluded > 0.0
         assert Probe.sampled_loop(1.0) == 3.0
         probe_sampled(2.0)  # compiled already: no second notice
     lines = stream.getvalue().splitlines()

@@ -26,18 +26,20 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-#: A loop's kernel name -> what the notice calls it and the seconds its compilation took on the reference
-#: machine (2 cores shared with two other compiling processes: benchmarks/README.md, "First run"), used until
-#: this machine has measured its own.
+#: A loop's kernel name -> what the notice calls it, and the seconds its compilation took on the reference machine
+#: (2 cores shared with other jobs, load average 2-3: benchmarks/README.md, "First demo"), used until this
+#: machine has measured its own. Measured 2026-12-17: Part I 10.5 s (continuous) and 32 s (sampled, with the
+#: supervisor), Part II 104 s (continuous), RISE 10.5 s, ICL 22 s (continuous); the loops not measured are
+#: given their family's other mode.
 ESTIMATES: dict[str, tuple[str, float]] = {
-    "velocity_field_continuous": ("the Part I loop", 15.0),
-    "velocity_field_sampled": ("the Part I loop", 20.0),
-    "self_optimizing_continuous": ("the Part II loop", 60.0),
-    "self_optimizing_sampled": ("the Part II loop", 110.0),
-    "rise_continuous": ("the RISE loop", 20.0),
-    "rise_sampled": ("the RISE loop", 25.0),
-    "icl_continuous": ("the ICL loop", 35.0),
-    "icl_sampled": ("the ICL loop", 40.0),
+    "velocity_field_continuous": ("the Part I loop", 10.0),
+    "velocity_field_sampled": ("the Part I loop", 30.0),
+    "self_optimizing_continuous": ("the Part II loop", 100.0),
+    "self_optimizing_sampled": ("the Part II loop", 100.0),
+    "rise_continuous": ("the RISE loop", 10.0),
+    "rise_sampled": ("the RISE loop", 10.0),
+    "icl_continuous": ("the ICL loop", 20.0),
+    "icl_sampled": ("the ICL loop", 20.0),
 }
 
 
@@ -105,10 +107,13 @@ def _loops() -> list[Any]:
 def watch(
     before: Callable[[str, float | None], None],
     after: Callable[[float], None],
+    compiled: Callable[[float], None] | None = None,
     clock: Callable[[], float] = time.perf_counter,
 ) -> Iterator[None]:
     """Within the block, call ``before(label, estimated_seconds)`` when numba starts compiling an engine loop
-    (a cache miss) and ``after(seconds)`` when it is done. Nothing on the pure-Python path."""
+    (a cache miss) and ``after(seconds)`` when it is done; and ``compiled(seconds)`` after every compilation
+    (the loop's and the other kernels', e.g. an event handler's on its first event; the outermost only, a
+    kernel compiled inside another counts in that one). Nothing on the pure-Python path."""
     from smartgym._jit import PURE_PYTHON
 
     if PURE_PYTHON:
@@ -117,18 +122,25 @@ def watch(
     from numba.core import event
 
     class Listener(event.Listener):
-        current: tuple[Any, float] | None = None
+        loop: tuple[Any, float] | None = None
+        depth, outer = 0, 0.0
 
         def on_start(self, ev: event.Event) -> None:
             dispatcher = ev.data["dispatcher"]
-            if self.current is None and any(dispatcher is loop for loop in _loops()):
+            if self.loop is None and any(dispatcher is loop for loop in _loops()):
                 before(*describe(dispatcher))
-                self.current = (dispatcher, clock())  # after the notice: its printing is not compilation
+                self.loop = (dispatcher, clock())  # after the notice: its printing is not compilation
+            self.depth += 1
+            if self.depth == 1:
+                self.outer = clock()
 
         def on_end(self, ev: event.Event) -> None:
-            if self.current is not None and ev.data["dispatcher"] is self.current[0]:
-                dispatcher, start = self.current
-                self.current = None
+            self.depth -= 1
+            if self.depth == 0 and compiled is not None:
+                compiled(clock() - self.outer)
+            if self.loop is not None and ev.data["dispatcher"] is self.loop[0]:
+                dispatcher, start = self.loop
+                self.loop = None
                 seconds = clock() - start
                 _record(dispatcher, seconds)
                 after(seconds)

@@ -147,24 +147,25 @@ class ProgressBar:
         self.stream = stream if stream is not None else sys.stderr
         self.tty = _isatty(self.stream)
         self.start = clock()
-        self.origin = (self.start, 0.0)  # (time, fraction) the rate is measured from
+        self.origin = (self.start, 0.0, 0.0)  # (time, fraction, excluded) the rate is measured from
         self.restarting = False  # the next progress report becomes the origin
+        self.excluded = 0.0  # seconds of compilation since the start, which the ETA leaves out
         self.fraction = 0.0
         self.tenths = 0  # on a stream that is not a terminal: the last 10% step written
         self.drawn = 0  # on a terminal: the length of the line on screen (0: nothing drawn)
 
     def _eta(self, now: float, f: float) -> str:
-        t0, f0 = self.origin
+        t0, f0, x0 = self.origin
         if not f0 < f < 1:
             return ""
-        return f"{(now - t0) * (1 - f) / (f - f0):.0f} s left"
+        return f"{max(0.0, now - t0 - (self.excluded - x0)) * (1 - f) / (f - f0):.0f} s left"
 
     def __call__(self, fraction: float) -> None:
         f = min(max(float(fraction), 0.0), 1.0)
         self.fraction = f
         now = self.clock()
         if self.restarting:
-            self.origin, self.restarting = (now, f), False
+            self.origin, self.restarting = (now, f, self.excluded), False
         if now - self.start < self.delay:
             return
         eta = self._eta(now, f)
@@ -182,9 +183,13 @@ class ProgressBar:
         self.drawn = max(self.drawn, len(line))
 
     def restart(self) -> None:
-        """Measure the rate from the next progress report on: after a compilation, which says nothing of the
-        run's pace (nor does numba's writing of its cache, which follows it before the run goes on)."""
+        """Measure the rate from the next progress report on: after the loop's compilation, which says nothing
+        of the run's pace (nor does numba's writing of its cache, which follows it before the run goes on)."""
         self.restarting = True
+
+    def exclude(self, seconds: float) -> None:
+        """Leave ``seconds`` (a compilation during the run: an event handler's kernels) out of the ETA."""
+        self.excluded += seconds
 
     def note(self, message: str) -> None:
         """A line on the bar's stream (stderr), above the bar."""
@@ -222,7 +227,7 @@ def _compile_notice(bar: ProgressBar) -> Iterator[None]:
         bar.note(f"compiled in {seconds:.0f} s")
         bar.restart()
 
-    with watch(before, after):
+    with watch(before, after, bar.exclude):
         yield
 
 
