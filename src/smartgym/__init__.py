@@ -5,9 +5,9 @@
 >>> result = smartgym.simulate(scenario)
 >>> result.save("out")
 
-The public names load on first use (PEP 562): ``import smartgym`` costs a few milliseconds and loads
-neither numba, numpy's heavier neighbours, pandas nor matplotlib; the scenario loader needs none of them,
-``simulate`` loads numba and pandas, saving a run loads matplotlib.
+The public names load on first use (PEP 562): ``import smartgym`` takes about 20 ms and loads neither numba,
+scipy, pandas nor matplotlib. Loading a scenario loads numba and scipy (the schema checks each periodic
+function's extrema with the compiled evaluation), ``simulate`` pandas, saving a run matplotlib.
 """
 
 from __future__ import annotations
