@@ -29,6 +29,7 @@ runs only families that do not).
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import warnings
 from collections.abc import Iterator, Mapping
@@ -70,6 +71,7 @@ class Family:
     why: Mapping[str, str] = field(default_factory=dict)
     measures_force: bool = True
     doc: str = ""
+    #: who provides it: "smartgym" for the built-ins, the distribution of an entry point's plug-in
     source: str = "smartgym"
 
     def load(self, part: str) -> Any:
@@ -118,7 +120,8 @@ class _Registry:
                 family = obj if isinstance(obj, Family) else obj.FAMILY
                 if not isinstance(family, Family):
                     raise TypeError(f"{ep.value} is not a smartgym.families.Family")
-                self.register(family)
+                dist = getattr(getattr(ep, "dist", None), "name", None) or ep.value
+                self.register(dataclasses.replace(family, source=dist))
             except Exception as exc:  # a broken plug-in never breaks the others
                 message = f"plug-in family {ep.name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}"
                 self._plugin_errors.append(message)
