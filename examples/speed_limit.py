@@ -18,11 +18,8 @@ def speed_limit_law(p, t, x, xd, force, y, o, dy, out):
     """The law (see the module's docstring); p = [kd, v_max]. No state."""
     excess = xd - p[1]
     torque = -p[0] * excess if excess > 0.0 else 0.0
-    out[0] = torque
-    out[1] = p[1]
-    out[2] = -torque * xd  # the power the brake takes from the machine
-    out[3] = 0.0  # it stores nothing
-    out[4] = excess if excess > 0.0 else 0.0
+    out[0], out[1], out[2], out[3] = torque, p[1], -torque * xd, 0.0  # torque, V_d, P_diss, E_stored
+    out[4] = max(excess, 0.0)
 
 
 class SpeedLimit(CompiledController):

@@ -136,6 +136,7 @@ def parameters(plugin: LoadedPlugin, given: dict) -> np.ndarray:
 
 
 def initial_states(plugin: LoadedPlugin) -> np.ndarray:
+    """The states' initial values, in the order of ``states`` (``initial``, default 0)."""
     states = tuple(plugin.cls.states)
     unknown = [k for k in plugin.cls.initial if k not in states]
     if unknown:
