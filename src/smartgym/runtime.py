@@ -141,7 +141,7 @@ class Runtime:
 
     def __init__(self, plan, scenario: Scenario | None = None):
         from smartgym.engine.closed_loop import make_work
-        from smartgym.engine.period import ACC_SIZE, WHOLE
+        from smartgym.engine.period import ACC_SIZE, ACT, WHOLE
         from smartgym.engine.plant import N_PLANT
         from smartgym.engine.safety import O_STATE, S_TANK_T, make_io
         from smartgym.engine.simulator import torque_noise_samples
@@ -174,7 +174,7 @@ class Runtime:
         self._arrays = (self._y, self._mp, ctrl.pack(), self._q, self._out, self._work, self._io, self._acc)
         self._o_plant = N_PLANT
         self._applied = int(self._io[O_STATE]) + S_TANK_T
-        self._whole = WHOLE
+        self._whole, self._act = WHOLE, ACT
         # phase 0 runs no part of a period: it compiles (or loads) the kernel and changes nothing
         self._period = _entry_point(ctrl.period, (0, 0.0, self.dt, 0.0, 0.0, 0.0, True, *self._arrays))
         self.z_names = tuple(ctrl.state_names())
@@ -197,7 +197,11 @@ class Runtime:
         np.copyto(self._io, self._io0)
         self._out[:] = 0.0
         self._work[:] = 0.0
+        from smartgym.engine.period import A_GIVEN
+
+        given = self._acc[A_GIVEN]  # the torque give() set stays given
         self._acc[:] = 0.0
+        self._acc[A_GIVEN] = given
         self._t = -math.inf
         self._t_fast = -math.inf  # the first step is never the fast path: it starts the controller
         self._t_event = math.inf
@@ -218,9 +222,35 @@ class Runtime:
         self._steps += 1
         return tau
 
+    def give(self, torque: float | None, residual: bool = False) -> None:
+        """From the next step on, send ``torque`` (N m) to the supervisor in place of the law's command, or with
+        ``residual`` the law's command plus it; None: the law's command again. The law still runs on every sample
+        (its state, the elbow's stimulation and its stored energy, the tank's initial energy, stay the law's), and
+        the supervisor, the passivity layer, the actuator's faults and saturation stand between the given torque
+        and the plant as between the law and it (:data:`smartgym.engine.period.GIVEN`): what an agent
+        (:mod:`smartgym.gym`) drives through. The command the supervisor got is :attr:`command`."""
+        from smartgym.engine.period import A_GIVEN, ACT, GIVEN, RESIDUAL, WHOLE
+
+        if torque is None:
+            self._whole, self._act = WHOLE, ACT
+            return
+        torque = float(torque)
+        if not math.isfinite(torque):
+            raise ValueError(f"give: torque = {torque!r} N m must be finite")
+        flags = GIVEN | (RESIDUAL if residual else 0)
+        self._whole, self._act = WHOLE | flags, ACT | flags
+        self._acc[A_GIVEN] = torque
+
+    @property
+    def command(self) -> float:
+        """The command the supervisor got at the last step (N m): the law's, or the torque :meth:`give` gave."""
+        from smartgym.engine.period import A_COMMAND, GIVEN
+
+        return float(self._acc[A_COMMAND]) if self._whole & GIVEN else float(self._out[0])
+
     def _slow_step(self, t, x, xdot, force, fresh) -> float:
         """A step that starts the controller, fires an event or needs a check the fast path leaves out."""
-        from smartgym.engine.period import ACT, MEASURE, UPDATE
+        from smartgym.engine.period import MEASURE, UPDATE
         from smartgym.engine.safety import supervised
 
         if not t > self._t:
@@ -241,13 +271,13 @@ class Runtime:
                 return tau
             self._started = True
             self.controller.on_start(self._y, self._q, supervised(self._io))
-            tau = run(ACT, t, dt, x, xdot, force, fresh, *arrays)
+            tau = run(self._act, t, dt, x, xdot, force, fresh, *arrays)
         elif t >= self._t_event:
             tau = run(MEASURE | UPDATE, t, dt, x, xdot, force, fresh, *arrays)
             if tau != tau:
                 return tau
             self.controller.on_event(t, self._y, self._q, supervised(self._io))
-            tau = run(ACT, t, dt, x, xdot, force, fresh, *arrays)
+            tau = run(self._act, t, dt, x, xdot, force, fresh, *arrays)
         else:
             return run(self._whole, t, dt, x, xdot, force, fresh, *arrays)
         # the next event, at the first sample at or after its time (engine.simulator.run's rule, ceil(t_e/dt - 1e-9))

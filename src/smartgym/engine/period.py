@@ -48,11 +48,17 @@ from smartgym.machines.kernels import saturate_torque
 #: runtime splits a period only around a controller's start or event, which run in Python between the parts.
 MEASURE, UPDATE, ACT = 1, 2, 4
 WHOLE = MEASURE | UPDATE | ACT
+#: flags of an ACT on a torque given from outside (a learning agent's, :mod:`smartgym.gym`): the supervisor and the
+#: passivity layer get ``acc[A_GIVEN]`` as the command (GIVEN), or the law's command plus it (GIVEN | RESIDUAL),
+#: in place of the law's command. The law still runs (its state, its stimulation, its stored energy for the tank):
+#: only the torque it asks for is replaced. The command sent to the supervisor is left in ``acc[A_COMMAND]``.
+GIVEN, RESIDUAL = 8, 16
 
 # the runtime's accumulator ``acc``: the controller's dissipated energy as it books it (J), the pulse width sent
-# (us, the elbow), and why a period returned NaN (0: it did not)
-A_DISSIPATED, A_PULSE, A_REFUSED = 0, 1, 2
-ACC_SIZE = 3
+# (us, the elbow), why a period returned NaN (0: it did not), the torque given from outside (N m, with GIVEN) and
+# the command the supervisor got (N m)
+A_DISSIPATED, A_PULSE, A_REFUSED, A_GIVEN, A_COMMAND = 0, 1, 2, 3, 4
+ACC_SIZE = 5
 #: ``acc[A_REFUSED]``: a non-finite measurement with no supervisor to catch it, refused before any state changed
 REFUSED_INPUT = 1.0
 #: ``acc[A_REFUSED]``: the law's torque was not finite (no supervisor to catch it)
@@ -129,6 +135,43 @@ def elbow_act(law, step, t, dt, y, mp, cp, q, out, work, io):
 
 
 @kernel(inline=True)
+def _given_command(law_command, phase, acc):
+    """The command the supervisor gets: the law's, or with :data:`GIVEN` the torque given in ``acc`` (added to the
+    law's with :data:`RESIDUAL`); kept in ``acc[A_COMMAND]``."""
+    command = law_command
+    if phase & GIVEN:
+        command = acc[A_GIVEN] + (law_command if phase & RESIDUAL else 0.0)
+    acc[A_COMMAND] = command
+    return command
+
+
+@kernel(inline=True)
+def crank_act_given(law, phase, t, dt, y, mp, cp, q, out, work, io, acc):
+    """:func:`crank_act` with the command of :func:`_given_command`: the law runs and steps its state, then the
+    supervisor, the passivity layer, the actuator's faults and its saturation act on the given command, as on a
+    law's. Returns the applied torque."""
+    xs, xds, fs, _force = take_sample(io)
+    controller_rk4_step(law, cp, q, t, dt, angle(xs), xds, fs, y, out, work)
+    command = _given_command(out[0], phase, acc)
+    torque = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, command, out[3])))
+    book_applied(io, xs, torque)
+    return torque
+
+
+@kernel(inline=True)
+def elbow_act_given(law, phase, t, dt, y, mp, cp, q, out, work, io, acc):
+    """:func:`elbow_act` with the motor command of :func:`_given_command` (the stimulation stays the law's).
+    Returns (pulse width, motor command)."""
+    xs, xds, _fs, _f = take_sample(io)
+    controller_rk4_step(law, cp, q, t, dt, xs, xds, 0.0, y, out, work)
+    command = _given_command(out[0], phase, acc)
+    command = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, command, out[3])))
+    book_applied(io, xs, command)
+    pulse = out[2] if running(io) else 0.0
+    return pulse, command
+
+
+@kernel(inline=True)
 def _unchecked_nonfinite(io, x, xd, f):
     """A non-finite measurement with no supervisor (no [safety] table) to catch it: nothing would stand between it
     and the law."""
@@ -155,7 +198,10 @@ def crank_period(law, update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, 
             update(cp, q, t, y, N_PLANT, out, xs, xds)
     if not phase & ACT:
         return 0.0
-    _force, torque = crank_act(law, True, t, dt, y, mp, cp, q, out, work, io)
+    if phase & GIVEN:
+        torque = crank_act_given(law, phase, t, dt, y, mp, cp, q, out, work, io, acc)
+    else:
+        _force, torque = crank_act(law, True, t, dt, y, mp, cp, q, out, work, io)
     acc[A_DISSIPATED] += out[2] * dt
     if torque != torque:
         acc[A_REFUSED] = BAD_TORQUE
@@ -177,7 +223,10 @@ def elbow_period(law, update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, 
             update(cp, q, t, y, N_PLANT, out, xs, xds)
     if not phase & ACT:
         return 0.0
-    pulse, command = elbow_act(law, True, t, dt, y, mp, cp, q, out, work, io)
+    if phase & GIVEN:
+        pulse, command = elbow_act_given(law, phase, t, dt, y, mp, cp, q, out, work, io, acc)
+    else:
+        pulse, command = elbow_act(law, True, t, dt, y, mp, cp, q, out, work, io)
     acc[A_PULSE] = pulse
     if command != command or pulse != pulse:
         acc[A_REFUSED] = BAD_TORQUE
