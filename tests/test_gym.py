@@ -168,3 +168,12 @@ def test_vector_form_steps_its_copies_independently():
         _o1, r1, *_ = single.step(np.array([2.0]))
         assert r[0] == r1
     assert info["supplied_energy"].shape == (2,)
+
+
+def test_readme_example_runs():
+    """The README's "Gymnasium" example, as written."""
+    import re
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text.split("## Gymnasium", 1)[1], re.S).group(1)
+    exec(compile(code, "README.md", "exec"), {})

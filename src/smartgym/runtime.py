@@ -141,7 +141,7 @@ class Runtime:
 
     def __init__(self, plan, scenario: Scenario | None = None):
         from smartgym.engine.closed_loop import make_work
-        from smartgym.engine.period import ACC_SIZE, ACT, WHOLE
+        from smartgym.engine.period import A_COMMAND, A_GIVEN, ACC_SIZE, ACT, GIVEN, RESIDUAL, WHOLE
         from smartgym.engine.plant import N_PLANT
         from smartgym.engine.safety import O_STATE, S_TANK_T, make_io
         from smartgym.engine.simulator import torque_noise_samples
@@ -175,6 +175,14 @@ class Runtime:
         self._o_plant = N_PLANT
         self._applied = int(self._io[O_STATE]) + S_TANK_T
         self._whole, self._act = WHOLE, ACT
+        # give()'s (slot, the phases of the law's command, of a given torque, of a residual)
+        self._a_command = A_COMMAND
+        self._given = (
+            A_GIVEN,
+            (WHOLE, ACT),
+            (WHOLE | GIVEN, ACT | GIVEN),
+            (WHOLE | GIVEN | RESIDUAL, ACT | GIVEN | RESIDUAL),
+        )
         # phase 0 runs no part of a period: it compiles (or loads) the kernel and changes nothing
         self._period = _entry_point(ctrl.period, (0, 0.0, self.dt, 0.0, 0.0, 0.0, True, *self._arrays))
         self.z_names = tuple(ctrl.state_names())
@@ -229,24 +237,19 @@ class Runtime:
         the supervisor, the passivity layer, the actuator's faults and saturation stand between the given torque
         and the plant as between the law and it (:data:`smartgym.engine.period.GIVEN`): what an agent
         (:mod:`smartgym.gym`) drives through. The command the supervisor got is :attr:`command`."""
-        from smartgym.engine.period import A_GIVEN, ACT, GIVEN, RESIDUAL, WHOLE
-
         if torque is None:
-            self._whole, self._act = WHOLE, ACT
+            self._whole, self._act = self._given[1]
             return
         torque = float(torque)
         if not math.isfinite(torque):
             raise ValueError(f"give: torque = {torque!r} N m must be finite")
-        flags = GIVEN | (RESIDUAL if residual else 0)
-        self._whole, self._act = WHOLE | flags, ACT | flags
-        self._acc[A_GIVEN] = torque
+        self._whole, self._act = self._given[3 if residual else 2]
+        self._acc[self._given[0]] = torque
 
     @property
     def command(self) -> float:
         """The command the supervisor got at the last step (N m): the law's, or the torque :meth:`give` gave."""
-        from smartgym.engine.period import A_COMMAND, GIVEN
-
-        return float(self._acc[A_COMMAND]) if self._whole & GIVEN else float(self._out[0])
+        return float(self._acc[self._a_command]) if self._whole != self._given[1][0] else float(self._out[0])
 
     def _slow_step(self, t, x, xdot, force, fresh) -> float:
         """A step that starts the controller, fires an event or needs a check the fast path leaves out."""
