@@ -117,10 +117,16 @@ def rollout(env, actions, seed):
     return rows
 
 
-def test_reset_with_a_seed_replays_the_episode_and_the_seed_reaches_the_random_parts():
-    """The torque noise (simulation.torque_noise) is the scenario's random part here: the same seed gives the same
-    episode to the bit, another seed another one (so the seed is not ignored)."""
-    env = gymnasium.make(CRANK, scenario="crank-safety", overrides=["simulation.torque_noise=0.5"])
+def test_reset_with_a_seed_replays_the_episode_and_the_seed_reaches_the_random_parts(tmp_path):
+    """A random user (user.kind = "random", its seed defaulting to simulation.seed) is the scenario's random part
+    here. The same seed gives the same episode to the bit, another seed another one (so the seed is not ignored)."""
+    path = tmp_path / "random-user.toml"
+    user = PASSIVE.split("[user]")[1].split("[controller]")[0]
+    text = PASSIVE.replace(user, '\nkind = "random"\namplitude = 10.0\nbandwidth = 2.0\ncomponents = 8\n')
+    # the controller designs for the Hill surface it is told (the random user follows none)
+    hill = "[controller.hill]\na = { cos = [20.0, 4.0], sin = [2.0] }\nb = { cos = [4.0, 0.5] }\n"
+    path.write_text(text.replace("[safety]", hill + "[safety]"))
+    env = gymnasium.make(CRANK, scenario=path)
     actions = np.random.default_rng(0).uniform(-5.0, 5.0, 300)
     a = rollout(env, actions, seed=7)
     rollout(env, actions[::-1], seed=8)  # anything in between
@@ -137,15 +143,19 @@ def test_zero_residual_is_the_scenarios_own_controller(env_id, scenario):
     kwargs = {"scenario": scenario} if scenario else {}
     env = gymnasium.make(env_id, residual=True, **kwargs).unwrapped
     env.reset()
-    got = [env.step(np.zeros(1))[4]["torque"] for _ in range(400)]
+    got = []
+    for _ in range(400):
+        info = env.step(np.zeros(1))[4]
+        got.append((info["torque"], info.get("stimulation", 0.0)))
     rt, vm = Runtime(env.rt.plan), VirtualMachine(env.rt.plan)
     t, x, xd, f = vm.reset()
     want = []
     for _ in range(400):
         tau = rt.step(t, x, xd, f)
-        want.append(tau)
+        want.append((tau, rt.stimulation))
         t, x, xd, f = vm.advance(tau, stimulation=rt.stimulation) if rt.elbow else vm.advance(tau)
     assert np.array_equal(got, want)
+    # the crank's law brakes or drives; the elbow starts in its FES phase (the motor idle, the muscle stimulated)
     assert np.any(np.array(want) != 0.0), "the controller must act within the window"
 
 

@@ -44,8 +44,9 @@ work, within the trapezoid's error).
 **Episode**: ``terminated`` when the supervisor enters its safe state (a fault: the machine stops);
 ``truncated`` at the scenario's ``simulation.duration``. ``reset(seed=s)`` rebuilds the scenario with
 ``simulation.seed = s`` (what is random: the torque noise, a random user, every seed key that defaults to
-``simulation.seed``; a seed key the scenario sets itself stays); ``reset()`` without a seed keeps the last one; the
-same seed gives the same episode, bit for bit.
+``simulation.seed``; a seed key the scenario sets itself stays, and so do all for a scenario given as a
+:class:`Scenario`, whose defaults are already filled: give a name or a path); ``reset()`` without a seed keeps
+the last one; the same seed gives the same episode, bit for bit.
 
 **info**: ``t`` (s), ``supplied_energy`` (J, the user's work ``int F xd dt``), ``stored_energy`` (J, the machine's
 plus a crank's controller's own, the time series' column), ``motor_work`` (J), ``torque`` (applied, N m),
@@ -114,6 +115,7 @@ class SmartGymEnv(gymnasium.Env):
         if scenario is None:
             scenario, default = DEFAULTS[machine]
             overrides = (*default, *overrides)
+        self._given = (scenario, list(overrides))
         self._scenario = resolve_scenario(scenario, list(overrides))
         self.residual = bool(residual)
         self.cut_penalty = float(cut_penalty)
@@ -122,7 +124,7 @@ class SmartGymEnv(gymnasium.Env):
         self._build(None)
         if self.rt.elbow != (machine == "elbow"):
             want = "an elbow" if machine == "elbow" else "a crank"
-            raise ScenarioError("machine.kind", f"{self.rt.plan.loop.machine.kind!r} is not {want}",
+            raise ScenarioError("machine.kind", f"{self._scenario.get('machine.kind')!r} is not {want}",
                                 f"use {ELBOW_ID if self.rt.elbow else CRANK_ID} for this scenario")  # fmt: skip
         lim = torque_bound(self.rt.plan)
         self.action_space = spaces.Box(-lim, lim, shape=(1,), dtype=np.float64)
@@ -133,7 +135,12 @@ class SmartGymEnv(gymnasium.Env):
         self._state = None
 
     def _build(self, seed: int | None) -> None:
-        sc = self._scenario if seed is None else self._scenario.with_overrides([f"simulation.seed={int(seed)}"])
+        sc = self._scenario
+        if seed is not None:
+            # from the file again: loading fills every seed key that defaults to simulation.seed with its value
+            scenario, overrides = self._given
+            base = scenario if isinstance(scenario, (str, Path)) else sc
+            sc = resolve_scenario(base, [*overrides, f"simulation.seed={int(seed)}"])
         plan, sc = sampled_plan(sc)
         self.rt, self.vm = Runtime(plan, sc), VirtualMachine(plan, sc)
         self.rt.give(0.0, residual=self.residual)
