@@ -66,6 +66,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from smartgym.engine.safety import O_STATE, S_MODE, S_TANK, SAFE
 from smartgym.runtime import SAFETY_STATES, Runtime, VirtualMachine, resolve_scenario, sampled_plan
 from smartgym.scenarios import Scenario, ScenarioError
 
@@ -130,8 +131,6 @@ class SmartGymEnv(gymnasium.Env):
         self.action_space = spaces.Box(-lim, lim, shape=(1,), dtype=np.float64)
         self.obs_names = ELBOW_OBS if self.rt.elbow else CRANK_OBS
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(len(self.obs_names),), dtype=np.float64)
-        #: whether the passivity layer (``safety.passivity = "tank"``) stands between the action and the plant
-        self.passive = (self.rt.plan.safety or {}).get("passivity") == "tank"
         self._state = None
 
     def _build(self, seed: int | None) -> None:
@@ -148,6 +147,11 @@ class SmartGymEnv(gymnasium.Env):
         self.n_steps = int(round(plan.duration * plan.control_rate))
         self.rho = float(plan.objective.rho)
         self._seed = seed
+        self._io = self.rt.io  # a read-only view of the supervisor's state (the runtime keeps the array)
+        st = int(self._io[O_STATE])
+        self._s_mode, self._s_tank = st + S_MODE, st + S_TANK
+        #: whether the passivity layer (``safety.passivity = "tank"``) stands between the action and the plant
+        self.passive = (plan.safety or {}).get("passivity") == "tank"
 
     def _j(self, force: float, v: float) -> float:
         # Part I eq. 5 as ModifiedPower.__call__ computes it, F |v|^rho sign(v), on floats
@@ -163,9 +167,11 @@ class SmartGymEnv(gymnasium.Env):
         return np.array([math.cos(x), math.sin(x), xd, f, rt.v_desired if rt.steps else 0.0, tank])
 
     def _tank(self, reset: bool) -> float:
-        # 0 without the layer (or before its first sample): NaN would make equal episodes compare unequal
-        tank = math.nan if reset else self.rt.tank_energy
-        return tank if tank == tank else 0.0
+        # 0 without the layer (or before its first sample): NaN would make equal episodes compare unequal; read
+        # from the supervisor's io as Runtime.tank_energy does, without a call into compiled code per read
+        if reset or not self.passive:
+            return 0.0
+        return float(self._io[self._s_tank])
 
     def _info(self, reset: bool = False) -> dict:
         rt, vm = self.rt, self.vm
@@ -177,7 +183,7 @@ class SmartGymEnv(gymnasium.Env):
             "motor_work": vm.motor_work,
             "torque": rt.torque if not reset else 0.0,
             "command": rt.command if not reset else 0.0,
-            "safety_state": SAFETY_STATES[int(rt.safety_state)] if not reset else "run",
+            "safety_state": SAFETY_STATES[int(self._io[self._s_mode])] if not reset else "run",
             "tank_energy": self._tank(reset),
         }
         if rt.elbow:
@@ -208,7 +214,7 @@ class SmartGymEnv(gymnasium.Env):
             self._state = vm.advance(tau)
         _, _, xd1, f1 = self._state
         reward = 0.5 * (j0 + self._j(f1, xd1)) - self.cut_penalty * abs(rt.command - tau)
-        terminated = rt.safety_state == 1.0
+        terminated = self._io[self._s_mode] == SAFE
         truncated = rt.steps >= self.n_steps
         return self._obs(), reward, bool(terminated), bool(truncated), self._info()
 
