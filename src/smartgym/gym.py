@@ -62,9 +62,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import gymnasium
 import numpy as np
-from gymnasium import spaces
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError as exc:  # the optional extra: the rest of smartgym never needs it
+    raise ImportError('smartgym.gym needs gymnasium, the [gym] extra: pip install -e ".[gym]"') from exc
 
 from smartgym.engine.safety import O_STATE, S_MODE, S_TANK, SAFE
 from smartgym.runtime import SAFETY_STATES, Runtime, VirtualMachine, resolve_scenario, sampled_plan
