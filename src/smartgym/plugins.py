@@ -31,13 +31,21 @@ an edit of the plug-in's source (its hash names the generated module) recompiles
 :func:`check_family` checks the protocol (as Gymnasium's ``check_env`` checks an environment): the compiled law
 equals its uncompiled source, it writes only the outputs and states it declares, and a short run's energy ledger
 closes.
+
+A **Python plug-in** is the other level: a plain class subclassing :class:`PythonController`, whose law is an
+ordinary method (no numba, anything Python can do), named in a scenario the same way (``kind = "plugin"``, file or
+module, class). It is slow (measured in :class:`PythonController`'s docstring) and runs in the sampled mode only:
+its loop is closed in Python around the same compiled pieces as every sampled controller's (the sample through the
+sensors and the supervisor, then the supervisor's torque limits, the passivity tank, the actuator and the plant),
+so the supervisor and the passivity layer stay between it and the plant here too
+(:mod:`smartgym.families.plugin.python_loop`).
 """
 
 from __future__ import annotations
 
 from smartgym._jit import kernel
 
-__all__ = ["CompiledController", "PluginError", "check_family", "kernel"]
+__all__ = ["CompiledController", "PluginError", "PythonController", "check_family", "kernel"]
 
 
 class PluginError(ValueError):
@@ -62,6 +70,48 @@ class CompiledController:
     law = None
     update = None
     doc: str = ""
+
+
+class PythonController:
+    """The base of a Python plug-in controller: a plain class, run in the sampled mode (``simulation.mode =
+    "sampled"``), behind the safety supervisor and the passivity layer.
+
+    Class attributes, as for :class:`CompiledController`: ``params`` (dict name -> default float; the scenario's
+    [controller.params] override them, and the instance has each as an attribute, ``self.kd``, and all of them
+    as ``self.params``), ``states`` (names of its continuous states z), ``initial`` (name -> z(0), default 0),
+    ``outputs`` (names of its own recorded columns), ``doc`` (one line, cite the law's source). Methods:
+
+    ``law(self, t, x, xd, force, z) -> (torque, v_desired, dissipated_power, stored_energy, dz, outputs)``
+        the law at time t (s) on the supervised measurement: position x (rad), velocity xd (rad/s), user force
+        (N m), and its states ``z`` (a tuple, in the order of ``states``). It returns the torque it asks for
+        (N m), its desired velocity (rad/s, recorded as ``v_desired``; 0 if it has none: every output must be
+        finite), the power it dissipates (W) and the energy it stores (J) (the ledger of Part I eq. 7),
+        ``dz`` the derivatives of its states (a sequence of ``len(states)``; ``()`` without states) and
+        ``outputs`` its columns' values (a sequence of ``len(outputs)``). It must not change ``z``.
+    ``update(self, t, z, x, xd) -> z`` (optional)
+        once per control period, at its end t, on the measured x and xd: a discrete change of its states,
+        returning the new z.
+
+    The states are integrated as a compiled law's are: one RK4 step per control period with the measurement
+    held (four calls of ``law``, at t, t + dt/2 twice and t + dt; a law without states is called once, the
+    three other stages having nothing to integrate). The instance is built once per run (``__init__`` takes no
+    argument); keep the law free of hidden state (what changes belongs in z or ``update``).
+
+    Speed (benchmarks/bench_python_plugin.py, examples/speed_limit_python.py on this 2-core machine): see
+    benchmarks/README.md; about a few microseconds per law call, i.e. tens of thousands of control periods per
+    second, against millions for the compiled example. Write it in Python to try an idea; write it as a
+    :class:`CompiledController` to run it long.
+    """
+
+    params: dict[str, float] = {}
+    states: tuple[str, ...] = ()
+    initial: dict[str, float] = {}
+    outputs: tuple[str, ...] = ()
+    doc: str = ""
+    update = None
+
+    def law(self, t: float, x: float, xd: float, force: float, z: tuple) -> tuple:
+        raise NotImplementedError("a PythonController defines law(self, t, x, xd, force, z)")
 
 
 def check_family(plugin, params: dict | None = None, duration: float = 2.0) -> dict:

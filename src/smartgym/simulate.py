@@ -19,7 +19,12 @@ GRID = 256
 
 def run_plan(plan: Plan, progress: Callable[[float], None] | None = None):
     """The engine's run of a built plan (:func:`smartgym.build.build`), every setting from the plan: the
-    :class:`~smartgym.engine.simulator.Trajectory`, without the summary."""
+    :class:`~smartgym.engine.simulator.Trajectory`, without the summary. A controller design that runs its own
+    loop (a Python plug-in, :mod:`smartgym.families.plugin.python_loop`) has a ``run(plan, progress)`` returning the
+    same Trajectory; the engine runs every other."""
+    own = getattr(plan.loop.controller, "run", None)
+    if own is not None:
+        return own(plan, progress)
     return run(
         plan.loop,
         plan.duration,

@@ -10,7 +10,8 @@ state and sends a torque that the actuator holds over the period. The pieces bel
   period that ends at t (:mod:`smartgym.engine.closed_loop`'s docstring);
 - :func:`crank_act` / :func:`elbow_act`: the law on the supervised sample, its state advanced by one RK4 step with
   the inputs held (:func:`controller_rk4_step`), and the supervisor, the actuator's faults and its saturation on
-  the command: the torque the actuator applies.
+  the command: the torque the actuator applies; :func:`crank_act_given` the same on outputs of a law run
+  outside (a Python plug-in, whose loop is closed in Python: :mod:`smartgym.families.plugin.python_loop`).
 
 :func:`smartgym.engine.closed_loop.sampled_steps` and :func:`smartgym.engine.elbow_loop.elbow_sampled_steps` are
 built from them (the plant's integration between two samples is theirs), and so are :func:`crank_period` and
@@ -107,6 +108,20 @@ def crank_act(law, step, t, dt, y, mp, cp, q, out, work, io):
         controller_rk4_step(law, cp, q, t, dt, ang, xds, fs, y, out, work)
     else:
         law(cp, q, t, ang, xds, fs, y, work[0], N_PLANT, out, True)
+    torque = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, out[0], out[3])))
+    book_applied(io, xs, torque)
+    return force, torque
+
+
+@kernel(inline=True)
+def crank_act_given(t, dt, mp, out, io):
+    """:func:`crank_act` for a law run outside the compiled code (a Python plug-in,
+    :class:`smartgym.plugins.PythonController`): the law's outputs at the sample are given in ``out`` (torque,
+    desired velocity, dissipated power, stored energy, then its columns) and its state is stepped by the caller;
+    the rest is :func:`crank_act`'s, in its order: the sample taken, the supervisor's torque (and the passivity
+    tank) through the actuator's faults and its saturation. Returns (the true user force kept with the sample, the
+    applied torque)."""
+    xs, _xds, _fs, force = take_sample(io)
     torque = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, out[0], out[3])))
     book_applied(io, xs, torque)
     return force, torque

@@ -67,3 +67,42 @@ class PluginController(Controller):
 
     def initial_state(self, x0: float, xdot0: float) -> np.ndarray:
         return np.array(self.z0, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class PythonPluginController(Controller):
+    """A Python plug-in (:class:`smartgym.plugins.PythonController`) as the engine runs it: ``name``, its
+    parameters ``p``, initial states ``z0``, the class and its instance (built with the parameters). It has no
+    compiled loops: :meth:`run` closes its sampled loop in Python (:mod:`smartgym.families.plugin.python_loop`),
+    and :func:`smartgym.simulate.run_plan` hands a plan to a design's ``run`` when it has one."""
+
+    name: str
+    p: tuple[float, ...]
+    z0: tuple[float, ...]
+    plugin_class: type
+    instance: object
+
+    kind = "plugin"
+
+    @property
+    def output_columns(self) -> tuple[str, ...]:
+        return tuple(self.plugin_class.outputs)
+
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(self.plugin_class.states)
+
+    @property
+    def params(self) -> dict[str, float]:
+        return dict(zip(self.plugin_class.params, self.p, strict=True))
+
+    def pack(self) -> np.ndarray:
+        return np.array(self.p, dtype=float)
+
+    def initial_state(self, x0: float, xdot0: float) -> np.ndarray:
+        return np.array(self.z0, dtype=float)
+
+    def run(self, plan, progress=None):
+        """The plan's run, closed in Python: the Trajectory the batch engine would record."""
+        from smartgym.families.plugin.python_loop import run
+
+        return run(self, plan, progress)

@@ -21,10 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from smartgym.plugins import CompiledController, PluginError
+from smartgym.plugins import CompiledController, PluginError, PythonController
 
 #: bumped when the generated module changes, so that an old generated file is never reused
 GENERATOR_VERSION = 2
+#: the two levels of a plug-in: compiled kernels, or a plain Python class
+BASES = (CompiledController, PythonController)
 #: the engine's plant slots before a controller's states (smartgym.engine.plant.N_PLANT)
 N_PLANT = 5
 
@@ -70,11 +72,11 @@ def load(file: str | None, module: str | None, class_name: str) -> LoadedPlugin:
         digest = hashlib.sha256(Path(src).read_bytes() if src else module.encode()).hexdigest()[:16]
     cls = getattr(mod, class_name, None)
     if cls is None:
-        found = sorted(n for n, v in vars(mod).items() if isinstance(v, type) and issubclass(v, CompiledController)
-                       and v is not CompiledController)  # fmt: skip
+        found = sorted(n for n, v in vars(mod).items() if isinstance(v, type) and issubclass(v, BASES)
+                       and v not in BASES)  # fmt: skip
         raise PluginError(name, f"no class {class_name!r} in it" + (f" (it has {', '.join(found)})" if found else ""))
-    if not (isinstance(cls, type) and issubclass(cls, CompiledController)):
-        raise PluginError(name, "is not a subclass of smartgym.plugins.CompiledController")
+    if not (isinstance(cls, type) and issubclass(cls, BASES)):
+        raise PluginError(name, "is not a subclass of smartgym.plugins.CompiledController or PythonController")
     return LoadedPlugin(name, cls, mod, digest)
 
 
@@ -362,3 +364,104 @@ def _short_run(plugin: LoadedPlugin, params: dict, duration: float):
         "controller": controller,
     }
     return simulate(parse_scenario(data))
+
+
+# -- the Python level ------------------------------------------------------------------------------------------
+PYTHON_PROTOCOL = {
+    "law": "law(self, t, x, xd, force, z) -> (torque, v_desired, dissipated_power, stored_energy, dz, outputs)",
+    "update": "update(self, t, z, x, xd) -> z",
+}
+
+
+def python_design(plugin: LoadedPlugin, given: dict):
+    """The engine's design for a Python plug-in (:class:`smartgym.plugins.PythonController`): its parameters, an
+    instance holding them, and one probe of its law (and update) at loading, so that a plug-in that breaks the
+    protocol is refused before any run, with what is wrong."""
+    import inspect
+
+    from smartgym.families.plugin.design import PythonPluginController
+
+    cls = plugin.cls
+    p = parameters(plugin, given)
+    z0 = initial_states(plugin)
+    reserved = {"law", "update", "params", "states", "initial", "outputs", "doc"}
+    clash = [k for k in cls.params if k in reserved or not str(k).isidentifier()]
+    if clash:
+        raise PluginError(plugin.name, f"parameter name {clash[0]!r} is not an identifier free for it (not one of "
+                          f"{', '.join(sorted(reserved))})")  # fmt: skip
+    try:
+        inst = cls()
+    except Exception as exc:
+        raise PluginError(plugin.name, f"building it (ClassName()) raised {type(exc).__name__}: "
+                          f"{_first_line(exc)}") from None  # fmt: skip
+    values = dict(zip(cls.params, (float(v) for v in p), strict=True))
+    inst.params = values
+    for k, v in values.items():
+        setattr(inst, k, v)
+    n_s, n_o = len(cls.states), len(cls.outputs)
+    z = tuple(float(v) for v in z0)
+    x, xd, force = 0.0, 1.0, 0.0
+    for name, args, check in (
+        ("law", (0.0, x, xd, force, z), _check_law_result),
+        ("update", (0.0, z, x, xd), _check_update_result),
+    ):
+        func = getattr(inst, name, None)
+        if func is None:
+            continue
+        if not callable(func):
+            raise PluginError(plugin.name, f"its {name} is not a method")
+        try:
+            inspect.signature(func).bind(*args)
+        except TypeError as exc:
+            raise PluginError(plugin.name, f"its {name} has the wrong signature ({exc}; the protocol: "
+                              f"{PYTHON_PROTOCOL[name]})") from None  # fmt: skip
+        except ValueError:
+            pass  # no signature to inspect (a builtin): the call below tells
+        try:
+            result = func(*args)
+        except Exception as exc:
+            raise PluginError(plugin.name, f"its {name} raised {type(exc).__name__} at the probe (t = 0, x = {x:g},"
+                              f" xd = {xd:g}, force = {force:g}): {_first_line(exc)}") from None  # fmt: skip
+        problem = check(result, n_s, n_o, tuple(cls.outputs))
+        if problem:
+            raise PluginError(plugin.name, f"its {name} {problem} at the probe (t = 0, x = {x:g}, xd = {xd:g}, "
+                              f"force = {force:g}; the protocol: {PYTHON_PROTOCOL[name]})")  # fmt: skip
+    return PythonPluginController(plugin.name, tuple(float(v) for v in p), z, cls, inst)
+
+
+def _numbers(seq, n: int, what: str) -> str:
+    try:
+        values = [float(v) for v in seq]
+    except TypeError:
+        return f"returns {what} that is not a sequence of {n} numbers"
+    except ValueError as exc:
+        return f"returns {what} that holds a non-number ({_first_line(exc)})"
+    if len(values) != n:
+        return f"returns {len(values)} {what} (it declares {n})"
+    bad = [i for i, v in enumerate(values) if not math.isfinite(v)]
+    return f"returns a non-finite {what}[{bad[0]}] = {values[bad[0]]}" if bad else ""
+
+
+def _check_law_result(result, n_s: int, n_o: int, names: tuple) -> str:
+    if not isinstance(result, (tuple, list)) or len(result) != 6:
+        got = f"{len(result)} values" if isinstance(result, (tuple, list)) else type(result).__name__
+        return f"returns {got}, not the 6 of the protocol"
+    labels = ("torque", "desired velocity", "dissipated power", "stored energy")
+    problem = _numbers(result[:4], 4, "head")
+    if problem:
+        try:
+            j = next(i for i, v in enumerate(result[:4]) if not math.isfinite(float(v)))
+            return f"returns a non-finite {labels[j]} ({result[j]})"
+        except (TypeError, ValueError, StopIteration):
+            return f"returns a {', '.join(labels)} that are not all numbers"
+    problem = _numbers(result[4], n_s, "state derivatives dz")
+    if problem:
+        return problem
+    problem = _numbers(result[5], n_o, "outputs")
+    if problem:
+        return problem + (f" ({', '.join(names)})" if names else "")
+    return ""
+
+
+def _check_update_result(result, n_s: int, n_o: int, names: tuple) -> str:
+    return _numbers(result, n_s, "states z")

@@ -8,7 +8,7 @@ from smartgym.scenarios.schema import OPTIONAL, REQUIRED, Field, FilePath, Kind,
 
 SCHEMA = {
     "plugin": Kind(
-        "A controller of your own, compiled, from a file or a module (smartgym.plugins: the protocol, and "
+        "A controller of your own, compiled or plain Python (sampled mode only), from a file or a module (smartgym.plugins: the protocol, and "
         "check_family to check it). The safety supervisor and the passivity layer stay between it and the plant.",
         (
             Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
@@ -17,7 +17,7 @@ SCHEMA = {
                 "class",
                 String(nonempty=True),
                 "",
-                "The plug-in's class, a smartgym.plugins.CompiledController.",
+                "The plug-in's class, a smartgym.plugins.CompiledController or PythonController.",
                 REQUIRED,
             ),  # fmt: skip
             Field("params", NumberMap(), "", "Values of the plug-in's parameters (absent: its defaults).", {}),
@@ -27,14 +27,23 @@ SCHEMA = {
 
 
 def build(scenario: Scenario, parts):
-    """Load, check and compile the plug-in; any breach of the protocol is one ScenarioError naming it."""
-    from smartgym.families.plugin.loader import design, load
-    from smartgym.plugins import PluginError
+    """Load, check and compile the plug-in (a Python one: load and probe it, in the sampled mode only); any breach of the protocol is one ScenarioError naming it."""
+    from smartgym.families.plugin.loader import design, load, python_design
+    from smartgym.plugins import PluginError, PythonController
 
     c = scenario.data["controller"]
     key = "controller.file" if "file" in c else ("controller.module" if "module" in c else "controller.class")
     try:
         plugin = load(c.get("file"), c.get("module"), c["class"])
+        if issubclass(plugin.cls, PythonController):
+            if scenario.get("simulation.mode") != "sampled":
+                raise ScenarioError(
+                    "simulation.mode",
+                    f"the Python plug-in {plugin.name} runs in the sampled mode only (a Python law cannot sit inside "
+                    "the compiled continuous integration)",
+                    'give simulation.mode = "sampled", or write it as a smartgym.plugins.CompiledController',
+                )
+            return python_design(plugin, c.get("params", {}))
         return design(plugin, c.get("params", {}))
     except PluginError as err:
         if "parameter" in err.problem and "has no" in err.problem:
