@@ -222,3 +222,13 @@ def test_a_runtime_refuses_a_python_plugin_in_one_line():
     the key, not a crash."""
     with pytest.raises(ScenarioError, match="controller.kind"):
         smartgym.Runtime.from_scenario(EXAMPLE_SCENARIO)
+
+
+def test_check_family_checks_a_python_plugin():
+    """check_family takes the Python level too: the probe, then a short sampled run whose energy ledger closes
+    (user work + motor work = change of kinetic energy: the plant's RK4 integrates both, so the residual is the
+    integrator's, below the check's 1e-6 J)."""
+    from smartgym.plugins import check_family
+
+    report = check_family(f"{EXAMPLE}:SpeedLimitPython")
+    assert report["plugin"] == "speed_limit_python.py:SpeedLimitPython" and report["ledger_residual"] < 1e-6

@@ -115,7 +115,7 @@ class PythonController:
 
 
 def check_family(plugin, params: dict | None = None, duration: float = 2.0) -> dict:
-    """Check a compiled plug-in against the protocol; return what was measured, raise :class:`PluginError`
+    """Check a plug-in against the protocol; return what was measured, raise :class:`PluginError`
     naming the first failure.
 
     ``plugin`` is the class, or ``"path/to/file.py:Class"`` / ``"module:Class"``; ``params`` override its
@@ -123,7 +123,8 @@ def check_family(plugin, params: dict | None = None, duration: float = 2.0) -> d
     them is refused), with finite outputs; (2) the compiled law equals its uncompiled source, to round-off, on 64
     random measurements and states; (3) a ``duration`` s run of the law in the engine, on an arm crank with a
     Hill user, closes the energy ledger (user work + motor work = change of kinetic energy, to RK4's accuracy)
-    and ends finite."""
+    and ends finite. A :class:`PythonController` gets (1), on its law's and update's returns, and (3) in the
+    sampled mode."""
     from smartgym.families.plugin.loader import check
 
     return check(plugin, params or {}, duration)

@@ -292,6 +292,10 @@ def design(plugin: LoadedPlugin, given: dict):
 def check(spec, params: dict, duration: float) -> dict:
     """:func:`smartgym.plugins.check_family`."""
     plugin = _from_spec(spec)
+    if issubclass(plugin.cls, PythonController):
+        # the Python level: the probe at loading, and (3) the ledger of a short run (no compiled twin to compare)
+        python_design(plugin, params)
+        return _ledger_report(plugin, params, duration, {"plugin": plugin.name})
     law, update = kernels(plugin)
     p = parameters(plugin, params)
     probe(plugin, law, update, p)
@@ -319,7 +323,11 @@ def check(spec, params: dict, duration: float) -> dict:
         if worst > 1e-9:
             raise PluginError(plugin.name, f"its compiled law differs from its source by {worst:.3g} (relative)")
         report["compiled_vs_source"] = worst
-    # (3) the ledger of a short run closes
+    return _ledger_report(plugin, params, duration, report)
+
+
+def _ledger_report(plugin: LoadedPlugin, params: dict, duration: float, report: dict) -> dict:
+    """(3) of :func:`smartgym.plugins.check_family`: the ledger of a short run closes."""
     result = _short_run(plugin, params, duration)
     ledger = result.summary["ledger"]
     residual = abs(ledger.get("residual_max", ledger.get("residual", 0.0)))
@@ -337,8 +345,8 @@ def _from_spec(spec) -> LoadedPlugin:
         src = getattr(mod, "__file__", None)
         digest = hashlib.sha256(Path(src).read_bytes() if src else b"").hexdigest()[:16]
         name = f"{Path(src).name if src else spec.__module__}:{spec.__name__}"
-        if not issubclass(spec, CompiledController):
-            raise PluginError(name, "is not a subclass of smartgym.plugins.CompiledController")
+        if not issubclass(spec, BASES):
+            raise PluginError(name, "is not a subclass of smartgym.plugins.CompiledController or PythonController")
         return LoadedPlugin(name, spec, mod, digest)
     where, _, cls = str(spec).rpartition(":")
     if where.endswith(".py"):
@@ -358,7 +366,8 @@ def _short_run(plugin: LoadedPlugin, params: dict, duration: float):
         controller["module"] = plugin.module.__name__
     data = {
         "name": "check-family",
-        "simulation": {"duration": float(duration), "control_rate": 1000.0},
+        "simulation": {"duration": float(duration), "control_rate": 1000.0}
+        | ({"mode": "sampled"} if issubclass(plugin.cls, PythonController) else {}),
         "machine": {"kind": "rotary", "inertia": {"cos": [0.5, 0.08], "sin": [0.03]}, "xdot0": 1.0},
         "user": {"kind": "hill", "a": {"cos": [20.0, 4.0]}, "b": 4.0},
         "controller": controller,

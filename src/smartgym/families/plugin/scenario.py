@@ -8,8 +8,9 @@ from smartgym.scenarios.schema import OPTIONAL, REQUIRED, Field, FilePath, Kind,
 
 SCHEMA = {
     "plugin": Kind(
-        "A controller of your own, compiled or plain Python (sampled mode only), from a file or a module (smartgym.plugins: the protocol, and "
-        "check_family to check it). The safety supervisor and the passivity layer stay between it and the plant.",
+        "A controller of your own, compiled or plain Python (sampled mode only), from a file or a module "
+        "(smartgym.plugins: the protocol, and check_family to check it). The safety supervisor and the "
+        "passivity layer stay between it and the plant.",
         (
             Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
             Field("module", String(nonempty=True), "", "The plug-in's importable module (or give file).", OPTIONAL),
@@ -27,7 +28,8 @@ SCHEMA = {
 
 
 def build(scenario: Scenario, parts):
-    """Load, check and compile the plug-in (a Python one: load and probe it, in the sampled mode only); any breach of the protocol is one ScenarioError naming it."""
+    """Load, check and compile the plug-in (a Python one: load and probe it, in the sampled mode only); any breach
+    of the protocol is one ScenarioError naming it."""
     from smartgym.families.plugin.loader import design, load, python_design
     from smartgym.plugins import PluginError, PythonController
 
