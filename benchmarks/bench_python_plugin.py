@@ -25,7 +25,7 @@ from common import best_of  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
-LEAKY = '''
+LEAKY = """
 from smartgym.plugins import PythonController
 
 
@@ -38,7 +38,7 @@ class Leaky(PythonController):
     def law(self, t, x, xd, force, z):
         s, w = z
         return -self.k * s, 0.0, self.k * s * xd, 0.5 * w * w, (xd - self.lam * s, -w + 0.1 * t), (s,)
-'''
+"""
 
 
 def main(argv=None) -> int:
@@ -59,8 +59,9 @@ def main(argv=None) -> int:
     (tmp / "leaky.py").write_text(LEAKY)
     plans = {
         "compiled (examples/speed_limit.py)": plan(ROOT / "examples" / "speed_limit.py", "SpeedLimit"),
-        "Python (examples/speed_limit_python.py)": plan(ROOT / "examples" / "speed_limit_python.py",
-                                                        "SpeedLimitPython"),  # fmt: skip
+        "Python (examples/speed_limit_python.py)": plan(
+            ROOT / "examples" / "speed_limit_python.py", "SpeedLimitPython"
+        ),  # fmt: skip
         "Python, 2 states (Leaky, 4 law calls/period)": plan(tmp / "leaky.py", "Leaky"),
     }
     load0 = os.getloadavg()
@@ -69,7 +70,7 @@ def main(argv=None) -> int:
         run_plan(p)  # compile (or load from the cache) first
         rows[name] = best_of(lambda p=p: run_plan(p), args.repeat)
     load1 = os.getloadavg()
-    (t_c, traj_c), (t_p, traj_p) = rows[list(plans)[0]], rows[list(plans)[1]]
+    (t_c, traj_c), (_t_p, traj_p) = rows[list(plans)[0]], rows[list(plans)[1]]
     assert np.array_equal(traj_c.data, traj_p.data, equal_nan=True), "the two levels' records differ"
     periods = traj_c.data.shape[0] - 1
     print(f"load average before/after: {load0[0]:.2f} / {load1[0]:.2f} (1 min), {os.cpu_count()} cores")
