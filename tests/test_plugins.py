@@ -219,3 +219,21 @@ def test_editing_a_plugin_recompiles_it(tmp_path):
     second = _subprocess(code, {}, tmp_path)
     assert second.returncode == 0, second.stderr
     assert float(second.stdout.split()[-1]) == pytest.approx(68.0 / 18.0, abs=1e-6)
+
+
+def test_a_compiled_law_reads_the_position_as_a_number(tmp_path):
+    """The protocol gives the law the measured position x (rad) as a float: a law of x (T = -cos x, a
+    position-dependent resistance) runs, and at the first sample (x(0) = 0, at rest) asks for T = -cos 0 = -1 N m.
+    The generated adapter passed the engine's (x, cos x, sin x) triple instead, which the probe (on a float) did
+    not see: the run failed inside numba's typing."""
+    write_plugin(tmp_path, "xlaw.py", "XLaw", "    out[0] = -math.cos(x)\n    out[1] = 0.0\n    out[2] = 0.0\n"
+                 "    out[3] = 0.0\n", header="import math\n")  # fmt: skip
+    data = {
+        "name": "xlaw",
+        "simulation": {"duration": 0.05, "control_rate": 1000.0, "mode": "sampled"},
+        "machine": {"kind": "constant_inertia", "inertia": 1.0},
+        "user": {"kind": "hill", "a": 1.0, "b": 2.0},
+        "controller": {"kind": "plugin", "file": str(tmp_path / "xlaw.py"), "class": "XLaw"},
+    }
+    r = smartgym.simulate(smartgym.parse_scenario(data))
+    assert r.timeseries["motor_torque"].iloc[0] == pytest.approx(-1.0, abs=1e-12)

@@ -224,11 +224,17 @@ def test_a_runtime_refuses_a_python_plugin_in_one_line():
         smartgym.Runtime.from_scenario(EXAMPLE_SCENARIO)
 
 
-def test_check_family_checks_a_python_plugin():
-    """check_family takes the Python level too: the probe, then a short sampled run whose energy ledger closes
-    (user work + motor work = change of kinetic energy: the plant's RK4 integrates both, so the residual is the
-    integrator's, below the check's 1e-6 J)."""
-    from smartgym.plugins import check_family
+def test_check_family_checks_a_python_plugin(tmp_path):
+    """check_family takes the Python level too: the probe, then a 2 s sampled run whose ledger closes to sampling's
+    accuracy (the law books its dissipation at the sample's power, the plant's power varies over the period: an
+    error first order in dt, within 1% of the motor's work at 1 kHz). A law that brakes but books no dissipation
+    (its ledger then misses all the motor's work) is refused."""
+    from smartgym.plugins import PluginError, check_family
 
     report = check_family(f"{EXAMPLE}:SpeedLimitPython")
-    assert report["plugin"] == "speed_limit_python.py:SpeedLimitPython" and report["ledger_residual"] < 1e-6
+    assert report["plugin"] == "speed_limit_python.py:SpeedLimitPython"
+    assert report["ledger_residual"] <= report["ledger_tolerance"]
+    liar = write(tmp_path, "liar.py", "class Liar(PythonController):\n    def law(self, t, x, xd, force, z):\n"
+                 "        return -5.0 * xd, 0.0, 0.0, 0.0, (), ()\n")  # fmt: skip
+    with pytest.raises(PluginError, match="liar.py:Liar: the energy ledger"):
+        check_family(f"{liar}:Liar")

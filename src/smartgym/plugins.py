@@ -14,11 +14,12 @@ name -> default, floats), its continuous states (``states``: names; ``initial``:
 recorded columns (``outputs``) and its kernels, module-level functions decorated with :func:`kernel`:
 
 ``law(p, t, x, xd, force, y, o, dy, out)``
-    one evaluation of the control law at time t (s), on the measured position x (rad; on a crank its angle in
-    [0, 2 pi)), velocity xd (rad/s) and user force (N m); ``p`` the parameters in the order of ``params``; the
-    states at ``y[o + i]`` (i in the order of ``states``), their derivatives to be written to ``dy[o + i]``.
-    It writes ``out[0]`` the torque (N m), ``out[1]`` the desired velocity (rad/s), ``out[2]`` the power it
-    dissipates (W), ``out[3]`` the energy it stores (J), and ``out[4 + j]`` its output j. It must not allocate.
+    one evaluation of the control law at time t (s), on the measured position x (rad, a float; the crank's
+    angle, unwrapped: it grows with the turns), velocity xd (rad/s) and user force (N m); ``p`` the parameters
+    in the order of ``params``; the states at ``y[o + i]`` (i in the order of ``states``), their derivatives
+    to be written to ``dy[o + i]``. It writes ``out[0]`` the torque (N m), ``out[1]`` the desired velocity
+    (rad/s), ``out[2]`` the power it dissipates (W), ``out[3]`` the energy it stores (J), and ``out[4 + j]``
+    its output j. It must not allocate.
 ``update(p, t, y, o, x, xd)`` (optional)
     once per control period, at its end t, on the measured x and xd: a discrete change of its states.
 
@@ -82,8 +83,8 @@ class PythonController:
     ``outputs`` (names of its own recorded columns), ``doc`` (one line, cite the law's source). Methods:
 
     ``law(self, t, x, xd, force, z) -> (torque, v_desired, dissipated_power, stored_energy, dz, outputs)``
-        the law at time t (s) on the supervised measurement: position x (rad), velocity xd (rad/s), user force
-        (N m), and its states ``z`` (a tuple, in the order of ``states``). It returns the torque it asks for
+        the law at time t (s) on the supervised measurement: position x (rad, unwrapped), velocity xd (rad/s),
+        user force (N m), and its states ``z`` (a tuple, in the order of ``states``). It returns the torque it asks for
         (N m), its desired velocity (rad/s, recorded as ``v_desired``; 0 if it has none: every output must be
         finite), the power it dissipates (W) and the energy it stores (J) (the ledger of Part I eq. 7),
         ``dz`` the derivatives of its states (a sequence of ``len(states)``; ``()`` without states) and

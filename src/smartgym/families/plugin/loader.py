@@ -24,7 +24,7 @@ import numpy as np
 from smartgym.plugins import CompiledController, PluginError, PythonController
 
 #: bumped when the generated module changes, so that an old generated file is never reused
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 #: the two levels of a plug-in: compiled kernels, or a plain Python class
 BASES = (CompiledController, PythonController)
 #: the engine's plant slots before a controller's states (smartgym.engine.plant.N_PLANT)
@@ -138,6 +138,8 @@ def parameters(plugin: LoadedPlugin, given: dict) -> np.ndarray:
 
 
 def initial_states(plugin: LoadedPlugin) -> np.ndarray:
+    """z(0): the class's ``initial`` values in the order of its ``states`` (0 where absent); a name that is not a
+    state is refused."""
     states = tuple(plugin.cls.states)
     unknown = [k for k in plugin.cls.initial if k not in states]
     if unknown:
@@ -249,7 +251,7 @@ from {plugin.module.__name__} import {law_name} as PLUGIN_LAW
 
 @kernel(inline=True)
 def law(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
-    PLUGIN_LAW(cp, t, ang, xd, f_meas, y, o, dy, out)
+    PLUGIN_LAW(cp, t, ang[0], xd, f_meas, y, o, dy, out)
 
 
 @kernel
@@ -331,10 +333,15 @@ def _ledger_report(plugin: LoadedPlugin, params: dict, duration: float, report: 
     result = _short_run(plugin, params, duration)
     ledger = result.summary["ledger"]
     residual = abs(ledger.get("residual_max", ledger.get("residual", 0.0)))
-    if not math.isfinite(residual) or residual > 1e-6:
+    # continuous (a compiled plug-in): RK4's error. Sampled (a Python one): the law books its dissipation at the
+    # sample's power while the plant's varies over the period, an error first order in dt: 1% of the motor's work
+    # (at 1 kHz) tells that apart from a dissipated power that is not the power the law takes
+    tol = 1e-6 + (1e-2 * abs(ledger["motor_work"]) if issubclass(plugin.cls, PythonController) else 0.0)
+    if not math.isfinite(residual) or residual > tol:
         raise PluginError(plugin.name, f"the energy ledger of a {duration:g} s run does not close (residual "
-                          f"{residual:.3g} J)")  # fmt: skip
+                          f"{residual:.3g} J, more than {tol:.3g} J)")  # fmt: skip
     report["ledger_residual"] = residual
+    report["ledger_tolerance"] = tol
     report["passivity_margin"] = result.summary["passivity"]["margin"]
     return report
 
