@@ -98,10 +98,11 @@ class PythonController:
     three other stages having nothing to integrate). The instance is built once per run (``__init__`` takes no
     argument); keep the law free of hidden state (what changes belongs in z or ``update``).
 
-    Speed (benchmarks/bench_python_plugin.py, examples/speed_limit_python.py on this 2-core machine): see
-    benchmarks/README.md; about a few microseconds per law call, i.e. tens of thousands of control periods per
-    second, against millions for the compiled example. Write it in Python to try an idea; write it as a
-    :class:`CompiledController` to run it long.
+    Speed (benchmarks/bench_python_plugin.py, 2026-12-17, 2 cores at load 4, sampled at 1 kHz): the speed
+    limiter of examples/speed_limit_python.py runs 460,000 control periods per second (2.2 us a period), 4.5x
+    the time of its compiled twin (examples/speed_limit.py, 2.1 million a second); a law with two states (four
+    calls a period) 85,000 a second (12 us, 24x). So a 1 kHz session of an hour takes seconds to a minute. Write
+    it in Python to try an idea; write it as a :class:`CompiledController` to run it long or many times.
     """
 
     params: dict[str, float] = {}
