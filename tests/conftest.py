@@ -8,8 +8,8 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 from smartgym.circle import PeriodicFunction as P
-from smartgym.controllers import VelocityFieldController
 from smartgym.engine import ClosedLoop
+from smartgym.families.velocity_field.design import VelocityFieldController
 from smartgym.machines import RotaryMachine
 from smartgym.objectives import ModifiedPower
 from smartgym.users import AffineHillUser

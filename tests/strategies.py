@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 
 from smartgym.build import MAX_RATE_STEP
 from smartgym.circle import PeriodicFunction
-from smartgym.controllers.rise import ConstantSetpoint
+from smartgym.families.rise.design import ConstantSetpoint
 from smartgym.scenarios import builtin_path, load_scenario
 
 #: the supervisor of the drawn runs and of tests/test_safety.py, per built-in: limits above what a run needs,

@@ -141,8 +141,8 @@ def test_peer_rhs_matches_smartgyms_rhs_at_the_start(peers, plan):
     """One evaluation of the closed loop at t = 0 (before any state has moved): the same derivatives."""
     c = plan.loop.controller
     loop = plan.loop
-    from smartgym.controllers.self_optimizing_kernels import state_offsets
     from smartgym.engine.simulator import initial_state
+    from smartgym.families.self_optimizing.kernels import state_offsets
 
     y = initial_state(loop, plan.x0, plan.xdot0)
     dy = np.empty_like(y)

@@ -530,7 +530,7 @@ def test_list_describes_the_product_not_its_history(runner):
 
 def test_part2_ensemble_detail_is_a_sentence():
     """The seeds that trained more in the second half are named in words (the detail read "for seeds none")."""
-    from smartgym.reproductions.li_horowitz_part2 import _ensemble_checks
+    from smartgym.families.self_optimizing.reproduction import _ensemble_checks
 
     def summary(first, second):
         return {

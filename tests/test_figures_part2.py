@@ -1,4 +1,4 @@
-"""Tests of the Part II figures (smartgym.results.figures_part2): Li & Horowitz Part II, Figs. 3-8."""
+"""Tests of the Part II figures (smartgym.families.self_optimizing.figures): Li & Horowitz Part II, Figs. 3-8."""
 
 from __future__ import annotations
 

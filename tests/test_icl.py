@@ -21,8 +21,8 @@ from hypothesis import strategies as st
 from scipy.linalg import expm
 
 import smartgym
-from smartgym.controllers import icl_kernels as k
-from smartgym.controllers.icl import true_parameters
+from smartgym.families.icl import kernels as k
+from smartgym.families.icl.design import true_parameters
 from smartgym.numerics.symmetric_eigen import jacobi_eigen
 from smartgym.scenarios import ScenarioError, builtin_path, load_scenario
 from smartgym.users import FesMuscle
@@ -257,8 +257,8 @@ def test_a_zero_true_parameter_has_a_defined_relative_error():
     zero (it warned, and 0/0 counted as within 5%), nor an overflow for a subnormal one."""
     import warnings
 
-    from smartgym.results.figures_icl import icl_estimate_errors
-    from smartgym.results.summary_icl import relative_errors
+    from smartgym.families.icl.figures import icl_estimate_errors
+    from smartgym.families.icl.metrics import relative_errors
 
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)

@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from smartgym.build import build
-from smartgym.controllers import icl_kernels as icl
-from smartgym.controllers import rise_kernels as rise
 from smartgym.engine.safety import events
+from smartgym.families.icl import kernels as icl
+from smartgym.families.rise import kernels as rise
 from smartgym.simulate import run_plan
 from test_safety import scenario
 

@@ -160,7 +160,7 @@ def test_simulate_and_the_cli_stop_a_diverging_run(tmp_path):
 def test_offline_fit_skips_non_finite_samples():
     """Part II Sec. V's off-line fit: samples on the line F = 20 - 4 v in every bin give a = 20, b = 4 exactly,
     and a nan sample is left out. Before: np.bincount raised on the nan sample's bin index."""
-    from smartgym.results.summary_part2 import SETTLE, offline_fit
+    from smartgym.families.self_optimizing.metrics import SETTLE, offline_fit
 
     n = 64 * 40
     x = (np.arange(n) % 64 + 0.5) / 64 * 2 * math.pi

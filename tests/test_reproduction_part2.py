@@ -7,9 +7,9 @@ import math
 import numpy as np
 
 from smartgym.build import build
-from smartgym.controllers import self_optimizing_kernels as k
 from smartgym.engine.plant import N_PLANT
-from smartgym.reproductions import li_horowitz_part2 as rep
+from smartgym.families.self_optimizing import kernels as k
+from smartgym.families.self_optimizing import reproduction as rep
 from smartgym.users.kernels import effort_factor
 
 

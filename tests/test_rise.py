@@ -11,7 +11,7 @@ from scipy.optimize import minimize_scalar
 import smartgym
 from smartgym import ScenarioError, parse_scenario
 from smartgym.build import build
-from smartgym.controllers.rise import ConstantSetpoint, RiseController
+from smartgym.families.rise.design import ConstantSetpoint, RiseController
 
 BASE = {
     "name": "rise",

@@ -22,11 +22,11 @@ import numpy as np
 import pytest
 
 import smartgym
-from smartgym.controllers import icl_kernels as icl
-from smartgym.controllers import rise_kernels as rise
-from smartgym.controllers import self_optimizing_kernels as so
 from smartgym.engine.plant import N_PLANT
 from smartgym.engine.safety import events
+from smartgym.families.icl import kernels as icl
+from smartgym.families.rise import kernels as rise
+from smartgym.families.self_optimizing import kernels as so
 from smartgym.runtime import Runtime, VirtualMachine
 from smartgym.scenarios import ScenarioError
 from smartgym.simulate import run_plan

@@ -23,8 +23,8 @@ from hypothesis import strategies as st
 import smartgym
 import strategies as S
 from conftest import crank, hill_user
-from smartgym.controllers import VelocityFieldController
 from smartgym.engine import ClosedLoop, run
+from smartgym.families.velocity_field.design import VelocityFieldController
 from smartgym.objectives import ModifiedPower
 from smartgym.results.summary import passivity
 from smartgym.scenarios import ScenarioError, builtin_path, load_scenario, parse_scenario

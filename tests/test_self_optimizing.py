@@ -14,10 +14,10 @@ from scipy.interpolate import CubicSpline
 from conftest import crank
 from smartgym.circle import PeriodicFunction as P
 from smartgym.circle.basis import PeriodicBasis
-from smartgym.controllers import self_optimizing_kernels as k
-from smartgym.controllers.self_optimizing import Adaptation, Bounds, SelfOptimizingController, Supervisor, Training
 from smartgym.engine import ClosedLoop, run
 from smartgym.engine.closed_loop import N_PLANT
+from smartgym.families.self_optimizing import kernels as k
+from smartgym.families.self_optimizing.design import Adaptation, Bounds, SelfOptimizingController, Supervisor, Training
 from smartgym.users import AffineHillUser, DamperUser, Effort, RandomUser
 
 X = np.linspace(0.0, 2 * math.pi, 64, endpoint=False)
@@ -381,7 +381,7 @@ def test_best_fit_is_the_truncated_fourier_series():
     """The L2 projection onto the orthonormal Fourier basis of size 5 is the Fourier series truncated at degree 2
     (orthogonality, eq. 5 with Z = I), and its error is the energy of the harmonics beyond (Parseval). Reference:
     numpy's FFT of the crank-part2-measured table on 4096 angles, independent of the basis and of the summary."""
-    from smartgym.results.summary_part2 import GRID, best_fit
+    from smartgym.families.self_optimizing.metrics import GRID, best_fit
 
     c = controller()
     xs = 2 * math.pi * np.arange(4096) / 4096
@@ -426,7 +426,7 @@ def test_offline_fit_of_a_user_who_tired_fits_them_after_the_change():
     blend of the two people."""
     import pandas as pd
 
-    from smartgym.results.summary_part2 import offline_fit, user_steady_since
+    from smartgym.families.self_optimizing.metrics import offline_fit, user_steady_since
 
     user = AffineHillUser(P.constant(20.0), P.constant(4.0), effort=Effort("step", at=150.0, factor=0.8))
     assert user_steady_since(user, 300.0) == pytest.approx(150.0, abs=0.1)

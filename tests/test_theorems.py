@@ -9,8 +9,9 @@ import pytest
 
 from conftest import crank, dd_loop, hill_user
 from smartgym.circle import PeriodicFunction as P
-from smartgym.controllers import DesignError, VelocityFieldController
+from smartgym.controllers import DesignError
 from smartgym.engine import ClosedLoop, run
+from smartgym.families.velocity_field.design import VelocityFieldController
 from smartgym.machines import RotaryMachine
 from smartgym.references import ConstantField, PeriodicField
 from smartgym.results.summary import ERROR_FLOOR

@@ -1,6 +1,6 @@
-"""Controllers. Each is a design object that packs itself for a compiled control-law kernel."""
+"""The controller protocol: what the engine asks of every family's design (:class:`Controller`), and the error a
+design raises when it breaks its paper's assumptions. The families themselves are in :mod:`smartgym.families`."""
 
-from smartgym.controllers.self_optimizing import SelfOptimizingController
-from smartgym.controllers.velocity_field import DesignError, VelocityFieldController
+from smartgym.controllers.base import Controller, DesignError
 
-__all__ = ["DesignError", "SelfOptimizingController", "VelocityFieldController"]
+__all__ = ["Controller", "DesignError"]

@@ -7,6 +7,14 @@ import math
 import numpy as np
 
 
+class DesignError(ValueError):
+    """A controller design that breaks an assumption of its paper. ``key`` names the scenario field."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(f"{key}: {message}")
+        self.key = key
+
+
 class Controller:
     """What the Simulator asks of a controller design (a protocol; the controllers implement it).
 

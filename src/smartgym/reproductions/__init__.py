@@ -24,38 +24,18 @@ class Reproduction:
 
     @property
     def runner(self) -> Callable[..., dict]:
-        return importlib.import_module(f"smartgym.reproductions.{self.module}").reproduce
+        return importlib.import_module(self.module).reproduce
 
     def run(self, outdir: Path, progress: Callable[[float], None] | None = None) -> dict:
         return self.runner(Path(outdir), progress)
 
 
-LI_HOROWITZ_PART1 = Reproduction(
-    "li-horowitz-part1",
-    "Li & Horowitz 1997 Part I: Theorem 1 (PVFC), Theorem 2 (decay >= zeta/2), passivity for non-Hill users",
-    "li_horowitz_part1",
-)
-LI_HOROWITZ_PART2 = Reproduction(
-    "li-horowitz-part2",
-    "Li & Horowitz 1997 Part II Sec. V: identification, optimal exercise, training rarer, fatigue, Figs. 3-8",
-    "li_horowitz_part2",
-)
-KAPADIA_2009 = Reproduction(
-    "kapadia-2009",
-    "Kapadia, Tatlicioglu & Dawson 2009 Sec. VI: RISE tracking, the online Brent search, Figs. 1-5",
-    "kapadia_2009",
-)
-ALLEN_2020 = Reproduction(
-    "allen-2020",
-    "Allen, Stubbs & Dixon 2020 Sec. V: switched FES/motor curls with ICL, both subsystems identified",
-    "allen_2020",
-)
 #: across the families: no one family's
 SAMPLED_PASSIVITY = Reproduction(
     "sampled-passivity",
     "Sampled control: passivity of every controller sampled from 2 kHz to 50 Hz, with an encoder, with and "
     "without the passivity layer",
-    "sampled_passivity",
+    "smartgym.reproductions.sampled_passivity",
 )
 
 
@@ -67,12 +47,15 @@ def _registered() -> dict[str, Reproduction]:
     return {r.name: r for r in (*found, SAMPLED_PASSIVITY)}
 
 
-REPRODUCTIONS: dict[str, Reproduction] = _registered()
+def __getattr__(name: str):
+    """``REPRODUCTIONS``: name -> :class:`Reproduction`, read from the registry when asked (a family registered
+    later, a plug-in's, is in it; and the families, which import this module, may load first)."""
+    if name == "REPRODUCTIONS":
+        return _registered()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
-    "ALLEN_2020",
-    "KAPADIA_2009",
-    "LI_HOROWITZ_PART1",
-    "LI_HOROWITZ_PART2",
     "REPRODUCTIONS",
     "Reproduction",
     "SAMPLED_PASSIVITY",

@@ -113,8 +113,8 @@ def _stiff_pvfc() -> list[dict]:
     """Part I's PVFC with gamma = 20 (4 gamma Ebar dt = 1.1 at 200 Hz: the loader would refuse it,
     build.MAX_RATE_STEP) against a random user, built directly: sampling breaks passivity; the tank restores it."""
     from smartgym.circle import PeriodicFunction
-    from smartgym.controllers import VelocityFieldController
     from smartgym.engine import ClosedLoop, run
+    from smartgym.families.velocity_field.design import VelocityFieldController
     from smartgym.machines import RotaryMachine
     from smartgym.objectives import ModifiedPower
     from smartgym.results.summary import passivity

@@ -1,6 +1,14 @@
 """Switched FES/motor control with integral concurrent learning (Allen, Stubbs & Dixon 2020)."""
 
 from smartgym.families.registry import Family
+from smartgym.reproductions import Reproduction
+
+#: the paper's results, with checks (the module loads only when it runs)
+REPRODUCTION = Reproduction(
+    "allen-2020",
+    "Allen, Stubbs & Dixon 2020 Sec. V: switched FES/motor curls with ICL, both subsystems identified",
+    "smartgym.families.icl.reproduction",
+)
 
 FAMILY = Family(
     name="icl",
@@ -9,8 +17,8 @@ FAMILY = Family(
     build="smartgym.families.icl.scenario:build",
     assumptions="smartgym.families.icl.scenario:assumptions",
     summarize="smartgym.families.icl.summary:summarize",
-    figures=("smartgym.results.figures_icl",),
-    reproductions=("smartgym.reproductions:ALLEN_2020",),
+    figures=("smartgym.families.icl.figures",),
+    reproductions=("smartgym.families.icl:REPRODUCTION",),
     accepts={"machine.kind": ("elbow",), "user.kind": ("fes_muscle",), "reference.kind": ("trajectory",)},
     why={
         "machine.kind": "the switched FES/motor controller drives an elbow (Allen, Stubbs & Dixon eqs. 1-5)",

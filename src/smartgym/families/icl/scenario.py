@@ -72,7 +72,7 @@ def build(scenario: Scenario, parts):
     """The design from [controller] and the curl of [reference]; of the machine and the user only what the
     controller knows is read: theta0, the motor's gain and the stimulator's range."""
     from smartgym.controllers import DesignError
-    from smartgym.controllers.icl import IclSwitchedController
+    from smartgym.families.icl.design import IclSwitchedController
     from smartgym.references.trajectory import CurlTrajectory
 
     c = scenario.data["controller"]

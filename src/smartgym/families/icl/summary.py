@@ -12,8 +12,8 @@ def summarize(scenario, plan, df: pd.DataFrame, trajectory) -> dict:
     """The summary.json of a switched FES/motor ICL run (Allen, Stubbs & Dixon): the tracking statistics beside
     the paper's, both estimators against the truth, the stacks, the stimulator's clipping, the ledger. Adds the
     categorical ``active`` column (fes/motor) to ``df``."""
-    from smartgym.controllers.icl import true_parameters
-    from smartgym.results import summary_icl as I
+    from smartgym.families.icl import metrics as I
+    from smartgym.families.icl.design import true_parameters
 
     df["active"] = pd.Categorical(np.where(df["active_code"].to_numpy() == 1.0, "fes", "motor"))
     q = trajectory.final_discrete_state

@@ -1,6 +1,14 @@
 """Robust (RISE) velocity tracking with an online extremum search (Kapadia, Tatlicioglu & Dawson 2009)."""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+from smartgym.reproductions import Reproduction
+
+#: the paper's results, with checks (the module loads only when it runs)
+REPRODUCTION = Reproduction(
+    "kapadia-2009",
+    "Kapadia, Tatlicioglu & Dawson 2009 Sec. VI: RISE tracking, the online Brent search, Figs. 1-5",
+    "smartgym.families.rise.reproduction",
+)
 
 FAMILY = Family(
     name="rise",
@@ -9,8 +17,8 @@ FAMILY = Family(
     build="smartgym.families.rise.scenario:build",
     assumptions="smartgym.families.rise.scenario:assumptions",
     summarize="smartgym.families.rise.summary:summarize",
-    figures=("smartgym.results.figures_rise",),
-    reproductions=("smartgym.reproductions:KAPADIA_2009",),
+    figures=("smartgym.families.rise.figures",),
+    reproductions=("smartgym.families.rise:REPRODUCTION",),
     accepts={
         "machine.kind": CRANK_MACHINES,
         "user.kind": CRANK_USERS,

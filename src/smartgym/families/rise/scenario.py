@@ -24,7 +24,7 @@ def build(scenario: Scenario, parts):
     """The RISE design from [controller] and its reference; neither the machine nor the user is read here (J is
     unknown, tau is measured)."""
     from smartgym.controllers import DesignError
-    from smartgym.controllers.rise import ConstantSetpoint, ExtremumSearch, RiseController
+    from smartgym.families.rise.design import ConstantSetpoint, ExtremumSearch, RiseController
 
     c = scenario.data["controller"]
     ref = scenario.data.get("reference", {})

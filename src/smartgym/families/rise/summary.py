@@ -12,7 +12,7 @@ def summarize(scenario, plan, df: pd.DataFrame, trajectory) -> dict:
     """The summary.json of a RISE run (Kapadia et al.): Theorem 1's gain condition for the simulated machine's
     inertia (the bound the user of the check must supply on a real machine), passivity's premise tau >= 0,
     and the extremum search's experiments."""
-    from smartgym.results import summary_rise as R
+    from smartgym.families.rise import metrics as R
 
     q = trajectory.final_discrete_state
     c = plan.loop.controller

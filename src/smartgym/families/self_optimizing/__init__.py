@@ -2,6 +2,14 @@
 training and optimal fields, and the excitation supervisor that switches them."""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+from smartgym.reproductions import Reproduction
+
+#: the paper's results, with checks (the module loads only when it runs)
+REPRODUCTION = Reproduction(
+    "li-horowitz-part2",
+    "Li & Horowitz 1997 Part II Sec. V: identification, optimal exercise, training rarer, fatigue, Figs. 3-8",
+    "smartgym.families.self_optimizing.reproduction",
+)
 
 FAMILY = Family(
     name="self_optimizing",
@@ -10,8 +18,8 @@ FAMILY = Family(
     build="smartgym.families.self_optimizing.scenario:build",
     assumptions="smartgym.families.self_optimizing.scenario:assumptions",
     summarize="smartgym.families.self_optimizing.summary:summarize",
-    figures=("smartgym.results.figures_part2",),
-    reproductions=("smartgym.reproductions:LI_HOROWITZ_PART2",),
+    figures=("smartgym.families.self_optimizing.figures",),
+    reproductions=("smartgym.families.self_optimizing:REPRODUCTION",),
     accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": ("optimal",)},
     why={"reference.kind": "the self-optimizing controller generates its own reference (Part II Sec. IV)"},
     doc="Li & Horowitz Part II: identification of the Hill surface and optimal exercise.",

@@ -108,7 +108,13 @@ def build(scenario: Scenario, parts):
     """Part II: the design from [controller] and its sub-tables; the user's table is never read here."""
     from smartgym.circle.basis import PeriodicBasis
     from smartgym.controllers import DesignError
-    from smartgym.controllers.self_optimizing import Adaptation, Bounds, SelfOptimizingController, Supervisor, Training
+    from smartgym.families.self_optimizing.design import (
+        Adaptation,
+        Bounds,
+        SelfOptimizingController,
+        Supervisor,
+        Training,
+    )
 
     c = scenario.data["controller"]
     try:

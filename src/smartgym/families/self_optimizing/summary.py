@@ -6,15 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from smartgym.families.self_optimizing import metrics as P2
 from smartgym.results import summary as S
-from smartgym.results import summary_part2 as P2
 
 
 def summarize(scenario, plan, df: pd.DataFrame, trajectory) -> dict:
     """The summary.json of a self-optimizing run (Part II): estimates, supervisor, optimality, headline. Adds the
     categorical ``mode`` column (train/control) to ``df``."""
-    from smartgym.controllers.self_optimizing_kernels import state_offsets
     from smartgym.engine.closed_loop import N_PLANT
+    from smartgym.families.self_optimizing.kernels import state_offsets
 
     # categorical: the codes are the kernel's own, so the column costs no string per sample
     df["mode"] = pd.Categorical.from_codes((df["mode"].to_numpy() == 1.0).astype(np.int8), ["train", "control"])

@@ -2,6 +2,14 @@
 dynamic damping form (Theorem 2), tracking a given or the power-optimal velocity field."""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+from smartgym.reproductions import Reproduction
+
+#: the paper's results, with checks (the module loads only when it runs)
+REPRODUCTION = Reproduction(
+    "li-horowitz-part1",
+    "Li & Horowitz 1997 Part I: Theorem 1 (PVFC), Theorem 2 (decay >= zeta/2), passivity for non-Hill users",
+    "smartgym.families.velocity_field.reproduction",
+)
 
 FAMILY = Family(
     name="velocity_field",
@@ -10,7 +18,7 @@ FAMILY = Family(
     build="smartgym.families.velocity_field.scenario:build",
     assumptions="smartgym.families.velocity_field.scenario:assumptions",
     summarize="smartgym.families.velocity_field.summary:summarize",
-    reproductions=("smartgym.reproductions:LI_HOROWITZ_PART1",),
+    reproductions=("smartgym.families.velocity_field:REPRODUCTION",),
     accepts={
         "machine.kind": CRANK_MACHINES,
         "user.kind": CRANK_USERS,

@@ -97,7 +97,8 @@ _REFERENCE_VALUE = {"constant": "reference.value", "field": "reference.v"}
 def build(scenario: Scenario, parts):
     """PVFC or dynamic damping (Part I Sec. III) for the field of [reference]: V* of the assumed Hill surface
     (eq. 6), a constant or a given periodic field. M(x) is known to the controller (Part I Sec. II-A)."""
-    from smartgym.controllers import DesignError, VelocityFieldController
+    from smartgym.controllers import DesignError
+    from smartgym.families.velocity_field.design import VelocityFieldController
 
     c = scenario.data["controller"]
     optimal = scenario.get("reference.kind", "optimal") == "optimal"

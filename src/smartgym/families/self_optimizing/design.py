@@ -5,7 +5,7 @@ make it happen, stay passive.
 (force observer eqs. 11-12, certainty equivalence eq. 20, PAA eqs. 21-23 with projection) and the reference
 generator of Sec. IV (training field eqs. 28-30, excitation supervisor with the optimality error eqs.
 32-34 and the deterministic (eq. 35) or stochastic (eq. 36) rule). The continuous part is the compiled
-law of :mod:`smartgym.controllers.self_optimizing_kernels`; the supervisor's transitions at the times
+law of :mod:`smartgym.families.self_optimizing.kernels`; the supervisor's transitions at the times
 T_k are this module's :meth:`SelfOptimizingController.on_event`, which the engine calls between chunks
 of the compiled loop. It never reads the simulated user.
 """
@@ -19,9 +19,8 @@ from functools import cached_property
 import numpy as np
 
 from smartgym.circle.basis import PeriodicBasis
-from smartgym.controllers import self_optimizing_kernels as k
-from smartgym.controllers.base import Controller
-from smartgym.controllers.velocity_field import DesignError
+from smartgym.controllers.base import Controller, DesignError
+from smartgym.families.self_optimizing import kernels as k
 from smartgym.machines import RotaryMachine
 
 TWO_PI = 2.0 * math.pi
@@ -273,7 +272,7 @@ class SelfOptimizingController(Controller):
         return z
 
     def state_names(self) -> tuple[str, ...]:
-        """z (:func:`~smartgym.controllers.self_optimizing_kernels.state_offsets`): v2, the observer's w, the
+        """z (:func:`~smartgym.families.self_optimizing.kernels.state_offsets`): v2, the observer's w, the
         filtered regressor rho, d, the estimates theta, the training weights L1, L2, then P row by row."""
         n = self.n_params
         r = range(n)

@@ -2,7 +2,7 @@
 
 :class:`VelocityFieldController` holds the design (flywheel inertia M2, energy Ebar, gain gamma, the
 field V_d and the Hill surface and machine it assumes) and checks Assumption 1 once, when it is built.
-The control law itself is the compiled kernel in :mod:`smartgym.controllers.velocity_field_kernels`.
+The control law itself is the compiled kernel in :mod:`smartgym.families.velocity_field.kernels`.
 
 - ``kind="pvfc"``: ``T_a = T_a1`` (eq. 19). Theorem 1: with F = 0 the augmented kinetic energy
   (eq. 11) is conserved and ``v_a -> beta V_a`` with ``beta^2 = kappa_a / Ebar``.
@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smartgym.controllers import velocity_field_kernels as k
-from smartgym.controllers.base import Controller
+from smartgym.controllers.base import Controller, DesignError
+from smartgym.families.velocity_field import kernels as k
 from smartgym.machines import RotaryMachine
 from smartgym.references import VelocityField
 from smartgym.users import HillUser
@@ -34,14 +34,6 @@ OUTPUT_COLUMNS = (
     "damping_D12",
     "damping_D22",
 )
-
-
-class DesignError(ValueError):
-    """A controller design that breaks an assumption of its paper. ``key`` names the scenario field."""
-
-    def __init__(self, key: str, message: str):
-        super().__init__(f"{key}: {message}")
-        self.key = key
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from smartgym.controllers.icl_kernels import P
+from smartgym.families.icl.kernels import P
 
 #: Sec. V: "0.14 +/- 1.17 deg and 0.004 +/- 1.18 deg/s ... RMS 1.18 deg and 1.18 deg/s"
 PAPER = {

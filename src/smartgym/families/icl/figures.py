@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
+from smartgym.families.icl.metrics import relative_errors
 from smartgym.results.figures import _col, _envelope, _section, figure
-from smartgym.results.summary_icl import relative_errors
 
 if TYPE_CHECKING:
     from smartgym.results.result import Result

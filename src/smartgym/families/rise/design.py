@@ -2,7 +2,7 @@
 
 :class:`RiseController` holds the design (gains ks and beta = beta1 + beta2 of eq. 18, the criterion's rho,
 and the desired trajectory: a constant set-point or the online Brent search of Sec. V); the law is the
-compiled kernel of :mod:`smartgym.controllers.rise_kernels`. It needs no model of the machine (J is unknown
+compiled kernel of :mod:`smartgym.families.rise.kernels`. It needs no model of the machine (J is unknown
 to it) nor of the user (tau is measured): the scenario's machine and user are only the simulated truth.
 
 What the guarantees cover (Sec. IV, Appendices I-II), and what they do not:
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smartgym.controllers import rise_kernels as k
 from smartgym.controllers.base import Controller
+from smartgym.families.rise import kernels as k
 from smartgym.references.extremum_kernels import BRENT_STATE_SIZE, brent_point, brent_start
 
 
@@ -105,7 +105,7 @@ class RiseController(Controller):
 
     @classmethod
     def design(cls, ks: float, beta: float, reference, rho: float = 1.0) -> RiseController:
-        from smartgym.controllers.velocity_field import DesignError
+        from smartgym.controllers.base import DesignError
 
         if not ks > 0.0:
             raise DesignError("controller.ks", f"must be > 0 (eq. 18), got {ks}")
@@ -151,7 +151,7 @@ class RiseController(Controller):
 
     def state_names(self) -> tuple[str, ...]:
         """z: the integrals of e and sgn(e) of eq. 18, the set-point filter's four lags (the last is qd_d) and the
-        integral of the measured objective (module docstring of :mod:`smartgym.controllers.rise_kernels`)."""
+        integral of the measured objective (module docstring of :mod:`smartgym.families.rise.kernels`)."""
         return ("int_e", "int_sign_e", "filter_1", "filter_2", "filter_3", "v_desired", "int_objective")
 
     def initial_discrete_state(self) -> np.ndarray:

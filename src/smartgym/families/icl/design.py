@@ -2,7 +2,7 @@
 
 :class:`IclSwitchedController` holds the design: the curl to track (Sec. V), the gains of eqs. 12, 17-18 and
 37-38, the history stacks of eqs. 19-26 and the learning switches' threshold of eqs. 21-22. Its law and
-estimators are the compiled kernels of :mod:`smartgym.controllers.icl_kernels` (the numerical scheme, the
+estimators are the compiled kernels of :mod:`smartgym.families.icl.kernels` (the numerical scheme, the
 stack rule and the state layout are documented there). It knows theta0, the motor's gain b_e and the
 stimulator's range; it knows neither the arm (J, mgl, k_e1, k_e2, b_v, b_d) nor the muscle's effectiveness
 b_m, which it identifies: ``theta_e = [J, mgl, k_e1, b_v + b_d, -k_e1 k_e2]`` (eq. 9) by the motor's estimator,
@@ -27,14 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smartgym.controllers import icl_kernels as k
 from smartgym.controllers.base import Controller
 from smartgym.engine.plant import N_PLANT
+from smartgym.families.icl import kernels as k
 from smartgym.references.trajectory import CurlTrajectory
 
 
 def _design_error(key: str, problem: str):
-    from smartgym.controllers.velocity_field import DesignError
+    from smartgym.controllers.base import DesignError
 
     return DesignError(key, problem)
 
@@ -181,7 +181,7 @@ class IclSwitchedController(Controller):
         return z
 
     def state_names(self) -> tuple[str, ...]:
-        """z (:data:`~smartgym.controllers.icl_kernels.N_STATE`): the integrals of cos(q - theta0), q and the two
+        """z (:data:`~smartgym.families.icl.kernels.N_STATE`): the integrals of cos(q - theta0), q and the two
         inputs (eqs. 23-34), the period's gradient integrals of both estimators, then theta_e_hat and theta_m_hat."""
         vectors = ("grad_motor", "grad_fes", "theta_motor", "theta_fes")
         return ("int_cos", "int_q", "int_motor_input", "int_fes_input") + tuple(
@@ -233,7 +233,7 @@ class IclSwitchedController(Controller):
 
     def stack_report(self, q: np.ndarray) -> dict:
         """Counts of the stacks: entries, candidates offered, replacements kept, copies of stored entries taken
-        (``reweighted``, :func:`~smartgym.controllers.icl_kernels.offer_to_stack`), lambda_min at the end (it never
+        (``reweighted``, :func:`~smartgym.families.icl.kernels.offer_to_stack`), lambda_min at the end (it never
         decreases, so it is also the largest reached), the first time each learning switch could turn on
         (lambda_min >= threshold; None if never)."""
         lay = self._layout()

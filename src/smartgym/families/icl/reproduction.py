@@ -13,7 +13,7 @@ of a pass, until a physiological muscle model (not in smartgym yet) makes a comp
 
 Beyond the paper: the same controller in a fixed-rate loop (sampled mode, compared with the continuous run both
 ways), an arm 30% heavier curling 4x faster (whose stacks pass the threshold only with the selection of
-:func:`smartgym.controllers.icl_kernels.offer_to_stack`), and two runs outside its assumptions, a muscle that
+:func:`smartgym.families.icl.kernels.offer_to_stack`), and two runs outside its assumptions, a muscle that
 tires (b_m not constant) and a stimulator too weak for the curl (clipped pulse widths). A subsystem of any run
 that never started learning is listed (NOTE).
 """
@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from smartgym.families.icl.metrics import WITHIN, estimate_history
 from smartgym.reproductions.common import check, paper_figures, run_all, unchecked, variant, write_index
-from smartgym.results.summary_icl import WITHIN, estimate_history
 
 #: the sampled mode's tracking RMS against the continuous one's, both ways: |sampled / continuous - 1| <= SAMPLED_BAND
 SAMPLED_BAND = 0.10

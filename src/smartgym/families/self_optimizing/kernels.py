@@ -3,7 +3,7 @@
 The reference generator of Sec. IV is split in two: the *fields* are evaluated here, from the discrete
 state ``q`` (which field is commanded, the frozen parameter snapshots of the optimal-field estimates, the
 spline blend between the previous and the new field); the *supervisor* that decides the transitions at
-the times T_k is :meth:`smartgym.controllers.self_optimizing.SelfOptimizingController.on_event`, an
+the times T_k is :meth:`smartgym.families.self_optimizing.design.SelfOptimizingController.on_event`, an
 event handler the engine calls between chunks of the compiled loop.
 
 Discrete state ``q`` (see :data:`Q_HEADER`): ``[mode, previous mode, T_k, T_sp, training origin,
@@ -71,10 +71,10 @@ from smartgym.circle.basis_kernels import (
     stage_candidates_size,
 )
 from smartgym.circle.packed import periodic_eval
-from smartgym.controllers.velocity_field_kernels import damping_outputs, dynamic_damping
 from smartgym.engine.closed_loop import linear_rk4_weights, sampled_steps, split_steps
 from smartgym.engine.period import crank_period
 from smartgym.engine.plant import N_PLANT, closed_loop_rhs, closed_loop_stage_rhs
+from smartgym.families.velocity_field.kernels import damping_outputs, dynamic_damping
 from smartgym.machines.kernels import INERTIA_OFFSET, TORQUE_LIMIT
 
 SELF_OPTIMIZING = 2
@@ -192,7 +192,7 @@ def _project_blocks(cp, bo, src, so_, dy, tho, n_basis, a_lo, b_lo, b_hi, out, w
 @kernel(inline=True)
 def narrowed(cp, q, t):
     """True while the projection keeps the bounds narrowed around the snapshot theta*_k (``controller.bounds.
-    narrowing``; see :meth:`smartgym.controllers.self_optimizing.SelfOptimizingController.on_event`): in a control
+    narrowing``; see :meth:`smartgym.families.self_optimizing.design.SelfOptimizingController.on_event`): in a control
     phase, and in the blend out of one, where V_d may still exceed Theorem 1's band of the wide bounds. Elsewhere
     (training, and always with narrowing off) the wide bounds a_min, b_min, b_max of Assumption 1."""
     if cp[NARROW] <= 0.0:
