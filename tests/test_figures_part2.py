@@ -12,7 +12,8 @@ import pytest
 import tomli_w
 from matplotlib.figure import Figure
 
-from smartgym.results import Result, figures, figures_part2, save_result
+from smartgym.families.self_optimizing import figures as figures_part2
+from smartgym.results import Result, figures, save_result
 from smartgym.results.result import jsonable
 from smartgym.results.save import FIGURES_DIR
 
