@@ -231,9 +231,9 @@ def test_a_continuous_loop_compiles_its_right_hand_side_once():
     from numba.core import types
 
     smartgym.simulate(smartgym.load_scenario(smartgym.builtin_path("crank-part1"), ["simulation.duration=0.01"]))
-    signatures = _cached_signatures("controllers_*/velocity_field_kernels.velocity_field_rhs-*.nbi")
+    signatures = _cached_signatures("velocity_field_*/kernels.velocity_field_rhs-*.nbi")
     # Part II's, when the CLI tests have run its demo scenario with this tree (its compilation takes minutes)
-    signatures += _cached_signatures("controllers_*/self_optimizing_kernels.self_optimizing_stage_rhs-*.nbi")
+    signatures += _cached_signatures("self_optimizing_*/kernels.self_optimizing_stage_rhs-*.nbi")
     assert signatures, "the loop's right-hand side is not in numba's cache"
     literal = [s for s in signatures if any(isinstance(t, types.Literal) for t in s)]
     assert not literal, literal
