@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from smartgym.circle import PeriodicFunction
+from smartgym.controllers.base import DesignError
 from smartgym.engine import ClosedLoop
 from smartgym.engine.closed_loop import BASE_COLUMNS
 from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, TANK_THRESHOLD_DEFAULT
@@ -183,7 +184,10 @@ def build(scenario: Scenario) -> Plan:
     user = build_user(scenario.data["user"], int(sim.get("seed", 0)), scenario.base_dir)
     objective = ModifiedPower(float(scenario.get("objective.rho", 1.0)))
     parts = Parts(machine, user, objective, float(sim["control_rate"]))
-    controller = family.load("build")(scenario, parts)
+    try:
+        controller = family.load("build")(scenario, parts)
+    except DesignError as err:  # a design that breaks its paper's assumption names its key
+        raise ScenarioError(err.key, err.problem) from None
     _check_time(float(sim["duration"]), float(sim["control_rate"]))
     record_every = _record_every(sim)
     _check_budget(scenario, controller, user, len(BASE_COLUMNS) + len(controller.output_columns), record_every)
@@ -452,7 +456,7 @@ def _check_budget(scenario: Scenario, controller, user: User, columns: int, ever
     if isinstance(user, RecordedUser):
         items.append((2.0 * len(user.t) * 8.0, "user.file", f"the recording ({len(user.t)} rows)",
                       "give a shorter recording"))  # fmt: skip
-    items += list(getattr(controller, "memory_items", lambda: [])())
+    items += controller.memory_items()
     total = sum(b for b, *_ in items)
     if total > MAX_RECORD_BYTES:
         size, key, what, fix = max(items, key=lambda item: item[0])
@@ -567,8 +571,8 @@ def _check_recording(scenario: Scenario, user: RecordedUser) -> None:
 def _check_plant_step(scenario: Scenario, machine, user: User) -> None:
     """Every rate of the plant's own dynamics (:func:`_plant_rates`) times the RK4 step of the plant,
     1 / (control_rate substeps) in both modes, is at most :data:`MAX_RATE_STEP`, the rule of the PVFC coupling
-    (:func:`_check_step`): beyond, the step neither resolves the motion nor keeps the energy ledger (RK4 is
-    unstable from about 2.8 for a damping, 2.83 for a stiffness)."""
+    (``families.velocity_field.scenario.check_step``): beyond, the step neither resolves the motion nor keeps
+    the energy ledger (RK4 is unstable from about 2.8 for a damping, 2.83 for a stiffness)."""
     sim = scenario.data["simulation"]
     rate, substeps = float(sim["control_rate"]), int(sim["substeps"])
     step = 1.0 / (rate * substeps)

@@ -12,7 +12,7 @@ class DesignError(ValueError):
 
     def __init__(self, key: str, message: str):
         super().__init__(f"{key}: {message}")
-        self.key = key
+        self.key, self.problem = key, message
 
 
 class Controller:

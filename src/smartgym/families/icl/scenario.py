@@ -71,29 +71,25 @@ SCHEMA = {
 def build(scenario: Scenario, parts):
     """The design from [controller] and the curl of [reference]; of the machine and the user only what the
     controller knows is read: theta0, the motor's gain and the stimulator's range."""
-    from smartgym.controllers import DesignError
     from smartgym.families.icl.design import IclSwitchedController
     from smartgym.references.trajectory import CurlTrajectory
 
     c = scenario.data["controller"]
     r = scenario.data["reference"]
     names = ("k1", "k2", "k3", "k4", "k_m", "alpha", "eigen_threshold", "window", "stack_interval")
-    try:
-        return IclSwitchedController.design(
-            CurlTrajectory(float(r["offset"]), float(r["amplitude"]), float(r["period"])),
-            **{n: float(c[n]) for n in names},
-            gamma_motor=tuple(c["gamma_motor"]),
-            gamma_fes=tuple(c["gamma_fes"]),
-            theta_motor0=tuple(c["theta_motor0"]),
-            theta_fes0=tuple(c["theta_fes0"]),
-            stack_size=int(c["stack_size"]),
-            theta0=parts.machine.theta0,
-            motor_gain=parts.machine.motor_gain,
-            pulse_width_max=parts.user.pulse_width_max,
-            control_rate=parts.control_rate,
-        )
-    except DesignError as err:
-        raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
+    return IclSwitchedController.design(
+        CurlTrajectory(float(r["offset"]), float(r["amplitude"]), float(r["period"])),
+        **{n: float(c[n]) for n in names},
+        gamma_motor=tuple(c["gamma_motor"]),
+        gamma_fes=tuple(c["gamma_fes"]),
+        theta_motor0=tuple(c["theta_motor0"]),
+        theta_fes0=tuple(c["theta_fes0"]),
+        stack_size=int(c["stack_size"]),
+        theta0=parts.machine.theta0,
+        motor_gain=parts.machine.motor_gain,
+        pulse_width_max=parts.user.pulse_width_max,
+        control_rate=parts.control_rate,
+    )
 
 
 def assumptions(scenario: Scenario, parts, controller) -> tuple:

@@ -23,7 +23,6 @@ SCHEMA = {
 def build(scenario: Scenario, parts):
     """The RISE design from [controller] and its reference; neither the machine nor the user is read here (J is
     unknown, tau is measured)."""
-    from smartgym.controllers import DesignError
     from smartgym.families.rise.design import ConstantSetpoint, ExtremumSearch, RiseController
 
     c = scenario.data["controller"]
@@ -40,10 +39,7 @@ def build(scenario: Scenario, parts):
         )
     else:
         reference = ConstantSetpoint(float(ref["value"]))
-    try:
-        return RiseController.design(float(c["ks"]), float(c["beta"]), reference, parts.objective.rho)
-    except DesignError as err:
-        raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
+    return RiseController.design(float(c["ks"]), float(c["beta"]), reference, parts.objective.rho)
 
 
 def assumptions(scenario: Scenario, parts, controller) -> tuple:

@@ -107,7 +107,6 @@ SCHEMA = {
 def build(scenario: Scenario, parts):
     """Part II: the design from [controller] and its sub-tables; the user's table is never read here."""
     from smartgym.circle.basis import PeriodicBasis
-    from smartgym.controllers import DesignError
     from smartgym.families.self_optimizing.design import (
         Adaptation,
         Bounds,
@@ -124,23 +123,20 @@ def build(scenario: Scenario, parts):
     b = c["bounds"]
     if not b["b_min"] < b["b_max"]:
         raise ScenarioError("controller.bounds.b_max", f"must exceed b_min = {b['b_min']:g}", "give b_min < b_max")
-    try:
-        return SelfOptimizingController.design(
-            parts.machine,  # M(x) is known to the controller (Part II Sec. II-A)
-            basis,
-            Bounds(b["a_min"], b["b_min"], b["b_max"], float(b.get("narrowing", 0.0))),
-            Adaptation(**c["adaptation"]),
-            Training(**c["training"]),
-            Supervisor(**c["supervisor"]),
-            rho=parts.objective.rho,
-            flywheel_inertia=float(c["flywheel_inertia"]),
-            energy=c.get("energy"),
-            gamma=float(c["gamma"]),
-            energy_margin=float(c["energy_margin"]),
-            f_min=b.get("f_min"),
-        )
-    except DesignError as err:
-        raise ScenarioError(err.key, str(err).split(": ", 1)[1]) from None
+    return SelfOptimizingController.design(
+        parts.machine,  # M(x) is known to the controller (Part II Sec. II-A)
+        basis,
+        Bounds(b["a_min"], b["b_min"], b["b_max"], float(b.get("narrowing", 0.0))),
+        Adaptation(**c["adaptation"]),
+        Training(**c["training"]),
+        Supervisor(**c["supervisor"]),
+        rho=parts.objective.rho,
+        flywheel_inertia=float(c["flywheel_inertia"]),
+        energy=c.get("energy"),
+        gamma=float(c["gamma"]),
+        energy_margin=float(c["energy_margin"]),
+        f_min=b.get("f_min"),
+    )
 
 
 def assumptions(scenario: Scenario, parts, controller) -> tuple:

@@ -121,7 +121,7 @@ def build(scenario: Scenario, parts):
         key = err.key
         if key == "reference":
             key = _REFERENCE_VALUE.get(scenario.get("reference.kind", "optimal"), key)
-        raise ScenarioError(key, str(err).split(": ", 1)[1]) from None
+        raise ScenarioError(key, err.problem) from None
 
 
 def check_step(scenario: Scenario, controller):
