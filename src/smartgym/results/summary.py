@@ -91,14 +91,16 @@ def header(scenario, plan) -> dict:
 
 
 def common(scenario, plan, df) -> dict:
-    """What every run reports: passivity (Part I eq. 7), the energy ledger and the tracking error."""
+    """What every run reports: passivity (Part I eq. 7), the energy ledger, and the tracking error of a controller
+    that records one (``e1``: an isotonic load imposes no velocity, a plug-in may track none)."""
     t = df["t"].to_numpy()
     col = {k: df[k].to_numpy() for k in ("supplied_energy", "stored_energy", "dissipated_energy", "motor_work")}
     out = header(scenario, plan) | {
         "passivity": passivity(t, col["supplied_energy"], col["stored_energy"]),
         "ledger": ledger(col["supplied_energy"], col["stored_energy"], col["dissipated_energy"], col["motor_work"]),
-        "tracking": tracking(t, df["e1"].to_numpy()),
     }
+    if "e1" in df.columns:
+        out["tracking"] = tracking(t, df["e1"].to_numpy())
     limit = plan.loop.machine.torque_limit
     if math.isfinite(limit):
         out["saturated_samples"] = int(np.sum(np.abs(df["motor_torque"].to_numpy()) >= limit * (1 - 1e-12)))
