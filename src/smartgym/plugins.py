@@ -50,10 +50,12 @@ __all__ = ["CompiledController", "PluginError", "PythonController", "check_famil
 
 
 class PluginError(ValueError):
-    """A plug-in that breaks the protocol: ``plugin`` names it (``file:Class``), the message says what is wrong."""
+    """A plug-in that breaks the protocol: ``plugin`` names it (``file:Class``), the message says what is wrong;
+    ``field`` is the [controller] key at fault when it is not the plug-in's source itself (``"class"``,
+    ``"params"``)."""
 
-    def __init__(self, plugin: str, problem: str):
-        self.plugin, self.problem = plugin, problem
+    def __init__(self, plugin: str, problem: str, field: str | None = None):
+        self.plugin, self.problem, self.field = plugin, problem, field
         super().__init__(f"plug-in {plugin}: {problem}")
 
 

@@ -15,6 +15,8 @@ import hashlib
 import importlib
 import importlib.util
 import math
+import os
+import secrets
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -74,9 +76,10 @@ def load(file: str | None, module: str | None, class_name: str) -> LoadedPlugin:
     if cls is None:
         found = sorted(n for n, v in vars(mod).items() if isinstance(v, type) and issubclass(v, BASES)
                        and v not in BASES)  # fmt: skip
-        raise PluginError(name, f"no class {class_name!r} in it" + (f" (it has {', '.join(found)})" if found else ""))
+        it_has = f" (it has {', '.join(found)})" if found else ""
+        raise PluginError(name, f"no class {class_name!r} in it{it_has}", "class")
     if not (isinstance(cls, type) and issubclass(cls, BASES)):
-        raise PluginError(name, "is not a subclass of smartgym.plugins.CompiledController or PythonController")
+        raise PluginError(name, "is not a subclass of smartgym.plugins.CompiledController or PythonController", "class")
     return LoadedPlugin(name, cls, mod, digest)
 
 
@@ -129,7 +132,7 @@ def parameters(plugin: LoadedPlugin, given: dict) -> np.ndarray:
     for key, value in given.items():
         if key not in declared:
             names = ", ".join(declared) or "none"
-            raise PluginError(plugin.name, f"has no parameter {key!r} (its parameters: {names})")
+            raise PluginError(plugin.name, f"has no parameter {key!r} (its parameters: {names})", "params")
         declared[key] = float(value)
     p = np.array([float(v) for v in declared.values()], dtype=float)
     if not np.all(np.isfinite(p)):
@@ -227,7 +230,7 @@ def generated(plugin: LoadedPlugin, law, update):
     path = folder / f"{mod_name}.py"
     text = _source(plugin, law_name, upd_name)
     if not path.is_file() or path.read_text() != text:
-        tmp = path.with_suffix(f".tmp{id(text)}")
+        tmp = path.with_suffix(f".tmp-{os.getpid()}-{secrets.token_hex(4)}")
         tmp.write_text(text)
         tmp.replace(path)  # atomic: a concurrent process reads the old file or the new, never half of one
     spec = importlib.util.spec_from_file_location(mod_name, path)
@@ -353,7 +356,9 @@ def _from_spec(spec) -> LoadedPlugin:
         digest = hashlib.sha256(Path(src).read_bytes() if src else b"").hexdigest()[:16]
         name = f"{Path(src).name if src else spec.__module__}:{spec.__name__}"
         if not issubclass(spec, BASES):
-            raise PluginError(name, "is not a subclass of smartgym.plugins.CompiledController or PythonController")
+            raise PluginError(
+                name, "is not a subclass of smartgym.plugins.CompiledController or PythonController", "class"
+            )
         return LoadedPlugin(name, spec, mod, digest)
     where, _, cls = str(spec).rpartition(":")
     if where.endswith(".py"):

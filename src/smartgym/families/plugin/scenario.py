@@ -48,8 +48,4 @@ def build(scenario: Scenario, parts):
             return python_design(plugin, c.get("params", {}))
         return design(plugin, c.get("params", {}))
     except PluginError as err:
-        if "parameter" in err.problem and "has no" in err.problem:
-            key = "controller.params"
-        elif err.problem.startswith("no class") or "CompiledController" in err.problem:
-            key = "controller.class"
-        raise ScenarioError(key, str(err)) from None
+        raise ScenarioError(f"controller.{err.field}" if err.field else key, str(err)) from None
