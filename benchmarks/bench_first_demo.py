@@ -30,15 +30,15 @@ import threading
 import time
 from pathlib import Path
 
-SRC = Path(__file__).resolve().parent.parent / "src"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import add_tree_arguments, gate, tree_env, trees  # noqa: E402
+
 TARGET = 60.0  # s, the issue's target
 
 
 def demo(src: Path, cache: str, out: str) -> dict:
     """One ``smartgym demo``: wall time, the timestamped lines of stdout and stderr, and what they say."""
-    env = dict(os.environ, PYTHONPATH=str(src), XDG_CACHE_HOME=cache)
-    for key in ("SMARTGYM_PURE_PYTHON", "NUMBA_CACHE_DIR"):
-        env.pop(key, None)
+    env = tree_env(src, cache_home=cache)
     lines: list[tuple[float, str, str]] = []
     cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
@@ -79,15 +79,13 @@ def demo(src: Path, cache: str, out: str) -> dict:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--baseline", type=Path, help="another source tree whose first demo to measure too")
-    parser.add_argument("--no-gate", action="store_true")
+    add_tree_arguments(parser)
     parser.add_argument("--quiet", action="store_true", help="do not print the runs' timestamped lines")
     args = parser.parse_args()
     load0 = os.getloadavg()
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
-        trees = [("this tree", SRC)] + ([("baseline", args.baseline)] if args.baseline else [])
-        for i, (tree, src) in enumerate(trees):
+        for i, (tree, src) in enumerate(trees(args)):
             cache = str(Path(tmp) / f"cache-{i}")
             first = demo(src, cache, str(Path(tmp) / f"out-{i}"))
             runs.append((f"{tree}: first demo, empty cache", first))
@@ -105,13 +103,7 @@ def main() -> int:
         comp = f"{r['compile']:.1f}" if r["compile"] is not None else "-"
         wrote = f"{r['wrote']:.1f}" if r["wrote"] is not None else "-"
         print(f"| {name} | {r['wall']:.1f} | {r['cpu']:.1f} | {r['first_line']:.1f} | {comp} | {wrote} |")
-    first = runs[0][1]["wall"]
-    verdict = "PASS" if first <= TARGET else "FAIL"
-    print(f"\ntarget: first demo {first:.1f} s <= {TARGET:.0f} s: {verdict}")
-    if verdict == "FAIL" and not args.no_gate:
-        print("GATE FAILED")
-        return 1
-    return 0
+    return gate("first demo", runs[0][1]["wall"], "<=", TARGET, args.no_gate)
 
 
 if __name__ == "__main__":

@@ -27,7 +27,9 @@ import sys
 import time
 from pathlib import Path
 
-SRC = Path(__file__).resolve().parent.parent / "src"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import add_tree_arguments, gate, tree_env, trees  # noqa: E402
+
 HELP_TARGET = 0.5  # s, the target
 
 COMMANDS = [
@@ -45,7 +47,7 @@ COMMANDS = [
 
 
 def wall(args: list[str], src: Path) -> float:
-    env = dict(os.environ, PYTHONPATH=str(src))
+    env = tree_env(src)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, *args], env=env, check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
@@ -54,31 +56,25 @@ def wall(args: list[str], src: Path) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=7)
-    parser.add_argument("--baseline", type=Path, help="another source tree to measure in the same run")
-    parser.add_argument("--no-gate", action="store_true")
+    add_tree_arguments(parser)
     args = parser.parse_args()
-    trees = [("this tree", SRC)] + ([("baseline", args.baseline)] if args.baseline else [])
-    for _, src in trees:  # warm the bytecode and the numba cache of the scenario loader's kernels
+    measured = trees(args)
+    for _, src in measured:  # warm the bytecode and the numba cache of the scenario loader's kernels
         for _, cmd, _ in COMMANDS:
             wall(cmd, src)
     load = os.getloadavg()
     rows = []
     for name, cmd, ours in COMMANDS:
-        for tree, src in trees if ours else trees[:1]:
+        for tree, src in measured if ours else measured[:1]:
             times = [wall(cmd, src) for _ in range(args.repeat)]
-            rows.append((name if not ours or len(trees) == 1 else f"{name} ({tree})", min(times), times))
+            rows.append((name if not ours or len(measured) == 1 else f"{name} ({tree})", min(times), times))
     print(f"load average before: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores; "
           f"{args.repeat} runs each, a fresh interpreter each")  # fmt: skip
     print("\n| command | best (s) | median (s) |\n|---|---|---|")
     for name, best, times in rows:
         print(f"| {name} | {best:.3f} | {statistics.median(times):.3f} |")
     help_median = statistics.median(next(t for n, _, t in rows if n.startswith("smartgym --help")))
-    verdict = "PASS" if help_median < HELP_TARGET else "FAIL"
-    print(f"\ntarget: smartgym --help {help_median:.3f} s (median) < {HELP_TARGET} s: {verdict}")
-    if verdict == "FAIL" and not args.no_gate:
-        print("GATE FAILED")
-        return 1
-    return 0
+    return gate("smartgym --help (median)", help_median, "<", HELP_TARGET, args.no_gate)
 
 
 if __name__ == "__main__":

@@ -56,3 +56,44 @@ def fresh_process(child: str, cache_dir: str) -> dict:
     times = json.loads(proc.stdout.strip().splitlines()[-1])
     times["wall"] = wall
     return times
+
+
+# -- the first-minutes benchmarks (bench_startup.py, bench_first_demo.py): one source tree or two, in fresh
+# interpreters, against a target
+
+SRC = HERE.parent / "src"
+
+
+def tree_env(src: Path, cache_home: str | None = None) -> dict:
+    """The environment of a fresh interpreter that runs the smartgym of ``src``, compiled (never the pure-Python
+    path); with ``cache_home``, an XDG cache folder of its own, so that its numba cache starts as given (empty: a
+    fresh install, :mod:`smartgym._jit`)."""
+    env = dict(os.environ, PYTHONPATH=str(src))
+    env.pop("SMARTGYM_PURE_PYTHON", None)
+    if cache_home is not None:
+        env["XDG_CACHE_HOME"] = cache_home
+        env.pop("NUMBA_CACHE_DIR", None)
+    return env
+
+
+def add_tree_arguments(parser) -> None:
+    """``--baseline SRC`` (another source tree, measured in the same run) and ``--no-gate``."""
+    parser.add_argument("--baseline", type=Path, help="another source tree to measure in the same run")
+    parser.add_argument("--no-gate", action="store_true", help="exit 0 even if the target is missed")
+
+
+def trees(args) -> list[tuple[str, Path]]:
+    """This tree, then the ``--baseline`` one if given."""
+    return [("this tree", SRC)] + ([("baseline", args.baseline)] if args.baseline else [])
+
+
+def gate(what: str, value: float, relation: str, target: float, no_gate: bool) -> int:
+    """Print ``target: WHAT VALUE s RELATION TARGET s: PASS|FAIL``; the exit code, 1 on a failure unless
+    ``no_gate``."""
+    ok = value < target if relation == "<" else value <= target
+    verdict = "PASS" if ok else "FAIL"
+    print(f"\ntarget: {what} {value:.3g} s {relation} {target:g} s: {verdict}")
+    if not ok and not no_gate:
+        print("GATE FAILED")
+        return 1
+    return 0
