@@ -8,7 +8,7 @@ by the periods; it includes the plant's integration and the record, which ``step
 floor of any call from Python into a compiled kernel, the same kernel entered with nothing to do (phase 0). The
 target of issue 13: p50 <= 10 us and p99 <= 20 us for every family (a 1 kHz hardware loop has 1,000 us).
 
-    python benchmarks/bench_runtime.py [--steps 100000] [--repeat 3]
+    python benchmarks/bench_runtime.py [--steps 100000] [--repeat 3] [--only elbow-icl]
 """
 
 from __future__ import annotations
@@ -67,7 +67,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--only", metavar="SCENARIO", help="time only the family of this built-in (e.g. elbow-icl)")
     args = ap.parse_args(argv)
+    families = [f for f in FAMILIES if args.only in (None, f[1])]
+    if not families:
+        ap.error(f"--only: {args.only!r} is none of {', '.join(f[1] for f in FAMILIES)}")
 
     from smartgym.runtime import Runtime, VirtualMachine
     from smartgym.simulate import run_plan
@@ -76,7 +80,7 @@ def main(argv=None) -> int:
     print(f"python {platform.python_version()}, {platform.machine()}, {os.cpu_count()} cores")
     print("load average at start", os.getloadavg())
     rows = []
-    for label, name, overrides in FAMILIES:
+    for label, name, overrides in families:
         ov = [*overrides, f"simulation.duration={args.steps / 1000.0:g}"]
         rt = Runtime.from_scenario(name, ov)
         vm = VirtualMachine.from_scenario(name, ov)
