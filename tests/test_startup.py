@@ -176,9 +176,37 @@ def test_the_estimate_is_the_table_until_measured(tmp_path, monkeypatch):
     loop = SimpleNamespace(py_func=SimpleNamespace(__name__="self_optimizing_continuous", __module__="m",
                                                    __qualname__="self_optimizing_continuous"))  # fmt: skip
     label, seconds = _compiling.describe(loop)
-    assert (label, seconds) == _compiling.ESTIMATES["self_optimizing_continuous"]
+    assert (label, seconds) == _compiling.estimates()["self_optimizing_continuous"]
     assert _compiling.about(seconds).startswith(", about ") and _compiling.about(None) == ""
     assert _compiling.about(87.0) == ", about 90 s" and _compiling.about(7.4) == ", about 7 s"
+
+
+def test_a_family_declares_its_loops_estimates(tmp_path, monkeypatch):
+    """The estimate before any measurement is the one the loop's family declares (``Family.compiles``), so that a
+    family added in its own folder (or by a plug-in package) is announced by name without an edit of _compiling."""
+    from smartgym.families import registry
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    probe = registry.Family(
+        name="compile-probe",
+        kinds=("compile_probe",),
+        schema="smartgym.families.isotonic.scenario:SCHEMA",
+        build="smartgym.families.isotonic.scenario:build",
+        summarize="smartgym.families.isotonic.summary:summarize",
+        compiles={"compile_probe_sampled": ("the probe's loop", 12.0)},
+    )
+    loop = SimpleNamespace(py_func=SimpleNamespace(__name__="compile_probe_sampled", __module__="m",
+                                                   __qualname__="compile_probe_sampled"))  # fmt: skip
+    registry.register(probe)
+    try:
+        assert _compiling.describe(loop) == ("the probe's loop", 12.0)
+    finally:
+        registry.unregister("compile-probe")
+    assert _compiling.describe(loop) == ("the compile_probe_sampled loop", None)
+    # the built-ins declare theirs in their folders: each family's two loops are named
+    declared = _compiling.estimates()
+    for name in ("velocity_field", "rise", "icl", "self_optimizing"):
+        assert {f"{name}_continuous", f"{name}_sampled"} <= set(declared), name
 
 
 # -- a reproduction's checks as they come -------------------------------------------------------------

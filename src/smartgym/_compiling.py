@@ -13,7 +13,7 @@ the cache, and times the compilation, which the progress bar then leaves out of 
 What is estimated: how long the compilation takes. The time measured on this machine the last time the
 same loop compiled is kept in ``compile-seconds.json`` beside the cache (in its parent folder, so that it
 survives the new cache folder of an edit or an upgrade, which is exactly when it is needed); before any
-measurement the table :data:`ESTIMATES` gives it.
+measurement the loop's family gives it (``compiles`` of its :class:`~smartgym.families.registry.Family`).
 """
 
 from __future__ import annotations
@@ -26,21 +26,25 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-#: A loop's kernel name -> what the notice calls it, and the seconds its compilation took on the reference machine
-#: (2 cores shared with other jobs, load average 2-3: benchmarks/README.md, "First demo"), used until this
-#: machine has measured its own. Measured 2026-12-17: Part I 10.5 s (continuous) and 32 s (sampled, with the
-#: supervisor), Part II 104 s (continuous), RISE 10.5 s, ICL 22 s (continuous); the loops not measured are
-#: given their family's other mode.
-ESTIMATES: dict[str, tuple[str, float]] = {
-    "velocity_field_continuous": ("the Part I loop", 10.0),
-    "velocity_field_sampled": ("the Part I loop", 30.0),
+#: The Part II loops' estimates, until its family declares them (``compiles`` of its Family, as the other families
+#: do; families/self_optimizing is being changed elsewhere in issue 13): 104 s measured 2026-12-17 (continuous, 2
+#: cores shared with other jobs, load average 2-3: benchmarks/README.md, "First demo"), the sampled loop given
+#: the same.
+_NOT_YET_DECLARED: dict[str, tuple[str, float]] = {
     "self_optimizing_continuous": ("the Part II loop", 100.0),
     "self_optimizing_sampled": ("the Part II loop", 100.0),
-    "rise_continuous": ("the RISE loop", 10.0),
-    "rise_sampled": ("the RISE loop", 10.0),
-    "icl_continuous": ("the ICL loop", 20.0),
-    "icl_sampled": ("the ICL loop", 20.0),
 }
+
+
+def estimates() -> dict[str, tuple[str, float]]:
+    """A loop's kernel name -> what the notice calls it, and the seconds its compilation took on the reference
+    machine: what the registered families declare (``Family.compiles``)."""
+    from smartgym.families.registry import families
+
+    table = dict(_NOT_YET_DECLARED)
+    for family in families():
+        table.update(family.compiles)
+    return table
 
 
 def timings_file() -> Path:
@@ -79,7 +83,7 @@ def _record(dispatcher: Any, seconds: float) -> None:
 def describe(dispatcher: Any) -> tuple[str, float | None]:
     """What the notice calls the loop, and about how many seconds it takes to compile (None: unknown)."""
     name = dispatcher.py_func.__name__
-    label, table = ESTIMATES.get(name, (f"the {name} loop", None))
+    label, table = estimates().get(name, (f"the {name} loop", None))
     return label, _measured().get(_key(dispatcher), table)
 
 

@@ -21,6 +21,10 @@ A family's parts (each a ``"module:attribute"`` string):
   before a report is drawn;
 - ``reproductions``: ``"module:attribute"`` of each :class:`~smartgym.reproductions.Reproduction` it has.
 
+``compiles`` maps the kernel name of each of its engine loops (``continuous_loop``, ``sampled_loop``) to what the
+compile notice calls it and about how many seconds its first compilation takes (:mod:`smartgym._compiling`, until
+this machine has measured its own).
+
 What a family runs on is declared, not chosen: ``accepts`` maps ``"machine.kind"``, ``"user.kind"`` and
 ``"reference.kind"`` to the kinds it takes (``why``: the reason, for the error message), and
 ``measures_force`` says whether its law reads the user's measured force (a machine without a force sensor
@@ -70,6 +74,7 @@ class Family:
     accepts: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     why: Mapping[str, str] = field(default_factory=dict)
     measures_force: bool = True
+    compiles: Mapping[str, tuple[str, float]] = field(default_factory=dict)
     doc: str = ""
     #: who provides it: "smartgym" for the built-ins, the distribution of an entry point's plug-in
     source: str = "smartgym"

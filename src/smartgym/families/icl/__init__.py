@@ -26,5 +26,8 @@ FAMILY = Family(
         "reference.kind": "it tracks a position trajectory (eq. 11)",
     },
     measures_force=False,
+    # the compile notice's label and seconds per loop (smartgym._compiling): 22 s measured 2026-12-17 (continuous,
+    # 2 cores shared with other jobs, load average 2-3: benchmarks/README.md, "First demo"), sampled given the same
+    compiles={"icl_continuous": ("the ICL loop", 20.0), "icl_sampled": ("the ICL loop", 20.0)},
     doc="Allen, Stubbs & Dixon: switched motor/FES curls with integral concurrent learning.",
 )

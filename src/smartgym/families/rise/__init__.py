@@ -25,5 +25,8 @@ FAMILY = Family(
         "reference.kind": ("extremum_search", "constant"),
     },  # fmt: skip
     why={"reference.kind": "the rise controller tracks a velocity set-point (Kapadia Sec. V), not a field"},
+    # the compile notice's label and seconds per loop (smartgym._compiling): 10.5 s measured 2026-12-17 (continuous,
+    # 2 cores shared with other jobs, load average 2-3: benchmarks/README.md, "First demo"), sampled given the same
+    compiles={"rise_continuous": ("the RISE loop", 10.0), "rise_sampled": ("the RISE loop", 10.0)},
     doc="Kapadia, Tatlicioglu & Dawson: RISE tracking and the online Brent search.",
 )

@@ -25,5 +25,12 @@ FAMILY = Family(
         "reference.kind": ("optimal", "constant", "field"),
     },  # fmt: skip
     why={"reference.kind": "a velocity field controller tracks a velocity field (Part I Sec. II-C)"},
+    # the compile notice's label and seconds per loop (smartgym._compiling), measured 2026-12-17 on 2 cores shared
+    # with other jobs, load average 2-3 (benchmarks/README.md, "First demo"): 10.5 s (continuous) and 32 s
+    # (sampled, with the supervisor)
+    compiles={
+        "velocity_field_continuous": ("the Part I loop", 10.0),
+        "velocity_field_sampled": ("the Part I loop", 30.0),
+    },
     doc="Li & Horowitz Part I: PVFC and dynamic damping.",
 )
