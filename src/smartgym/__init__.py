@@ -12,10 +12,11 @@ function's extrema with the compiled evaluation), ``simulate`` pandas, saving a 
 
 from __future__ import annotations
 
-import importlib as _importlib
 import sys as _sys
 import types as _types
 from typing import TYPE_CHECKING, Any
+
+from smartgym._lazy import lazy_names as _lazy_names
 
 __version__ = "0.1.0"
 
@@ -50,17 +51,7 @@ if TYPE_CHECKING:  # what a type checker sees ("X as X": re-exported)
     from smartgym.simulate import simulate as simulate
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'smartgym' has no attribute {name!r}")
-    value = getattr(_importlib.import_module(module), name)
-    globals()[name] = value  # once: later look-ups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*__all__, "__version__", *(n for n in globals() if n.startswith("__"))})
+__getattr__, __dir__ = _lazy_names(globals(), _LAZY)
 
 
 class _Package(_types.ModuleType):

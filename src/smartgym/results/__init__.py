@@ -11,8 +11,9 @@ saved; the families' figures register when the registry is first read (:func:`fi
 
 from __future__ import annotations
 
-import importlib as _importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from smartgym._lazy import lazy_names as _lazy_names
 
 #: public name -> the module that defines it (imported when the name is first used)
 _LAZY: dict[str, str] = {
@@ -47,15 +48,5 @@ if TYPE_CHECKING:  # what a type checker sees ("X as X": re-exported)
     from smartgym.results.save import save_result as save_result
 
 
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'smartgym.results' has no attribute {name!r}")
-    loaded = _importlib.import_module(module)
-    value = loaded.registry() if name == "REGISTRY" else getattr(loaded, name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*__all__, *(n for n in globals() if n.startswith("__"))})
+#: the registry of figures is read through its function: the families' figures register on that first read
+__getattr__, __dir__ = _lazy_names(globals(), _LAZY, {"REGISTRY": lambda figures: figures.registry()})
