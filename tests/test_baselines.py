@@ -113,6 +113,8 @@ def test_baselines_never_give_energy_whatever_the_user_does(kind, amplitude, see
         ({"kind": "isokinetic", "kp": 1e4}, {"kind": "constant", "value": 4.0}, "simulation.substeps"),
         ({"kind": "isotonic"}, None, "controller.torque"),
         ({"kind": "isotonic", "torque": 12.0, "v_eps": 1e-4}, None, "controller.v_eps"),
+        # a rate no step resolves (T_0 / v_eps overflows): the gain is named, not a ZeroDivisionError
+        ({"kind": "isotonic", "torque": 12.0, "v_eps": 5e-324}, None, "controller.v_eps"),
         ({"kind": "isotonic", "torque": 12.0}, {"kind": "constant", "value": 4.0}, "reference.kind"),
     ],
 )

@@ -592,3 +592,33 @@ def _check_plant_step(scenario: Scenario, machine, user: User) -> None:
 #: largest (fastest controller rate) x (integration step) accepted; RK4 is accurate well inside its
 #: stability limit of about 2.8, and the energy ledger needs that accuracy
 MAX_RATE_STEP = 0.5
+
+
+def check_controller_rate(
+    scenario: Scenario, fastest: float, what: str, label: str, fix, overflow: tuple[str, str, str]
+) -> AssumptionCheck:
+    """A controller's fastest rate ``fastest`` (1/s) times its step, 1 / (control_rate substeps) in the continuous
+    mode and 1 / control_rate in the sampled one (the law is held over the period), is at most
+    :data:`MAX_RATE_STEP`, the rule of the plant's own rates (:func:`_check_plant_step`). Refused otherwise with
+    ``ScenarioError(*fix(continuous, step, need), ...)``: ``fix`` names the key at fault and the remedy, given
+    ``need = ceil(fastest step (substeps if continuous else 1) / MAX_RATE_STEP)``, the substeps that would resolve
+    the rate (continuous) or the factor on the control rate (sampled). ``what`` names the rate in the error
+    ("the ... rate 4 gamma Ebar"); ``label`` heads the returned check (smartgym validate). When no step resolves
+    the rate (``fastest x step`` overflows), the gain is at fault: ``ScenarioError(*overflow)``, (key, problem,
+    remedy)."""
+    sim = scenario.data["simulation"]
+    rate, substeps = float(sim["control_rate"]), int(sim["substeps"])
+    continuous = sim["mode"] == "continuous"
+    step = 1.0 / (rate * (substeps if continuous else 1))
+    if not math.isfinite(fastest * step):
+        raise ScenarioError(*overflow)
+    if not fastest * step <= MAX_RATE_STEP:
+        need = math.ceil(fastest * step * (substeps if continuous else 1) / MAX_RATE_STEP)
+        key, hint = fix(continuous, step, need)
+        raise ScenarioError(
+            key,
+            f"{what} = {fastest:.4g} 1/s is too fast for a step of {step:.3g} s "
+            f"(rate x step = {fastest * step:.3g} > {MAX_RATE_STEP})",
+            hint,
+        )
+    return AssumptionCheck(f"{label} (step {step:.3g} s)", fastest * step, "<", MAX_RATE_STEP)

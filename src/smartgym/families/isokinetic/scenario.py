@@ -43,26 +43,25 @@ def build(scenario: Scenario, parts):
 def assumptions(scenario: Scenario, parts, controller) -> tuple:
     """The velocity loop's fastest rate, about ``K_p / M_min`` (the proportional action on the least inertia),
     must be resolved by the step as every rate of the plant is (:data:`smartgym.build.MAX_RATE_STEP`)."""
-    from smartgym.build import MAX_RATE_STEP, AssumptionCheck, _least_inertia
+    from smartgym.build import MAX_RATE_STEP, _least_inertia, check_controller_rate
 
-    sim = scenario.data["simulation"]
-    rate, substeps = float(sim["control_rate"]), int(sim["substeps"])
-    step = 1.0 / (rate * (substeps if sim["mode"] == "continuous" else 1))
-    fastest = controller.kp / _least_inertia(parts.machine)
-    if fastest * step > MAX_RATE_STEP:
-        key, fix = (
-            ("simulation.substeps", f"use substeps >= {math.ceil(fastest * step * substeps / MAX_RATE_STEP)}")
-            if sim["mode"] == "continuous"
-            else ("controller.kp", f"give kp <= {MAX_RATE_STEP / step * _least_inertia(parts.machine):.4g}")
+    least = _least_inertia(parts.machine)
+
+    def fix(continuous, step, need):
+        key, hint = (
+            ("simulation.substeps", f"use substeps >= {need}")
+            if continuous
+            else ("controller.kp", f"give kp <= {MAX_RATE_STEP / step * least:.4g}")
         )
-        raise ScenarioError(
-            key,
-            f"the velocity loop's rate K_p/M_min = {fastest:.4g} 1/s is too fast for a step of {step:.3g} s "
-            f"(rate x step = {fastest * step:.3g} > {MAX_RATE_STEP})",
-            fix + ", or a higher control_rate",
-        )
+        return key, hint + ", or a higher control_rate"
+
     return (
-        AssumptionCheck(
-            f"velocity loop rate K_p/M_min resolved by the step (step {step:.3g} s)", fastest * step, "<", MAX_RATE_STEP
-        ),  # fmt: skip
+        check_controller_rate(
+            scenario,
+            controller.kp / least,
+            "the velocity loop's rate K_p/M_min",
+            "velocity loop rate K_p/M_min resolved by the step",
+            fix,
+            ("controller.kp", "the velocity loop's rate K_p/M_min overflows", "give a kp of a moderate size"),
+        ),
     )

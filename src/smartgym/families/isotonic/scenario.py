@@ -3,9 +3,7 @@ resolve the zone's rate ``T_0 / (v_eps M_min)``."""
 
 from __future__ import annotations
 
-import math
-
-from smartgym.scenarios import Scenario, ScenarioError
+from smartgym.scenarios import Scenario
 from smartgym.scenarios.schema import POSITIVE, Field, Kind
 
 SCHEMA = {
@@ -32,26 +30,27 @@ def build(scenario: Scenario, parts):
 def assumptions(scenario: Scenario, parts, controller) -> tuple:
     """In its linear zone the load is a damper ``T_0 / v_eps`` on the least inertia: its rate must be resolved by
     the step as every rate of the plant is (:data:`smartgym.build.MAX_RATE_STEP`)."""
-    from smartgym.build import MAX_RATE_STEP, AssumptionCheck, _least_inertia
+    from smartgym.build import MAX_RATE_STEP, _least_inertia, check_controller_rate
 
-    sim = scenario.data["simulation"]
-    rate, substeps = float(sim["control_rate"]), int(sim["substeps"])
-    step = 1.0 / (rate * (substeps if sim["mode"] == "continuous" else 1))
-    fastest = controller.torque / (controller.v_eps * _least_inertia(parts.machine))
-    if not fastest * step <= MAX_RATE_STEP:
-        need = fastest * step / MAX_RATE_STEP
-        raise ScenarioError(
-            "controller.v_eps",
-            f"the linear zone's rate T_0/(v_eps M_min) = {fastest:.4g} 1/s is too fast for a step of {step:.3g} s "
-            f"(rate x step = {fastest * step:.3g} > {MAX_RATE_STEP})",
-            f"give v_eps >= {controller.v_eps * need:.4g} rad/s, or a smaller step"
-            + (f" (substeps >= {math.ceil(substeps * need)})" if sim["mode"] == "continuous" else ""),
+    fastest = controller.torque / controller.v_eps / _least_inertia(parts.machine)  # inf, not 0/0, for a tiny v_eps
+
+    def fix(continuous, step, need):
+        wider = controller.v_eps * fastest * step / MAX_RATE_STEP
+        return "controller.v_eps", f"give v_eps >= {wider:.4g} rad/s, or a smaller step" + (
+            f" (substeps >= {need})" if continuous else ""
         )
+
     return (
-        AssumptionCheck(
-            f"linear zone rate T_0/(v_eps M_min) resolved by the step (step {step:.3g} s)",
-            fastest * step,
-            "<",
-            MAX_RATE_STEP,
-        ),  # fmt: skip
+        check_controller_rate(
+            scenario,
+            fastest,
+            "the linear zone's rate T_0/(v_eps M_min)",
+            "linear zone rate T_0/(v_eps M_min) resolved by the step",
+            fix,
+            (
+                "controller.v_eps",
+                "the linear zone's rate T_0/(v_eps M_min) overflows",
+                "give a v_eps of a moderate size",
+            ),
+        ),
     )

@@ -3,8 +3,6 @@ the assumptions the design checks (Assumption 1, eqs. 13-14, the coupling rate t
 
 from __future__ import annotations
 
-import math
-
 from smartgym.scenarios import Scenario, ScenarioError
 from smartgym.scenarios.schema import ANY, NONNEGATIVE, OPTIONAL, POSITIVE, Field, Kind, KindTable, Periodic
 
@@ -126,38 +124,29 @@ def build(scenario: Scenario, parts):
 
 def check_step(scenario: Scenario, controller):
     """The PVFC coupling converges at up to ``4 gamma Ebar`` 1/s (Part I eq. 29); the step must resolve it
-    (:data:`smartgym.build.MAX_RATE_STEP`)."""
-    from smartgym.build import MAX_RATE_STEP, AssumptionCheck
+    (:func:`smartgym.build.check_controller_rate`)."""
+    from smartgym.build import check_controller_rate
 
-    sim = scenario.data["simulation"]
-    rate, substeps, mode = float(sim["control_rate"]), int(sim["substeps"]), sim["mode"]
-    fastest = 4.0 * controller.gamma * controller.energy
-    step = 1.0 / (rate * (substeps if mode == "continuous" else 1))
-    if not math.isfinite(fastest * step):  # no step resolves it: the gain is the culprit
-        raise ScenarioError(
-            "controller.gamma",
-            f"the PVFC coupling rate 4 gamma Ebar overflows (gamma = {controller.gamma:.4g}, "
-            f"Ebar = {controller.energy:.4g} J)",
-            "give a gamma (and an energy) of a moderate size, e.g. gamma = 1",
-        )
-    if fastest * step > MAX_RATE_STEP:
-        need = math.ceil(fastest * step * (substeps if mode == "continuous" else 1) / MAX_RATE_STEP)
-        key, fix = (
-            ("simulation.substeps", f"use substeps >= {need} or a smaller controller.gamma")
-            if mode == "continuous"
-            else ("simulation.control_rate", f"use control_rate >= {rate * need:g} Hz or a smaller gamma")
-        )
-        raise ScenarioError(
-            key,
-            f"the PVFC coupling rate 4 gamma Ebar = {fastest:.4g} 1/s is too fast for a step of {step:.3g} s "
-            f"(rate x step = {fastest * step:.3g} > {MAX_RATE_STEP})",
-            fix,
-        )
-    return AssumptionCheck(
-        f"PVFC coupling rate resolved by the step, 4 gamma Ebar x step (step {step:.3g} s)",
-        fastest * step,
-        "<",
-        MAX_RATE_STEP,
+    overflow = (
+        "controller.gamma",
+        f"the PVFC coupling rate 4 gamma Ebar overflows (gamma = {controller.gamma:.4g}, "
+        f"Ebar = {controller.energy:.4g} J)",
+        "give a gamma (and an energy) of a moderate size, e.g. gamma = 1",
+    )
+
+    def fix(continuous, step, need):
+        if continuous:
+            return "simulation.substeps", f"use substeps >= {need} or a smaller controller.gamma"
+        rate = float(scenario.data["simulation"]["control_rate"])
+        return "simulation.control_rate", f"use control_rate >= {rate * need:g} Hz or a smaller gamma"
+
+    return check_controller_rate(
+        scenario,
+        4.0 * controller.gamma * controller.energy,
+        "the PVFC coupling rate 4 gamma Ebar",
+        "PVFC coupling rate resolved by the step, 4 gamma Ebar x step",
+        fix,
+        overflow,
     )
 
 
