@@ -189,7 +189,12 @@ def test_exponential_update_is_the_matrix_exponential(final):
     q = traj.final_discrete_state.copy()
     cp = c.pack()
     h = 1.0 / c.control_rate
-    for oe, gain, gamma in ((int(cp[k.O_EST_E]), c.k3, c.gamma_motor), (int(cp[k.O_EST_M]), c.k4, c.gamma_fes)):
+    for oe, gain, gamma, og in (
+        (int(cp[k.O_EST_E]), c.k3, c.gamma_motor, k.GAMMA_E),
+        (int(cp[k.O_EST_M]), c.k4, c.gamma_fes, k.GAMMA_M),
+    ):
+        if q[oe + k.E_STALE]:  # the stack changed after the estimator's last advance, which computes them
+            k.period_matrices(cp, q, oe, gain, og)
         G = q[oe + k.E_G : oe + k.E_G + 25].reshape(5, 5)
         A = gain * np.diag(gamma) @ G
         E = q[oe + k.E_EXP : oe + k.E_EXP + 25].reshape(5, 5)

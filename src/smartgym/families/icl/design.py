@@ -199,6 +199,8 @@ class IclSwitchedController(Controller):
         # the empty stacks' blocks: expm(0) = I, phi1(0) = I
         k.refresh_estimator(cp, q, lay["est_e"], lay["stack_e"], 0, self.k3, k.GAMMA_E)
         k.refresh_estimator(cp, q, lay["est_m"], lay["stack_m"], 0, self.k4, k.GAMMA_M)
+        k.period_matrices(cp, q, lay["est_e"], self.k3, k.GAMMA_E)
+        k.period_matrices(cp, q, lay["est_m"], self.k4, k.GAMMA_M)
         return q
 
     def on_start(self, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:

@@ -42,7 +42,8 @@ Continuous state ``z = y[o:]`` (:data:`N_STATE`): Icos, Iq, IUe, IUm, then ae (5
 theta_m_hat (5) (the estimates have zero derivative in the engine's integrator: they change at the discrete
 update). Discrete state ``q``: :data:`Q_HEADER` slots, then the two estimators' blocks (:data:`EST_SIZE`
 each: G, c, the eigen-decomposition of G, the period's matrices expm(-A h), phi1(-A h) and the vector
-h phi1(-A h) b), the ring buffer, the two stacks, scratch; offsets in ``cp``.
+h phi1(-A h) b, computed at the estimator's first advance after its stack changed), the ring buffer, the two
+stacks, scratch; offsets in ``cp``.
 """
 
 from __future__ import annotations
@@ -79,9 +80,13 @@ Q_HEADER = 17
 # an estimator's block
 E_G, E_C, E_W, E_V, E_EXP, E_PHI, E_FB = 0, 25, 30, 35, 60, 85, 110
 # and for the stack's selection (offer_to_stack): the least (Y_i v)^2 over the stack, v the eigenvector of
-# lambda_min(G), and a flag set when step 2 found nothing to copy since the stack last changed
+# lambda_min(G) (-1 until the first offer after a change computes it), and a flag set when step 2 found nothing to
+# copy since the stack last changed
 E_PMIN, E_SETTLED = 115, 116
-EST_SIZE = 117
+# set when the stack has changed and the period's matrices (E_EXP, E_PHI, E_FB) are not yet those of its G and c:
+# they are computed when the estimator next advances (period_matrices), which is the first use of them
+E_STALE = 117
+EST_SIZE = 118
 RING_WIDTH = 6  # qd, q, Icos, Iq, IUe, IUm at a sample
 STACK_WIDTH = 6  # Y (5), U
 # scratch: a matrix, its eigenvectors and eigenvalues, a new estimate, the candidate entry, a saved entry, a
@@ -266,19 +271,44 @@ def _stack_sums(q, oe, ostack, n):
 @kernel
 def refresh_estimator(cp, q, oe, ostack, n, gain, og):
     """Recompute an estimator's block from its stack of n entries: G and c (eqs. 19-20), the eigenvalues
-    and eigenvectors of G (lambda_min for eqs. 21-22), and the period's matrices of the exponential update
-    (module docstring) from ``k Gamma^{1/2} G Gamma^{1/2} = V L V^T``."""
+    and eigenvectors of G (lambda_min for eqs. 21-22) and the least projection on the weakest one (for
+    :func:`best_swap`); the period's matrices of the exponential update are marked stale (:data:`E_STALE`) and
+    follow at the next advance (:func:`period_matrices`)."""
     sc = int(cp[O_SCRATCH])
     _stack_sums(q, oe, ostack, n)
     for i in range(P * P):
         q[sc + i] = q[oe + E_G + i]
     jacobi_eigen(q, sc, P, q, oe + E_W, q, oe + E_V)
+    q[oe + E_PMIN] = -1.0  # not known: best_swap, its only reader, computes it when it needs it
+    q[oe + E_SETTLED] = 0.0
+    q[oe + E_STALE] = 1.0
+
+
+@kernel(inline=True)
+def _least_projection(q, oe, ostack, n):
+    """The least ``(Y_i v)^2`` over the stack's n entries, v the eigenvector of lambda_min(G), into E_PMIN (for the
+    bound of :func:`best_swap`). Computed at the first offer after the stack changed, not in the period of the
+    change (the heaviest of a run): the same stack and v give the same bits, and a change undone or followed by
+    another before the next offer costs none."""
     pmin = math.inf
     for r in range(n):
         pr = _along_weakest(q, oe, ostack + r * STACK_WIDTH)
         pmin = min(pmin, pr * pr)
     q[oe + E_PMIN] = pmin
-    q[oe + E_SETTLED] = 0.0
+
+
+@kernel
+def period_matrices(cp, q, oe, gain, og):
+    """The period's matrices of the exponential update (module docstring) for the current G and c, from
+    ``k Gamma^{1/2} G Gamma^{1/2} = V L V^T``: expm(-A h), phi1(-A h) and h phi1(-A h) b.
+
+    Computed at the estimator's next advance after a change of its stack (:data:`E_STALE`), not in the period of
+    the change: the same inputs (G, c and the constants) give the same bits, and the work of a change, the
+    heaviest period of a run, is split over two periods (the second had only the law; a full stack's change
+    measured 4-5 us lighter, Runtime.step's p99 in benchmarks/README.md). Several changes before an advance (a
+    swap undone, step 2 of :func:`offer_to_stack`) cost one computation."""
+    sc = int(cp[O_SCRATCH])
+    q[oe + E_STALE] = 0.0
     # the symmetric similar matrix of A = k Gamma G
     for i in range(P):
         si = math.sqrt(cp[og + i])
@@ -354,11 +384,13 @@ def best_swap(cp, q, oe, ostack, n):
     than l_1, and none can raise lambda_min when ``l_1 = lambda_min(G)``. With v the eigenvector of
     ``lambda_min(G)``, the Rayleigh quotient bounds ``lambda_min(G_j) <= v^T G_j v = lambda_min(G) + (y v)^2 -
     (y_j v)^2``: only an entry with ``(y_j v)^2 < (y v)^2`` can leave, and a candidate with ``(y v)^2`` at most the
-    least over the stack (kept by :func:`refresh_estimator`) is turned down at the cost of one dot product."""
+    least over the stack (:func:`_least_projection`) is turned down at the cost of one dot product."""
     sc = int(cp[O_SCRATCH])
     cand = sc + SC_CAND
     pc = _along_weakest(q, oe, cand)
     pc *= pc
+    if q[oe + E_PMIN] < 0.0:  # the stack changed since the last offer
+        _least_projection(q, oe, ostack, n)
     if not pc > q[oe + E_PMIN]:
         return -1  # no entry can leave (bound above), the common case once the stack has settled
     h = sc + SC_MAT
@@ -532,8 +564,12 @@ def icl_update(cp, q, t, y, o, out, x, xd):
     lam = cp[LAM_THRESHOLD]
     # eqs. 17-18: an estimator moves while its subsystem is active, or, inactive, while it learns (21-22)
     if (not fes) or q[oe + E_W] >= lam:
+        if q[oe + E_STALE] != 0.0:
+            period_matrices(cp, q, oe, cp[K3], GAMMA_E)
         _advance_estimate(q, oe, int(cp[O_SCRATCH]), y, o + S_THE, o + S_AE)
     if fes or q[om + E_W] >= lam:
+        if q[om + E_STALE] != 0.0:
+            period_matrices(cp, q, om, cp[K4], GAMMA_M)
         _advance_estimate(q, om, int(cp[O_SCRATCH]), y, o + S_THM, o + S_AM)
     for i in range(P):
         y[o + S_AE + i] = 0.0
