@@ -145,7 +145,6 @@ class Runtime:
         from smartgym.engine.plant import N_PLANT
         from smartgym.engine.safety import O_STATE, S_TANK_T, make_io
         from smartgym.engine.simulator import torque_noise_samples
-        from smartgym.machines import ElbowMachine
 
         if plan.mode != "sampled":
             raise ValueError("a Runtime runs a sampled plan: build it with smartgym.runtime.sampled_plan")
@@ -156,7 +155,7 @@ class Runtime:
         self.scenario = scenario
         self.controller = ctrl
         self.kind = ctrl.kind
-        self.elbow = isinstance(plan.loop.machine, ElbowMachine)
+        self.elbow = plan.loop.machine.plant == "elbow"  # the machine says which plant it is
         self.dt = 1.0 / plan.control_rate
         n_steps = int(round(plan.duration * plan.control_rate))
         noise = torque_noise_samples(plan.torque_noise, plan.seed, n_steps)
@@ -433,11 +432,10 @@ class VirtualMachine:
         from smartgym.engine import virtual as v
         from smartgym.engine.closed_loop import make_work
         from smartgym.engine.plant import N_PLANT
-        from smartgym.machines import ElbowMachine
 
         self.plan = plan
         self.scenario = scenario
-        self.elbow = isinstance(plan.loop.machine, ElbowMachine)
+        self.elbow = plan.loop.machine.plant == "elbow"  # the machine says which plant it is
         self.dt = 1.0 / plan.control_rate
         self.substeps = int(plan.substeps)
         self._mp, self._up = plan.loop.machine.pack(), plan.loop.user.pack()

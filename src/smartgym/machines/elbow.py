@@ -34,6 +34,10 @@ class ElbowMachine:
     motor_gain: float
     torque_limit: float = math.inf
     kind_code = k.ELBOW
+    #: the compiled plant that moves this machine with its user (:class:`smartgym.runtime.VirtualMachine`): the
+    #: arm of eqs. 1-5 on the real line, driven by a muscle's response to the pulse width (eq. 3), which the
+    #: controller sends and does not measure
+    plant = "elbow"
 
     def pack(self) -> np.ndarray:
         mp = np.zeros(k.ELBOW_SIZE)

@@ -32,6 +32,10 @@ class RotaryMachine:
     inertia: PeriodicFunction
     torque_limit: float = math.inf
     kind_code = k.ROTARY
+    #: the compiled plant that moves this machine with its user (:class:`smartgym.runtime.VirtualMachine`): a crank
+    #: on the circle (Part I eq. 1) under the user's measured force; the machine's own dynamics are read from
+    #: ``pack()`` by its ``kind_code``, so a new kind of crank keeps this plant
+    plant = "crank"
 
     def pack(self) -> np.ndarray:
         return np.concatenate([k.port(self.kind_code, self.torque_limit), self.inertia.packed])
