@@ -22,17 +22,7 @@ from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, TANK_THRESHOLD_DEFAUL
 from smartgym.machines import ConstantInertiaMachine, ElbowMachine, RotaryMachine
 from smartgym.objectives import ModifiedPower
 from smartgym.scenarios import Scenario, ScenarioError
-from smartgym.users import (
-    AffineHillUser,
-    DamperUser,
-    Effort,
-    ExponentialHillUser,
-    FesMuscle,
-    HillUser,
-    RandomUser,
-    RecordedUser,
-    User,
-)
+from smartgym.users import User
 
 
 @dataclass(frozen=True)
@@ -93,33 +83,29 @@ def build_machine(d: dict) -> RotaryMachine | ElbowMachine:
     return RotaryMachine(PeriodicFunction.from_spec(d["inertia"]), limit)
 
 
-def build_hill(d: dict, effort: Effort | None = None) -> HillUser:
-    """A Hill surface from a table with kind "hill" (a(x), b(x), Part I eq. 4) or "exponential"."""
-    if d.get("kind", "hill") == "exponential":
-        return ExponentialHillUser(float(d["a"]), float(d["b"]), effort)
-    return AffineHillUser(PeriodicFunction.from_spec(d["a"]), PeriodicFunction.from_spec(d["b"]), effort)
+def build_hill(d: dict, effort=None):
+    """A Hill surface from a table with kind "hill" (a(x), b(x), Part I eq. 4) or "exponential" (the Hill
+    model's, :func:`smartgym.users.hill.scenario.surface`)."""
+    from smartgym.users.hill.scenario import surface
+
+    return surface(d, effort)
+
+
+def _user_model(d: dict):
+    """The registered model of ``user.kind`` (:mod:`smartgym.users.registry`)."""
+    from smartgym.users.registry import model_of, user_kinds
+
+    try:
+        return model_of(d["kind"])
+    except KeyError:
+        raise ScenarioError(
+            "user.kind", f"unknown user kind {d['kind']!r}", "choose one of " + ", ".join(map(repr, user_kinds()))
+        ) from None
 
 
 def build_user(d: dict, seed: int, base_dir: Path) -> User:
-    """The simulated user of [user]: the truth, which the controller never reads."""
-    kind = d["kind"]
-    if kind in ("hill", "exponential"):
-        effort = Effort(**d["effort"]) if "effort" in d else None
-        return build_hill(d, effort)
-    if kind == "damper":
-        return DamperUser(float(d["c"]))
-    if kind == "fes_muscle":
-        fatigue = Effort(**d["fatigue"]) if "fatigue" in d else None
-        return FesMuscle(float(d["effectiveness"]), float(d["pulse_width_max"]), fatigue)
-    if kind == "random":
-        return RandomUser(float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"]))
-    if kind == "recorded":
-        path = Path(d["file"])
-        after = d.get("after_end", "refuse")
-        return RecordedUser.from_csv(
-            path if path.is_absolute() else base_dir / path, "hold" if after == "refuse" else after
-        )
-    raise ScenarioError("user.kind", f"unknown user kind {kind!r}")
+    """The simulated user of [user]: the truth, which the controller never reads. Its model builds it."""
+    return _user_model(d).load("build")(d, seed, base_dir)
 
 
 @dataclass(frozen=True)
@@ -192,8 +178,9 @@ def build(scenario: Scenario) -> Plan:
     record_every = _record_every(sim)
     _check_budget(scenario, controller, user, len(BASE_COLUMNS) + len(controller.output_columns), record_every)
     _check_plant_step(scenario, machine, user)
-    if isinstance(user, RecordedUser):
-        _check_recording(scenario, user)
+    check_user = _user_model(scenario.data["user"]).load("check")
+    if check_user is not None:
+        check_user(scenario, user)
     check = family.load("assumptions")
     assumptions = tuple(check(scenario, parts, controller)) if check is not None else ()
     noise = float(sim.get("torque_noise", 0.0))
@@ -406,8 +393,9 @@ def _check_budget(scenario: Scenario, controller, user: User, columns: int, ever
     :data:`MAX_RECORD_BYTES`: the plant's RK4 steps (control periods x substeps, in both modes), and the arrays
     the engine allocates (engine.simulator.run, engine.safety.make_io): the record of one row per output sample
     (``simulation.output_rate``) and, when decimated, a full-rate buffer of at most DECIMATION_CHUNK rows; the
-    torque noise, one value per control period; a delay fault's buffer, 3 values per period of delay; the
-    recording, 2 values per row; the extremum search's log, 2 values per experiment."""
+    torque noise, one value per control period; a delay fault's buffer, 3 values per period of delay; what the
+    user holds (``User.memory_items``: a recording, 2 values per row); the extremum search's log, 2 values per
+    experiment."""
     from smartgym.engine.simulator import DECIMATION_CHUNK
 
     sim = scenario.data["simulation"]
@@ -453,9 +441,7 @@ def _check_budget(scenario: Scenario, controller, user: User, columns: int, ever
         n_delay = math.ceil(size * rate) + 2
         items.append((3.0 * n_delay * 8.0, f"faults[{i}].size", f"the buffer of a {size:g} s delay",
                       "give a shorter delay"))  # fmt: skip
-    if isinstance(user, RecordedUser):
-        items.append((2.0 * len(user.t) * 8.0, "user.file", f"the recording ({len(user.t)} rows)",
-                      "give a shorter recording"))  # fmt: skip
+    items += user.memory_items()
     items += controller.memory_items()
     total = sum(b for b, *_ in items)
     if total > MAX_RECORD_BYTES:
@@ -475,33 +461,13 @@ def _least_inertia(machine) -> float:
 def _plant_rates(scenario: Scenario, machine, user: User) -> list[tuple[str, float, str]]:
     """The fastest rates (1/s) of the plant's own dynamics, each with its key and what it is: a damping d over
     the least inertia M (d / M: the decay rate of M v' = -d v), a stiffness k (sqrt(k / M): the frequency of
-    M x'' = -k x), and the angular frequency 2 pi f of a force that varies in time. The damping of a Hill user
-    is its slope b(x) (Part I eq. 4), or a b at rest for tau = b exp(-a v) (Kapadia et al. eq. 2), times the
-    largest effort factor."""
+    M x'' = -k x), and the angular frequency 2 pi f of a force that varies in time. The user's are its model's
+    (``rates`` of :class:`smartgym.users.registry.UserModel`: a Hill user's slope, Part I eq. 4, a damper's c,
+    a random force's fastest component...)."""
     m = _least_inertia(machine)
-    u = scenario.data["user"]
-    out: list[tuple[str, float, str]] = []
-    effort = u.get("effort")
-    e_max = 1.0
-    if effort is not None:
-        if effort["kind"] == "step":
-            e_max = max(1.0, float(effort["factor"]))
-        elif effort["kind"] == "fluctuating":
-            e_max = 1.0 + float(effort["amplitude"])
-            f = float(np.max(Effort(**effort).tail()[: int(effort["components"])]))
-            out.append(("user.effort.bandwidth", 2.0 * math.pi * f, f"the effort's fluctuation at {f:.4g} Hz"))
-    if u["kind"] == "damper":
-        out.append(("user.c", float(u["c"]) / m, f"the damping c / M_min = {u['c']:.4g} / {m:.4g}"))
-    elif u["kind"] == "hill":
-        b = float(np.max(PeriodicFunction.from_spec(u["b"])(np.linspace(0.0, 2 * math.pi, 1024, endpoint=False))))
-        out.append(("user.b", e_max * b / m, f"the Hill slope max b(x) / M_min = {e_max * b:.4g} / {m:.4g}"))
-    elif u["kind"] == "exponential":
-        ab = e_max * float(u["a"]) * float(u["b"])
-        out.append(("user.b", ab / m, f"the slope a b / M_min = {ab:.4g} / {m:.4g} at rest"))
-    elif u["kind"] == "random":
-        n = int(u["components"])
-        f = float(np.max(user.pack()[7 : 7 + n]))  # the frequencies, after head, amplitude and count
-        out.append(("user.bandwidth", 2.0 * math.pi * f, f"the random force's component at {f:.4g} Hz"))
+    d = scenario.data["user"]
+    user_rates = _user_model(d).load("rates")
+    out: list[tuple[str, float, str]] = list(user_rates(d, user, m)) if user_rates is not None else []
     if isinstance(machine, ElbowMachine):
         damping = machine.b_v + machine.b_d
         key = "machine.b_v" if machine.b_v >= machine.b_d else "machine.b_d"
@@ -509,63 +475,6 @@ def _plant_rates(scenario: Scenario, machine, user: User) -> list[tuple[str, flo
         out.append(("machine.k_e1", math.sqrt(abs(machine.k_e1) / m), "the stiffness sqrt(|k_e1| / J)"))
         out.append(("machine.mgl", math.sqrt(machine.mgl / m), "gravity's stiffness sqrt(mgl / J)"))
     return out
-
-
-#: how far (in steps) a recording's row may lie from the integration grid and still count as on it
-GRID_TOLERANCE = 1e-6
-
-
-def _off_grid(times: np.ndarray, step: float) -> np.ndarray:
-    """The entries of ``times`` that do not lie on the grid of multiples of ``step``."""
-    n = times / step
-    return np.abs(n - np.round(n)) > GRID_TOLERANCE * np.maximum(1.0, 1e-9 * np.abs(n))
-
-
-def _check_recording(scenario: Scenario, user: RecordedUser) -> None:
-    """A recording covers the run, from t = 0 to its end, or says what follows it (user.after_end); and its
-    kinks, the rows' times, fall on the plant's step grid. RK4 integrates a force that is linear over each step
-    exactly in time (its stages at t, t + h/2, t + h); a kink inside a step breaks its order: measured, a 1 kHz
-    recording whose rows lie mid-step integrates with a ledger residual 86 times that of the same rows on the
-    grid (docs/reliability.md)."""
-    sim = scenario.data["simulation"]
-    duration, rate, substeps = float(sim["duration"]), float(sim["control_rate"]), int(sim["substeps"])
-    after = scenario.get("user.after_end", "refuse")
-    name = Path(user.source).name
-    if user.t[0] > 0.0:
-        raise ScenarioError(
-            "user.file",
-            f"{name} starts at t = {user.t[0]:.9g} s, after the run's start: the force before it is unknown",
-            "shift its times so that the first row is at t = 0 (or before)",
-        )
-    if user.t[-1] < duration and after == "refuse":
-        raise ScenarioError(
-            "user.file",
-            f"{name} ends at t = {user.t[-1]:.9g} s, before the run's end at {duration:.9g} s",
-            "give a recording of the whole run, or say what follows its end: user.after_end = 'hold', 'zero' or "
-            "'repeat'",
-        )
-    t, _ = user.knots()
-    times = np.asarray(t)
-    if after == "repeat" and times[-1] < duration:
-        times = np.append(times, times[-1] - times[0])  # the period: the repeated rows then lie on the grid too
-    else:
-        times = times[(times > 0.0) & (times < duration)]
-    bad = _off_grid(times, 1.0 / (rate * substeps))
-    if not bad.any():
-        return
-    first = float(times[np.argmax(bad)])
-    fits = [s for s in range(substeps + 1, 65) if not _off_grid(times, 1.0 / (rate * s)).any()]
-    fix = (
-        f"use simulation.substeps = {fits[0]} (a step of {1.0 / (rate * fits[0]):.4g} s), or resample the recording"
-        if fits
-        else f"resample the recording onto multiples of the integration step {1.0 / (rate * substeps):.4g} s"
-    )
-    raise ScenarioError(
-        "user.file",
-        f"{name} has a row at t = {first:.9g} s, inside an integration step of {1.0 / (rate * substeps):.4g} s: RK4 "
-        "cannot resolve the force's kink there",
-        fix,
-    )
 
 
 def _check_plant_step(scenario: Scenario, machine, user: User) -> None:

@@ -36,6 +36,8 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from smartgym.users.registry import CRANK, kinds_acting_on
+
 #: the built-in families, in the order of the scenario reference: one line per family
 BUILTIN: tuple[str, ...] = (
     "smartgym.families.velocity_field",
@@ -50,9 +52,11 @@ BUILTIN: tuple[str, ...] = (
 #: the entry-point group through which installed packages register families
 ENTRY_POINT_GROUP = "smartgym.families"
 
-#: the machines a crank controller runs on, and the users that push a crank (not a stimulated muscle)
+#: the machines a crank controller runs on
 CRANK_MACHINES = ("rotary", "constant_inertia")
-CRANK_USERS = ("hill", "exponential", "damper", "random", "recorded")
+#: the users that push a crank (not a stimulated muscle): the registered user models' that act on a crank, read
+#: at each use (:func:`smartgym.users.registry.kinds_acting_on`), so a model registered later is taken
+CRANK_USERS = kinds_acting_on(CRANK)
 
 
 @dataclass(frozen=True)

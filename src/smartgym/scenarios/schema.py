@@ -669,109 +669,6 @@ MACHINE = KindTable(
     ),
 )
 
-EFFORT = KindTable(
-    {
-        "step": Kind(
-            "The user's force is multiplied by factor from time at on.",
-            (
-                Field("at", NONNEGATIVE, "s", "Time of the step."),
-                Field("factor", NONNEGATIVE, "1", "Multiplier of the force after the step."),
-            ),
-        ),
-        "decay": Kind(
-            "Fatigue: the force multiplier decays exponentially from 1 towards floor, from time start.",
-            (
-                Field("rate", NONNEGATIVE, "1/s", "Decay rate of the multiplier."),
-                Field("floor", FRACTION, "1", "Multiplier reached in the long run."),
-                Field("start", NONNEGATIVE, "s", "Time the decay begins.", 0),
-            ),
-        ),
-        "fluctuating": Kind(
-            "A person holding a 'constant' effort (Part II Sec. V): the force multiplier wanders smoothly "
-            "around 1, 1 + amplitude * (a sum of sinusoids of random frequency and phase, weights summing to 1).",
-            (
-                Field("amplitude", Number(ge=0, lt=1), "1", "Largest relative departure of the multiplier from 1."),
-                Field("bandwidth", POSITIVE, "Hz", "Highest frequency of the fluctuation."),
-                Field("components", COMPONENTS, "", "Number of sinusoids.", 16),
-                Field("seed", SEED, "", "Seed of the frequencies, phases and weights.", Ref("simulation.seed")),
-            ),
-        ),
-    }
-)
-
-_EFFORT_FIELD = Field("effort", EFFORT, "", "How the user's force changes over the session.", OPTIONAL)
-
-USER = KindTable(
-    {
-        "hill": Kind(
-            "Hill surface tau = a(x) - b(x) xdot (Part I eq. 4).",
-            (
-                Field("a", Periodic(), "N m", "Isometric torque a(x)."),
-                Field("b", Periodic(), "N m s/rad", "Velocity slope b(x)."),
-                _EFFORT_FIELD,
-            ),
-        ),
-        "exponential": Kind(
-            "Exponential force-velocity law tau = b exp(-a xdot).",
-            (
-                Field("a", POSITIVE, "s/rad", "Velocity decay constant a."),
-                Field("b", POSITIVE, "N m", "Isometric torque b."),
-                _EFFORT_FIELD,
-            ),
-        ),
-        "damper": Kind(
-            "A passive viscous load F = -c xdot (not a person: a test load).",
-            (Field("c", NONNEGATIVE, "N m s/rad", "Damping coefficient."),),
-        ),
-        "random": Kind(
-            "Band-limited random torque: a sum of sinusoids of random phase.",
-            (
-                Field("amplitude", NONNEGATIVE, "N m", "Bound of the torque's magnitude (never exceeded)."),
-                Field("bandwidth", POSITIVE, "Hz", "Highest frequency of the components."),
-                Field("components", COMPONENTS, "", "Number of sinusoids.", 16),
-                Field("seed", SEED, "", "Seed of the phases and frequencies.", Ref("simulation.seed")),
-            ),
-        ),
-        "fes_muscle": Kind(
-            "A muscle driven by electrical stimulation (Allen, Stubbs & Dixon eq. 4): torque b_m u_m for the "
-            "delivered pulse width u_m, which is the command clipped to [0, pulse_width_max]. For machine.kind = "
-            "'elbow'.",
-            (
-                Field(
-                    "effectiveness", POSITIVE, "N m/us", "Muscle control effectiveness b_m (unknown to the controller)."
-                ),
-                Field("pulse_width_max", POSITIVE, "us", "Largest pulse width the stimulator delivers.", 300.0),
-                Field("fatigue", EFFORT, "", "How b_m changes over the session (a decay: the muscle tires).", OPTIONAL),
-            ),
-        ),
-        "recorded": Kind(
-            "A recorded torque F(t), linearly interpolated.",
-            (
-                Field(
-                    "file",
-                    FilePath(csv_series, "a CSV file of (t, F) rows"),
-                    "",
-                    "CSV of (t in s, F in N m), relative to the scenario file's folder: UTF-8, rows ended by a "
-                    "line feed (or CR LF), each two decimal numbers (no quotes, nan or inf) separated by one comma, "
-                    "blanks and tabs allowed around them; blank lines and lines starting with # skipped; an optional "
-                    "header of two names first; t strictly increasing, from t <= 0; no other control or separator "
-                    "character (smartgym.users.recorded). Every row's time inside the run must fall on the "
-                    "integration step's grid 1/(control_rate substeps), where RK4 resolves the force's kinks.",
-                ),
-                Field(
-                    "after_end",
-                    Choice(("refuse", "hold", "zero", "repeat")),
-                    "",
-                    "A recording that ends before the run: refuse it, or hold its last value, ramp to 0 over one "
-                    "more interval of its last two rows', or ramp back to its first value over that interval and "
-                    "repeat it.",
-                    "refuse",
-                ),
-            ),
-        ),
-    }
-)
-
 OBJECTIVE = Table(
     (Field("rho", POSITIVE, "1", "Parameter rho of the objective (rho = 1: the mechanical power F xdot).", 1.0),)
 )
@@ -828,22 +725,37 @@ GAIN_CONDITION = Field(
 )
 
 
-class RegisteredKinds(Mapping):
-    """The kinds of [controller]: those of the registered families (:mod:`smartgym.families`), each family's
-    ``schema``, read when first needed (so that this module imports no family, and a family registered later,
-    a plug-in, is a valid kind as soon as it is registered)."""
+def _family_kinds() -> dict[str, Kind]:
+    from smartgym.families.registry import families
 
-    def __init__(self) -> None:
+    kinds: dict[str, Kind] = {}
+    for family in families():
+        kinds.update(family.kind_schemas())
+    return kinds
+
+
+def _user_kinds() -> dict[str, Kind]:
+    from smartgym.users.registry import models
+
+    kinds: dict[str, Kind] = {}
+    for model in models():
+        kinds.update(model.kind_schemas())
+    return kinds
+
+
+class RegisteredKinds(Mapping):
+    """The kinds of a table whose kinds are registered: by default [controller]'s, those of the registered
+    families (:mod:`smartgym.families`), each family's ``schema``; ``source`` gives another registry's (the user
+    models', :mod:`smartgym.users.registry`). Read when first needed (so that this module imports no family or
+    model, and one registered later, a plug-in, is a valid kind as soon as it is registered)."""
+
+    def __init__(self, source: Callable[[], dict[str, Kind]] = _family_kinds) -> None:
+        self._source = source
         self._kinds: dict[str, Kind] | None = None
 
     def _all(self) -> dict[str, Kind]:
         if self._kinds is None:
-            from smartgym.families.registry import families
-
-            kinds: dict[str, Kind] = {}
-            for family in families():
-                kinds.update(family.kind_schemas())
-            self._kinds = kinds
+            self._kinds = self._source()
         return self._kinds
 
     def forget(self) -> None:
@@ -866,6 +778,15 @@ CONTROLLER = KindTable(_CONTROLLER_KINDS)
 def forget_controller_kinds() -> None:
     """Called by the family registry when a family is registered: the kinds are read again."""
     _CONTROLLER_KINDS.forget()
+
+
+USER_KINDS = RegisteredKinds(_user_kinds)
+USER = KindTable(USER_KINDS)
+
+
+def forget_user_kinds() -> None:
+    """Called by the user models' registry when a model is registered: the kinds are read again."""
+    USER_KINDS.forget()
 
 
 SAFETY = Table(

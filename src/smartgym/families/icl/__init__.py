@@ -2,6 +2,7 @@
 
 from smartgym.families.registry import Family
 from smartgym.reproductions import Reproduction
+from smartgym.users.registry import STIMULATION, kinds_acting_on
 
 #: the paper's results, with checks (the module loads only when it runs)
 REPRODUCTION = Reproduction(
@@ -19,7 +20,7 @@ FAMILY = Family(
     summarize="smartgym.families.icl.summary:summarize",
     figures=("smartgym.families.icl.figures",),
     reproductions=("smartgym.families.icl:REPRODUCTION",),
-    accepts={"machine.kind": ("elbow",), "user.kind": ("fes_muscle",), "reference.kind": ("trajectory",)},
+    accepts={"machine.kind": ("elbow",), "user.kind": kinds_acting_on(STIMULATION), "reference.kind": ("trajectory",)},
     why={
         "machine.kind": "the switched FES/motor controller drives an elbow (Allen, Stubbs & Dixon eqs. 1-5)",
         "user.kind": "it stimulates the user's muscle (eq. 4)",
