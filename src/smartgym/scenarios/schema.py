@@ -673,48 +673,6 @@ OBJECTIVE = Table(
     (Field("rho", POSITIVE, "1", "Parameter rho of the objective (rho = 1: the mechanical power F xdot).", 1.0),)
 )
 
-REFERENCE = KindTable(
-    {
-        "optimal": Kind("The velocity field that optimizes the objective on the Hill surface the controller assumes."),
-        "constant": Kind("A constant velocity.", (Field("value", POSITIVE, "rad/s", "The velocity."),)),
-        "field": Kind("A given velocity field V(x).", (Field("v", Periodic(), "rad/s", "The velocity field V(x)."),)),
-        "trajectory": Kind(
-            "A position trajectory, the biceps curl q_d = offset + amplitude (1 - cos(2 pi t / period)) (Allen, "
-            "Stubbs & Dixon Sec. V: pi/9 + 7 pi/36 (1 - cos(pi t / 10))); for the icl_switched controller.",
-            (
-                Field("offset", ANY, "rad", "Angle at the start and the end of each curl.", 0.3490658503988659),
-                Field("amplitude", POSITIVE, "rad", "Half the curl's range.", 0.6108652381980153),
-                Field("period", POSITIVE, "s", "Duration of one curl (flexion then extension).", 20.0),
-            ),
-        ),
-        "extremum_search": Kind(
-            "The set-point that maximizes the measured objective tau xdot^rho, found online by experiments on "
-            "the running machine (Kapadia et al. Sec. V; for the rise controller).",
-            (
-                Field("method", Choice(("brent",)), "", "Brent's minimization of minus the objective.", "brent"),
-                Field(
-                    "bracket",
-                    ArrayOf(POSITIVE, 2, 2),
-                    "rad/s",
-                    "[lo, hi], 0 < lo < hi: the interval searched.",
-                ),
-                Field("settle_time", POSITIVE, "s", "Wait after each new set-point before measuring.", 20.0),
-                Field("average_time", POSITIVE, "s", "Length of each measurement of the average objective.", 5.0),
-                Field("tolerance", POSITIVE, "rad/s", "Brent's absolute tolerance on the set-point.", 0.05),
-                Field(
-                    "smoothing",
-                    POSITIVE,
-                    "s",
-                    "Time constant of each of the four lags from set-point to desired velocity.",
-                    1.5,
-                ),
-                Field("max_evaluations", Integer(ge=1), "", "Most experiments the search may run.", 40),
-            ),
-        ),
-    },
-    default="optimal",
-)
-
 GAIN_CONDITION = Field(
     "gain_condition",
     Choice(("refuse", "report")),
@@ -732,6 +690,12 @@ def _family_kinds() -> dict[str, Kind]:
     for family in families():
         kinds.update(family.kind_schemas())
     return kinds
+
+
+def _reference_kinds() -> dict[str, Kind]:
+    from smartgym.references.registry import models
+
+    return {model.kind: model.kind_schema() for model in models()}
 
 
 def _user_kinds() -> dict[str, Kind]:
@@ -787,6 +751,15 @@ USER = KindTable(USER_KINDS)
 def forget_user_kinds() -> None:
     """Called by the user models' registry when a model is registered: the kinds are read again."""
     USER_KINDS.forget()
+
+
+REFERENCE_KINDS = RegisteredKinds(_reference_kinds)
+REFERENCE = KindTable(REFERENCE_KINDS, default="optimal")
+
+
+def forget_reference_kinds() -> None:
+    """Called by the reference registry when a kind is registered: the kinds are read again."""
+    REFERENCE_KINDS.forget()
 
 
 SAFETY = Table(

@@ -1,6 +1,7 @@
 """Switched FES/motor control with integral concurrent learning (Allen, Stubbs & Dixon 2020)."""
 
 from smartgym.families.registry import Family
+from smartgym.references.registry import TRAJECTORY, kinds_providing
 from smartgym.reproductions import Reproduction
 from smartgym.users.registry import STIMULATION, kinds_acting_on
 
@@ -20,7 +21,11 @@ FAMILY = Family(
     summarize="smartgym.families.icl.summary:summarize",
     figures=("smartgym.families.icl.figures",),
     reproductions=("smartgym.families.icl:REPRODUCTION",),
-    accepts={"machine.kind": ("elbow",), "user.kind": kinds_acting_on(STIMULATION), "reference.kind": ("trajectory",)},
+    accepts={
+        "machine.kind": ("elbow",),
+        "user.kind": kinds_acting_on(STIMULATION),
+        "reference.kind": kinds_providing(TRAJECTORY),
+    },
     why={
         "machine.kind": "the switched FES/motor controller drives an elbow (Allen, Stubbs & Dixon eqs. 1-5)",
         "user.kind": "it stimulates the user's muscle (eq. 4)",

@@ -72,13 +72,12 @@ def build(scenario: Scenario, parts):
     """The design from [controller] and the curl of [reference]; of the machine and the user only what the
     controller knows is read: theta0, the motor's gain and the stimulator's range."""
     from smartgym.families.icl.design import IclSwitchedController
-    from smartgym.references.trajectory import CurlTrajectory
+    from smartgym.references.registry import TRAJECTORY, build_reference
 
     c = scenario.data["controller"]
-    r = scenario.data["reference"]
     names = ("k1", "k2", "k3", "k4", "k_m", "alpha", "eigen_threshold", "window", "stack_interval")
     return IclSwitchedController.design(
-        CurlTrajectory(float(r["offset"]), float(r["amplitude"]), float(r["period"])),
+        build_reference(scenario.data["reference"], TRAJECTORY),
         **{n: float(c[n]) for n in names},
         gamma_motor=tuple(c["gamma_motor"]),
         gamma_fes=tuple(c["gamma_fes"]),

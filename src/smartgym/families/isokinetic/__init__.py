@@ -1,6 +1,7 @@
 """Isokinetic exercise (constant velocity), as isokinetic dynamometers run it: a baseline every comparison needs."""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+from smartgym.references.registry import SET_POINT, kinds_providing
 
 FAMILY = Family(
     name="isokinetic",
@@ -9,7 +10,7 @@ FAMILY = Family(
     build="smartgym.families.isokinetic.scenario:build",
     assumptions="smartgym.families.isokinetic.scenario:assumptions",
     summarize="smartgym.families.isokinetic.summary:summarize",
-    accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": ("constant",)},
+    accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": kinds_providing(SET_POINT)},
     why={"reference.kind": "an isokinetic machine holds a set speed: give [reference] kind = 'constant', value = V_c"},
     measures_force=False,
     doc="Constant velocity: a PI velocity loop that only resists, with a torque limit (dynamometers' concentric mode).",

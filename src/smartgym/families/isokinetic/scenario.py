@@ -34,7 +34,9 @@ def build(scenario: Scenario, parts):
     from smartgym.families.isokinetic.design import IsokineticController
 
     c = scenario.data["controller"]
-    velocity = float(scenario.get("reference.value"))
+    from smartgym.references.registry import SET_POINT, build_reference
+
+    velocity = build_reference(scenario.data["reference"], SET_POINT)
     if not velocity > 0.0:
         raise ScenarioError("reference.value", f"must be > 0 (the set speed V_c, rad/s), got {velocity:g}")
     return IsokineticController(velocity, float(c["kp"]), float(c["ki"]), float(c.get("torque_max", math.inf)))

@@ -2,6 +2,7 @@
 comparison needs."""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+from smartgym.references.registry import SELF, kinds_providing
 
 FAMILY = Family(
     name="isotonic",
@@ -10,7 +11,7 @@ FAMILY = Family(
     build="smartgym.families.isotonic.scenario:build",
     assumptions="smartgym.families.isotonic.scenario:assumptions",
     summarize="smartgym.families.isotonic.summary:summarize",
-    accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": ("optimal",)},
+    accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": kinds_providing(SELF)},
     why={"reference.kind": "an isotonic load imposes a torque and follows no reference: leave out [reference]"},
     measures_force=False,
     doc="Constant resisting torque (weight stacks, braked ergometers).",

@@ -1,6 +1,7 @@
 """Robust (RISE) velocity tracking with an online extremum search (Kapadia, Tatlicioglu & Dawson 2009)."""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+from smartgym.references.registry import SET_POINT, SET_POINT_SEARCH, kinds_providing
 from smartgym.reproductions import Reproduction
 
 #: the paper's results, with checks (the module loads only when it runs)
@@ -22,7 +23,7 @@ FAMILY = Family(
     accepts={
         "machine.kind": CRANK_MACHINES,
         "user.kind": CRANK_USERS,
-        "reference.kind": ("extremum_search", "constant"),
+        "reference.kind": kinds_providing(SET_POINT_SEARCH, SET_POINT),
     },  # fmt: skip
     why={"reference.kind": "the rise controller tracks a velocity set-point (Kapadia Sec. V), not a field"},
     doc="Kapadia, Tatlicioglu & Dawson: RISE tracking and the online Brent search.",

@@ -24,21 +24,14 @@ def build(scenario: Scenario, parts):
     """The RISE design from [controller] and its reference; neither the machine nor the user is read here (J is
     unknown, tau is measured)."""
     from smartgym.families.rise.design import ConstantSetpoint, ExtremumSearch, RiseController
+    from smartgym.references.registry import SET_POINT, SET_POINT_SEARCH, build_reference, provides
 
     c = scenario.data["controller"]
     ref = scenario.data.get("reference", {})
-    if ref.get("kind") == "extremum_search":
-        reference = ExtremumSearch(
-            (float(ref["bracket"][0]), float(ref["bracket"][1])),
-            float(ref["settle_time"]),
-            float(ref["average_time"]),
-            float(ref["tolerance"]),
-            float(ref["smoothing"]),
-            int(ref["max_evaluations"]),
-            ref["method"],
-        )
+    if provides(ref.get("kind", "optimal"), SET_POINT_SEARCH):  # the search's settings (Sec. V)
+        reference = ExtremumSearch(**build_reference(ref, SET_POINT_SEARCH))
     else:
-        reference = ConstantSetpoint(float(ref["value"]))
+        reference = ConstantSetpoint(build_reference(ref, SET_POINT))
     return RiseController.design(float(c["ks"]), float(c["beta"]), reference, parts.objective.rho)
 
 

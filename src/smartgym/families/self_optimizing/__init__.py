@@ -2,6 +2,7 @@
 training and optimal fields, and the excitation supervisor that switches them."""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+from smartgym.references.registry import SELF, kinds_providing
 from smartgym.reproductions import Reproduction
 
 #: the paper's results, with checks (the module loads only when it runs)
@@ -20,7 +21,7 @@ FAMILY = Family(
     summarize="smartgym.families.self_optimizing.summary:summarize",
     figures=("smartgym.families.self_optimizing.figures",),
     reproductions=("smartgym.families.self_optimizing:REPRODUCTION",),
-    accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": ("optimal",)},
+    accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": kinds_providing(SELF)},
     why={"reference.kind": "the self-optimizing controller generates its own reference (Part II Sec. IV)"},
     doc="Li & Horowitz Part II: identification of the Hill surface and optimal exercise.",
 )

@@ -2,6 +2,7 @@
 dynamic damping form (Theorem 2), tracking a given or the power-optimal velocity field."""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
+from smartgym.references.registry import SELF, VELOCITY_FIELD, kinds_providing
 from smartgym.reproductions import Reproduction
 
 #: the paper's results, with checks (the module loads only when it runs)
@@ -22,7 +23,7 @@ FAMILY = Family(
     accepts={
         "machine.kind": CRANK_MACHINES,
         "user.kind": CRANK_USERS,
-        "reference.kind": ("optimal", "constant", "field"),
+        "reference.kind": kinds_providing(SELF, VELOCITY_FIELD),
     },  # fmt: skip
     why={"reference.kind": "a velocity field controller tracks a velocity field (Part I Sec. II-C)"},
     doc="Li & Horowitz Part I: PVFC and dynamic damping.",

@@ -77,21 +77,24 @@ def assumed_hill(scenario: Scenario, user):
     )
 
 
+def _tracks_own(scenario: Scenario) -> bool:
+    """Whether [reference] is the controller's own, V* of the assumed surface: a kind that provides no velocity
+    field (the registry's ``self``, kind "optimal")."""
+    from smartgym.references.registry import VELOCITY_FIELD, provides
+
+    return not provides(scenario.get("reference.kind", "optimal"), VELOCITY_FIELD)
+
+
 def build_reference(d: dict, objective, hill):
-    """The desired velocity field of [reference]; "optimal" is V* of the assumed Hill surface (eq. 6)."""
-    from smartgym.circle import PeriodicFunction
-    from smartgym.references import ConstantField, PeriodicField
+    """The desired velocity field of [reference]: the field of any kind that provides one (a constant, a given
+    V(x), a third party's generator: :mod:`smartgym.references.registry`), else V* of the assumed Hill surface
+    (eq. 6)."""
+    from smartgym.references.registry import VELOCITY_FIELD, reference_of
 
-    kind = d.get("kind", "optimal")
-    if kind == "constant":
-        return ConstantField(float(d["value"]))
-    if kind == "field":
-        return PeriodicField(PeriodicFunction.from_spec(d["v"]))
+    model = reference_of(d.get("kind", "optimal"))
+    if VELOCITY_FIELD in model.provides:
+        return model.build(VELOCITY_FIELD, d)
     return objective.optimal_field(hill)
-
-
-#: the key of the velocity a reference of each kind gives, named when the design refuses "reference"
-_REFERENCE_VALUE = {"constant": "reference.value", "field": "reference.v"}
 
 
 def build(scenario: Scenario, parts):
@@ -101,7 +104,7 @@ def build(scenario: Scenario, parts):
     from smartgym.families.velocity_field.design import VelocityFieldController
 
     c = scenario.data["controller"]
-    optimal = scenario.get("reference.kind", "optimal") == "optimal"
+    optimal = _tracks_own(scenario)
     hill = assumed_hill(scenario, parts.user) if c["kind"] == "dynamic_damping" or optimal else None
     field = build_reference(scenario.data.get("reference", {}), parts.objective, hill)
     try:
@@ -120,7 +123,9 @@ def build(scenario: Scenario, parts):
         # Part I's checks of V_d (Assumption 1) name the [reference] table: for a given velocity, name its key
         key = err.key
         if key == "reference":
-            key = _REFERENCE_VALUE.get(scenario.get("reference.kind", "optimal"), key)
+            from smartgym.references.registry import reference_of
+
+            key = reference_of(scenario.get("reference.kind", "optimal")).value_key or key
         raise ScenarioError(key, err.problem) from None
 
 
