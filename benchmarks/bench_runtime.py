@@ -8,7 +8,7 @@ by the periods; it includes the plant's integration and the record, which ``step
 floor of any call from Python into a compiled kernel, the same kernel entered with nothing to do (phase 0). The
 target of issue 13: p50 <= 10 us and p99 <= 20 us for every family (a 1 kHz hardware loop has 1,000 us).
 
-    python benchmarks/bench_runtime.py [--steps 100000] [--repeat 3]
+    python benchmarks/bench_runtime.py [--steps 100000] [--repeat 3] [--family crank-part2 ...]
 """
 
 from __future__ import annotations
@@ -67,6 +67,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--family",
+        action="append",
+        choices=[name for _, name, _ in FAMILIES],
+        help="only this family's scenario (repeatable; default: every family)",
+    )
     args = ap.parse_args(argv)
 
     from smartgym.runtime import Runtime, VirtualMachine
@@ -77,6 +83,8 @@ def main(argv=None) -> int:
     print("load average at start", os.getloadavg())
     rows = []
     for label, name, overrides in FAMILIES:
+        if args.family and name not in args.family:
+            continue
         ov = [*overrides, f"simulation.duration={args.steps / 1000.0:g}"]
         rt = Runtime.from_scenario(name, ov)
         vm = VirtualMachine.from_scenario(name, ov)
@@ -103,7 +111,8 @@ def main(argv=None) -> int:
               f"{p50 / per:.2f} |")  # fmt: skip
         ok &= p50 <= 10.0 and p99 <= 20.0
     print()
-    print("target p50 <= 10 us and p99 <= 20 us for every family:", "met" if ok else "NOT met")
+    which = "the families measured" if args.family else "every family"
+    print(f"target p50 <= 10 us and p99 <= 20 us for {which}:", "met" if ok else "NOT met")
     return 0
 
 

@@ -10,6 +10,14 @@ Kernels never allocate: they work on arrays passed in. That lets them run withou
 counting (``_nrt=False``), whose atomic increments on every array argument of every call were measured
 as about half of the closed loop's time (benchmarks/README.md). A kernel that allocates fails to compile
 in that mode, loudly, so the rule cannot be broken by accident.
+
+What a first compilation costs (measured on the Part II loop, benchmarks/README.md, "First demo"): numba's type
+inference of each kernel's body, which grows faster than the body, and LLVM, which optimizes every kernel again
+inside each kernel that calls it (its module links the callees' code in). So an ``inline`` kernel is copied into,
+and typed again with, each of its call sites: right for a few lines called in a hot loop, wrong for a large body
+or one called from several places (a user's time part inlined four times was a sixth of the Part II loop's
+compilation). A kernel that only forwards to a large one is inlined instead: as a call, it would be one more
+level at which LLVM re-optimizes everything below it. A call between compiled kernels costs a few nanoseconds.
 """
 
 from __future__ import annotations
@@ -49,20 +57,40 @@ if PURE_PYTHON:
         return func if func is not None else (lambda f: f)
 
 else:
-    from numba import config, njit
+    from numba import config
+    from numba.core import types
+    from numba.core.registry import CPUDispatcher
 
     if not os.environ.get("NUMBA_CACHE_DIR"):
         config.CACHE_DIR = _cache_dir()
+
+    class Kernel(CPUDispatcher):
+        """numba's dispatcher, specialized on the types of its arguments only, never on a literal value.
+
+        Called from compiled code with a constant (``f(x, 0)``, ``f(x, True)``), numba's own dispatcher compiles a
+        copy for that constant's literal type, besides the one for ``int64`` or ``bool`` that a computed value
+        gets: the Part II loop compiled its NNLS, its warm start, a user's force and the reference's fields twice
+        this way (benchmarks/README.md, "First demo"). Here the arguments' literal types are widened to their
+        plain types before the overload is chosen or compiled, so each kernel compiles once per real signature.
+        What a literal bought, branches pruned at compile time, is a branch on a value that does not change,
+        left to the machine's branch predictor. An ``inline`` kernel is unchanged: inlined before typing, it still
+        sees its caller's constants."""
+
+        def get_call_template(self, args, kws):
+            args = tuple(types.unliteral(a) for a in args)
+            kws = {k: types.unliteral(v) for k, v in kws.items()}
+            return super().get_call_template(args, kws)
 
     def kernel(func=None, *, inline: bool = False, cache: bool = True, reassociate: bool = False):
         """Compiled path: numba, cached on disk, without reference counting.
 
         ``inline=True`` inlines the function into its callers at numba's IR level: for the small
         functions every right-hand side calls many times (periodic functions), where a call costs more
-        than the body. ``cache=False`` for functions that take compiled functions as arguments: numba
-        keys such a specialization by the identity of the function object, which differs in every
-        process, so a cached copy is never found again and a stale index entry cannot be re-saved
-        ("underlying object has vanished"); they are small and compile in about a second."""
+        than the body, and for thin wrappers of a large kernel (module docstring). ``cache=False`` for
+        functions that take compiled functions as arguments: numba keys such a specialization by the
+        identity of the function object, which differs in every process, so a cached copy is never found
+        again and a stale index entry cannot be re-saved ("underlying object has vanished"); they are small
+        and compile in about a second."""
         # fastmath stays off: the energy ledger and the passivity margin depend on exact IEEE order.
         # ``reassociate=True`` lets the compiler reorder sums (and fuse multiply-adds) in that one function,
         # which is what lets a dot product vectorize: for linear algebra off the ledger (the PAA's
@@ -70,12 +98,19 @@ else:
         # not inline it (inlining would drop the flags), so it is never combined with ``inline``.
         # error_model="numpy": a division by zero gives inf/nan (then caught by the checks) instead of
         # raising inside the hot loop.
-        options = {"cache": cache, "nogil": True, "error_model": "numpy", "_nrt": False}
+        options = {"nopython": True, "nogil": True, "error_model": "numpy", "_nrt": False}
         if inline:
             options["inline"] = "always"
         if reassociate:
             if inline:
                 raise ValueError("a reassociating kernel keeps its flags only as a call: it cannot be inlined")
             options["fastmath"] = {"reassoc", "contract"}
-        decorate = njit(**options)
+
+        def decorate(f):
+            # what numba.njit does (numba.core.decorators._jit), with the dispatcher above
+            dispatcher = Kernel(py_func=f, locals={}, targetoptions=options)
+            if cache:
+                dispatcher.enable_caching()
+            return dispatcher
+
         return decorate(func) if func is not None else decorate

@@ -167,7 +167,7 @@ def basis_values_tab(bp, o, ang, tab, too, out, oo):
         out[oo + i] = INV_SQRT_PI * tab[too + i - 1]
 
 
-@kernel(inline=True)
+@kernel
 def basis_combination_tab(bp, o, ang, tab, too, theta, to):
     """:func:`basis_combination` from the harmonics of :func:`basis_harmonics` at the same x: the same sums in
     the same order, so bit for bit the same value and slope, without the recursion."""

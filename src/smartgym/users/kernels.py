@@ -89,7 +89,7 @@ def effort_factor(up, t):
     return 1.0
 
 
-@kernel(inline=True)
+@kernel
 def user_time_part(up, t):
     """The part of the user's force that depends on time alone: the effort factor of a Hill user, the
     torque of a random or recorded one (0 for a damper). It holds the sinusoids (16 for a fluctuating effort):

@@ -235,7 +235,7 @@ def smoothstep(tau):
     return t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2), 30.0 * t2 * (1.0 - 2.0 * tau + t2)
 
 
-@kernel(inline=True)
+@kernel
 def commanded_field(cp, q, mode, snap, gain, ang, tab, too, L1, L2, dL1, dL2):
     """V_k^com of Sec. IV-B item 3 and its partials: the training field (eq. 28) or a frozen V_k*(x). ``tab[too:]``
     holds the basis's harmonics at x (:func:`~smartgym.circle.basis_kernels.basis_harmonics`)."""
@@ -249,7 +249,7 @@ def commanded_field(cp, q, mode, snap, gain, ang, tab, too, L1, L2, dL1, dL2):
     return gain * a * ib, gain * (da * b - a * db) * ib * ib, 0.0
 
 
-@kernel(inline=True)
+@kernel
 def reference_field(cp, q, t, ang, tab, too, L1, L2, dL1, dL2):
     """V_d(x, t) of Sec. IV-B item 4: the new commanded field, blended from the previous one over T_sp."""
     n = 2 * int(cp[NB])
@@ -352,7 +352,7 @@ def self_optimizing_advance(cp, y, o, out, h):
             prow[j] = a * prow[j] + c0 * w0[j] + c1 * w1[j] + c2 * w2[j] + c3 * w3[j]
 
 
-@kernel
+@kernel(inline=True)
 def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     """The law with P in the ODE (eqs. 22-23 as derivatives): for the sampled mode and the oracle's
     right-hand side. See :func:`self_optimizing_stage_control`."""
