@@ -29,13 +29,13 @@ from typing import Any
 #: A loop's kernel name -> what the notice calls it, and the seconds its compilation took on the reference machine
 #: (2 cores shared with other jobs, load average 2-3: benchmarks/README.md, "First demo"), used until this
 #: machine has measured its own. Measured 2026-12-17: Part I 10.5 s (continuous) and 32 s (sampled, with the
-#: supervisor), Part II 104 s (continuous), RISE 10.5 s, ICL 22 s (continuous); the loops not measured are
-#: given their family's other mode.
+#: supervisor), Part II 85 s (continuous, load 3.4-4.2, after its kernels stopped compiling copies for constants),
+#: RISE 10.5 s, ICL 22 s (continuous); the loops not measured are given their family's other mode.
 ESTIMATES: dict[str, tuple[str, float]] = {
     "velocity_field_continuous": ("the Part I loop", 10.0),
     "velocity_field_sampled": ("the Part I loop", 30.0),
-    "self_optimizing_continuous": ("the Part II loop", 100.0),
-    "self_optimizing_sampled": ("the Part II loop", 100.0),
+    "self_optimizing_continuous": ("the Part II loop", 85.0),
+    "self_optimizing_sampled": ("the Part II loop", 85.0),
     "rise_continuous": ("the RISE loop", 10.0),
     "rise_sampled": ("the RISE loop", 10.0),
     "icl_continuous": ("the ICL loop", 20.0),

@@ -352,14 +352,14 @@ def self_optimizing_advance(cp, y, o, out, h):
             prow[j] = a * prow[j] + c0 * w0[j] + c1 * w1[j] + c2 * w2[j] + c3 * w3[j]
 
 
-@kernel(inline=True)
+@kernel
 def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     """The law with P in the ODE (eqs. 22-23 as derivatives): for the sampled mode and the oracle's
     right-hand side. See :func:`self_optimizing_stage_control`."""
     self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, y, -1, 0.0, dy, o, out, full)
 
 
-@kernel
+@kernel(inline=True)
 def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy, o, out, full):
     """The adaptive dynamic damping controller of Part II eqs. 15-25 with the reference of Sec. IV.
 
