@@ -69,9 +69,10 @@ else:
 
         Called from compiled code with a constant (``f(x, 0)``, ``f(x, True)``), numba's own dispatcher compiles a
         copy for that constant's literal type, besides the one for ``int64`` or ``bool`` that a computed value
-        gets: the Part II loop compiled its NNLS, its warm start, a user's force and the reference's fields twice
-        this way (benchmarks/README.md, "First demo"). Here the arguments' literal types are widened to their
-        plain types before the overload is chosen or compiled, so each kernel compiles once per real signature.
+        gets: the Part II loop compiled its NNLS, its warm start and a user's force twice this way, the sampled loop
+        and the runtime its whole law (benchmarks/README.md, "First demo"). Here the arguments' literal types are
+        widened to their plain types before the overload is chosen or compiled, so each kernel compiles once per
+        real signature.
         What a literal bought, branches pruned at compile time, is a branch on a value that does not change,
         left to the machine's branch predictor. An ``inline`` kernel is unchanged: inlined before typing, it still
         sees its caller's constants."""

@@ -359,6 +359,9 @@ def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
     self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, y, -1, 0.0, dy, o, out, full)
 
 
+# inlined into its two forwarders, each compiled once (the continuous loop's right-hand side, the sampled loop's and
+# the runtime's control): as a kernel of its own it was one more level at which LLVM re-optimizes the projection
+# below it (smartgym._jit)
 @kernel(inline=True)
 def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy, o, out, full):
     """The adaptive dynamic damping controller of Part II eqs. 15-25 with the reference of Sec. IV.
