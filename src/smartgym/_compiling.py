@@ -26,22 +26,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-#: The Part II loops' estimates, until its family declares them (``compiles`` of its Family, as the other families
-#: do; families/self_optimizing is being changed elsewhere in issue 13): 104 s measured 2026-12-17 (continuous, 2
-#: cores shared with other jobs, load average 2-3: benchmarks/README.md, "First demo"), the sampled loop given
-#: the same.
-_NOT_YET_DECLARED: dict[str, tuple[str, float]] = {
-    "self_optimizing_continuous": ("the Part II loop", 100.0),
-    "self_optimizing_sampled": ("the Part II loop", 100.0),
-}
-
 
 def estimates() -> dict[str, tuple[str, float]]:
     """A loop's kernel name -> what the notice calls it, and the seconds its compilation took on the reference
     machine: what the registered families declare (``Family.compiles``)."""
     from smartgym.families.registry import families
 
-    table = dict(_NOT_YET_DECLARED)
+    table: dict[str, tuple[str, float]] = {}
     for family in families():
         table.update(family.compiles)
     return table

@@ -71,7 +71,7 @@ if len(set(CODES)) != len(CODES):
     raise ImportError(f"two built-in user models share a code: {CODES}")
 
 
-@kernel(inline=True)
+@kernel
 def user_time_part(up, t):
     """The part of the user's force that depends on time alone: the effort factor of a Hill user, the
     torque of a random or recorded one (0 for a damper). It holds the sinusoids (16 for a fluctuating effort):

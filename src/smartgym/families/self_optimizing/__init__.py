@@ -23,5 +23,11 @@ FAMILY = Family(
     reproductions=("smartgym.families.self_optimizing:REPRODUCTION",),
     accepts={"machine.kind": CRANK_MACHINES, "user.kind": CRANK_USERS, "reference.kind": kinds_providing(SELF)},
     why={"reference.kind": "the self-optimizing controller generates its own reference (Part II Sec. IV)"},
+    # 85 s measured 2026-12-17 (continuous, empty cache, load 3.4-4.2: benchmarks/README.md, "First demo"); the
+    # sampled loop given the same
+    compiles={
+        "self_optimizing_continuous": ("the Part II loop", 85.0),
+        "self_optimizing_sampled": ("the Part II loop", 85.0),
+    },
     doc="Li & Horowitz Part II: identification of the Hill surface and optimal exercise.",
 )
