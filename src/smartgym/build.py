@@ -113,6 +113,8 @@ def build_user(d: dict, seed: int, base_dir: Path) -> User:
         return FesMuscle(float(d["effectiveness"]), float(d["pulse_width_max"]), fatigue)
     if kind == "random":
         return RandomUser(float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"]))
+    if kind == "plugin":
+        return build_plugin_user(d, base_dir)
     if kind == "recorded":
         path = Path(d["file"])
         after = d.get("after_end", "refuse")
@@ -120,6 +122,19 @@ def build_user(d: dict, seed: int, base_dir: Path) -> User:
             path if path.is_absolute() else base_dir / path, "hold" if after == "refuse" else after
         )
     raise ScenarioError("user.kind", f"unknown user kind {kind!r}")
+
+
+def build_plugin_user(d: dict, base_dir: Path) -> User:
+    """A plug-in user (:class:`smartgym.plugins.CompiledUser`): loaded, probed and compiled; any breach of the
+    protocol is one ScenarioError naming it and the [user] key at fault."""
+    from smartgym.families.plugin.user_loader import build_user as build_plugin
+    from smartgym.plugins import PluginError
+
+    key = "user.file" if "file" in d else ("user.module" if "module" in d else "user.class")
+    try:
+        return build_plugin(d, base_dir)
+    except PluginError as err:
+        raise ScenarioError(f"user.{err.field}" if err.field else key, str(err)) from None
 
 
 @dataclass(frozen=True)
@@ -212,7 +227,7 @@ def build(scenario: Scenario) -> Plan:
     m = scenario.data["machine"]
     safety, faults = _safety(scenario, machine, float(sim["control_rate"]))
     return Plan(
-        ClosedLoop(machine, user, controller),
+        ClosedLoop(machine, user, controller, _user_loops(family, controller, user)),
         objective,
         float(sim["duration"]),
         sim["mode"],
@@ -228,6 +243,21 @@ def build(scenario: Scenario) -> Plan:
         assumptions,
         family,
     )
+
+
+def _user_loops(family, controller, user: User):
+    """The loops of the controller's family on a plug-in user (None for a built-in user: the family's own), built
+    from the design's :class:`~smartgym.controllers.base.LoopRecipe`. A Python plug-in controller closes its loop
+    in Python on the user's kernels (:func:`smartgym.families.plugin.user_loader.user_kernels`): no loops."""
+    from smartgym.families.plugin.user_loader import PluginUser, family_loops
+    from smartgym.plugins import PluginError
+
+    if not isinstance(user, PluginUser) or getattr(controller, "run", None) is not None:
+        return None
+    try:
+        return family_loops(controller.loop_recipe, user, family.name)
+    except PluginError as err:
+        raise ScenarioError("controller.kind" if err.field == "kind" else "user.class", str(err)) from None
 
 
 #: the plausibility checks allow this multiple of the largest acceleration the machine can reach
@@ -498,6 +528,15 @@ def _plant_rates(scenario: Scenario, machine, user: User) -> list[tuple[str, flo
     elif u["kind"] == "exponential":
         ab = e_max * float(u["a"]) * float(u["b"])
         out.append(("user.b", ab / m, f"the slope a b / M_min = {ab:.4g} / {m:.4g} at rest"))
+    elif u["kind"] == "plugin":
+        # the engine cannot know a plug-in's dynamics: the rates it declares (smartgym.plugins.CompiledUser.rates)
+        rates = user.rates()
+        if rates["damping"] > 0.0:
+            d = rates["damping"]
+            out.append(("user.class", d / m, f"the damping its rates() declare / M_min = {d:.4g} / {m:.4g}"))
+        if rates["bandwidth_hz"] > 0.0:
+            f = rates["bandwidth_hz"]
+            out.append(("user.class", 2.0 * math.pi * f, f"the bandwidth its rates() declare, {f:.4g} Hz"))
     elif u["kind"] == "random":
         n = int(u["components"])
         f = float(np.max(user.pack()[7 : 7 + n]))  # the frequencies, after head, amplitude and count

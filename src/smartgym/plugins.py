@@ -40,13 +40,29 @@ its loop is closed in Python around the same compiled pieces as every sampled co
 sensors and the supervisor, then the supervisor's torque limits, the passivity tank, the actuator and the plant),
 so the supervisor and the passivity layer stay between it and the plant here too
 (:mod:`smartgym.families.plugin.python_loop`).
+
+A **plug-in user model** is named the same way in the [user] table (``kind = "plugin"``, ``file`` or ``module``,
+``class``, [user.params]): a :class:`CompiledUser` with a compiled ``force(p, t, x, xd)`` kernel, the person's
+torque on the crank. smartgym generates the loops of the scenario's controller family on it (every crank family,
+the plug-in controllers' too, in both modes, and :class:`smartgym.runtime.VirtualMachine`:
+:mod:`smartgym.families.plugin.user_loader`), cached and recompiled on an edit as a plug-in controller's are.
+:func:`check_user` checks it. A :class:`PythonUser` (a plain ``force`` method) is declared but not run yet.
 """
 
 from __future__ import annotations
 
 from smartgym._jit import kernel
 
-__all__ = ["CompiledController", "PluginError", "PythonController", "check_family", "kernel"]
+__all__ = [
+    "CompiledController",
+    "CompiledUser",
+    "PluginError",
+    "PythonController",
+    "PythonUser",
+    "check_family",
+    "check_user",
+    "kernel",
+]
 
 
 class PluginError(ValueError):
@@ -130,5 +146,75 @@ def check_family(plugin, params: dict | None = None, duration: float = 2.0) -> d
     and ends finite. A :class:`PythonController` gets (1), on its law's and update's returns, and (3) in the
     sampled mode."""
     from smartgym.families.plugin.loader import check
+
+    return check(plugin, params or {}, duration)
+
+
+class CompiledUser:
+    """The base of a compiled plug-in user model: the person (or load) on the crank, as the engine simulates them.
+
+    ``[user] kind = "plugin"`` with ``file`` (or ``module``) and ``class`` names it in a scenario; [user.params]
+    override its defaults. Class attributes:
+
+    ``params``
+        dict name -> default float: its parameters, packed in this order as the array ``p`` its force reads.
+    ``force``
+        a module-level function of its file decorated with :func:`kernel` (or its name): ``force(p, t, x, xd)``
+        returns the torque (N m) the person applies to the crank at time t (s), crank angle x (rad, unwrapped: it
+        grows with the turns; take ``math.cos(x)`` or reduce it yourself for a periodic profile) and angular
+        velocity xd (rad/s), positive in the direction of xd > 0. The engine's RK4 evaluates it at every stage
+        (four times a step, on the stage's t, x and xd; in the sampled mode at each substep's stages too), so it
+        must be a function of (t, x, xd) alone: no hidden state, no allocation, finite everywhere the run goes.
+        Decorate it ``@kernel(inline=True)`` to inline it into the loops (faster per step, longer to compile).
+    ``rates(params) -> dict`` (a classmethod, optional)
+        its fastest dynamics, for the step-resolution check at loading (the engine cannot know them):
+        ``"damping"``, the largest ``-dF/dxd`` it reaches (N m s/rad; the rate ``damping / M_min`` is checked
+        against the plant's step as a Hill user's slope b is), and ``"bandwidth_hz"``, the highest frequency of
+        its force in time (Hz; ``2 pi f`` is checked). Absent, both are 0: nothing is checked for it.
+    ``doc``
+        one line, citing the model's source.
+
+    A plug-in user pushes a crank (``machine.kind`` rotary or constant_inertia); the elbow's stimulated muscle
+    (``fes_muscle``) is not a force of (t, x, xd) and has no plug-in form. Controllers never read the user: a
+    family that assumes a Hill surface (dynamic damping, the optimal field) takes it from its own [controller]
+    keys, as for any non-Hill user."""
+
+    params: dict[str, float] = {}
+    force = None
+    doc: str = ""
+
+    @classmethod
+    def rates(cls, params: dict) -> dict:
+        """Its fastest dynamics at these parameters (see the class's docstring): none declared by default."""
+        return {}
+
+
+class PythonUser:
+    """The Python level of a plug-in user: ``force(self, t, x, xd) -> float`` as a plain method. Not run yet: the
+    engine's loops are compiled and evaluate the user at every RK4 stage, where a Python call (about 1 us through
+    numba's object mode, against a few ns inlined) would make every family's run a Python loop. Loading one
+    refuses the scenario with that reason; write it as a :class:`CompiledUser` (docs/plugins.md)."""
+
+    params: dict[str, float] = {}
+    doc: str = ""
+
+    def force(self, t: float, x: float, xd: float) -> float:
+        raise NotImplementedError("a PythonUser defines force(self, t, x, xd)")
+
+
+def check_user(plugin, params: dict | None = None, duration: float = 2.0) -> dict:
+    """Check a plug-in user against the protocol; return what was measured, raise :class:`PluginError` naming the
+    first failure.
+
+    ``plugin`` is the class, or ``"path/to/file.py:Class"`` / ``"module:Class"``; ``params`` override its
+    defaults. Checks: (1) the force runs on a parameter array of exactly the declared size, uncompiled, at a few
+    points, and returns a finite number (a read outside it, a wrong signature, an exception are refused);
+    (2) the compiled force equals its uncompiled source, to round-off, on 256 random (t, x, xd) with
+    t in [0, 100] s, x in [0, 4 pi] rad, xd in [-10, 10] rad/s, and is finite there; (3) its declared
+    ``rates`` are numbers >= 0, and ``damping`` bounds the slope ``-dF/dxd`` measured at those points (by a
+    central difference); (4) a ``duration`` s run of an isotonic load (a constant 2 N m against the motion) on an
+    arm crank with this user closes the energy ledger (user work + motor work = change of kinetic energy, to
+    RK4's accuracy) and ends finite."""
+    from smartgym.families.plugin.user_loader import check
 
     return check(plugin, params or {}, duration)

@@ -452,10 +452,14 @@ class VirtualMachine:
             self._stored0 = float(v.elbow_stored(self._mp, plan.x0, plan.xdot0))
             self._force0 = 0.0  # no pulse before the first period: the muscle gives nothing
         else:
-            self._advance = _entry_point(v.crank_advance, (0, 0, self.dt, 1, 0.0, *probe[:1], self._mp, self._up,
-                                                            *probe[1:]))  # fmt: skip
+            from smartgym.families.plugin.user_loader import user_kernels
+
+            # the built-in users' kernels, or a plug-in user's (its generated module names its force)
+            uk = user_kernels(plan.loop.user)
+            self._advance = _entry_point(uk.crank_advance, (0, 0, self.dt, 1, 0.0, *probe[:1], self._mp, self._up,
+                                                             *probe[1:]))  # fmt: skip
             self._stored0 = float(v.crank_stored(self._mp, plan.x0, plan.xdot0))
-            self._force0 = float(v.crank_force(self._up, 0.0, plan.x0, plan.xdot0))
+            self._force0 = float(uk.crank_force(self._up, 0.0, plan.x0, plan.xdot0))
         self.reset()
 
     @classmethod

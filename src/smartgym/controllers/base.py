@@ -3,8 +3,30 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class LoopRecipe:
+    """How a family's loops are built, so that they can be built again on another user (a plug-in user,
+    :mod:`smartgym.families.plugin.user_loader`, generates them with its own force in place of the built-in
+    dispatch :func:`smartgym.users.kernels.user_force`). The names are kernels of ``module``:
+
+    - ``law`` and ``update``: the engine's law and per-period update (:mod:`smartgym.engine.closed_loop`); the
+      continuous loop is :func:`~smartgym.engine.closed_loop.continuous_steps` on ``closed_loop_rhs(law, ...)``
+      and the sampled one :func:`~smartgym.engine.closed_loop.sampled_steps` on the law;
+    - for a family whose continuous loop is :func:`~smartgym.engine.closed_loop.split_steps` (a linear part in
+      closed form): ``stage_law`` (for :func:`smartgym.engine.plant.closed_loop_stage_rhs`), ``advance`` and
+      ``n_rk`` (a kernel ``n_rk(cp) -> int``, the length of the part RK4 integrates)."""
+
+    module: str
+    law: str
+    update: str
+    stage_law: str | None = None
+    advance: str | None = None
+    n_rk: str | None = None
 
 
 class DesignError(ValueError):
@@ -41,6 +63,8 @@ class Controller:
     period = None
     #: scratch the law needs after its outputs in ``out`` (a law may not allocate)
     scratch_size = 0
+    #: how its loops are built (:class:`LoopRecipe`), to build them again on a plug-in user; None: it cannot run one
+    loop_recipe: LoopRecipe | None = None
 
     def initial_discrete_state(self) -> np.ndarray:
         return np.zeros(1)

@@ -54,7 +54,7 @@ from smartgym.engine.period import crank_act, measure
 from smartgym.engine.plant import N_PLANT
 from smartgym.engine.safety import pending, record_status
 from smartgym.machines.kernels import machine_acceleration, machine_kinetic_energy
-from smartgym.users.kernels import time_part_from_sines, time_sinusoids, user_force, user_time_part
+from smartgym.users.kernels import time_part_from_sines, user_force
 
 BASE_COLUMNS = (
     "t",
@@ -212,7 +212,9 @@ def linear_rk4_weights(lam, h, st):
 
 
 @kernel(inline=True)
-def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
+def split_steps(
+    rhs, update, advance, n_rk, user_time, user_sines, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final
+):
     """:func:`continuous_steps` for a family whose state ends with a part that obeys a *linear* ODE with
     forcing from the rest: ``y[:n_rk]`` is integrated by the same RK4 steps, ``y[n_rk:]`` is the family's to
     advance, by the same RK4 step written in closed form (for a linear ODE every stage value is a known
@@ -222,10 +224,13 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
     The family's kernels: ``rhs(st, h, t, e, state, base, dy, mp, up, cp, q, out, full)``, the closed loop
     at RK4 stage ``st`` (0-3) of a step of length h, where ``state[:n_rk]`` is the stage state and ``base``
     the state at the step's start (whose tail ``base[n_rk:]`` is the linear part's initial value: the
-    stage states' tails are not written) and ``e = user_time_part(up, t)``; ``advance(cp, y, o, out, h)``
+    stage states' tails are not written) and ``e = user_time(up, t)``; ``advance(cp, y, o, out, h)``
     after each step, which brings ``y[n_rk:]`` to the step's end (from what ``rhs`` kept in the scratch of
     ``out``); ``update`` as in :func:`continuous_steps`. The stage index also lets a family keep per-stage
-    memory (e.g. a warm start).
+    memory (e.g. a warm start). The user: ``user_time(up, t)``, the part of its force that depends on time alone
+    (:func:`smartgym.users.kernels.user_time_part`, which ``rhs`` gets as e), and ``user_sines(up) -> (n, o)``,
+    that part as sinusoids (:func:`smartgym.users.kernels.time_sinusoids`; n = 0 when it is not made of them, as
+    for a plug-in user: then ``user_time`` is evaluated at each instant).
 
     A step visits two new instants, its middle (stages 1 and 2) and its end (stage 3, the next step's stage
     0, evaluated at exactly the next step's time so that the value carries over): the user's time part
@@ -238,7 +243,7 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
     # 16 sines of a fluctuating effort were a tenth of Part II's run). Resynchronized from t every RESYNC steps
     # (the rotations' round-off stays below 1e-13 of the amplitude). Rows 5-8 of work hold cos, sin and the
     # rotation; a time part of other kinds, or too many sinusoids for a row, is evaluated directly.
-    ns, so = time_sinusoids(up)
+    ns, so = user_sines(up)
     rotate = 0 < ns <= work.shape[1]
     cs = work[5]
     sn = work[6]
@@ -248,7 +253,7 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
         for i in range(ns):
             cr[i] = math.cos(math.pi * up[so + i] * h)
             sr[i] = math.sin(math.pi * up[so + i] * h)
-    e0 = user_time_part(up, t0 + k0 * dt)
+    e0 = user_time(up, t0 + k0 * dt)
     for k in range(k0, k1):
         t = t0 + k * dt
         if rotate and (k - k0) % RESYNC == 0:
@@ -266,8 +271,8 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
                 _turn(cs, sn, cr, sr, ns)
                 e_end = time_part_from_sines(up, ns, so, sn)
             else:
-                e_mid = user_time_part(up, ts + 0.5 * h)
-                e_end = user_time_part(up, t_end)
+                e_mid = user_time(up, ts + 0.5 * h)
+                e_end = user_time(up, t_end)
             for st in range(4):
                 c = 0.0 if st == 0 else (1.0 if st == 3 else 0.5)
                 if st > 0:
@@ -289,7 +294,7 @@ def split_steps(rhs, update, advance, n_rk, k0, k1, t0, dt, nsub, y, rec, mp, up
         # specializes a call on literal arguments, and that second copy of the family's closed loop was a
         # quarter of Part II's first compilation (benchmarks/README.md, "First demo")
         stage0 = k1 - k1
-        force, torque = rhs(stage0, h, t, user_time_part(up, t), y, y, work[0], mp, up, cp, q, out, final)
+        force, torque = rhs(stage0, h, t, user_time(up, t), y, y, work[0], mp, up, cp, q, out, final)
         _record(rec, k1, t, y, force, torque, out, mp, io)
 
 
@@ -309,10 +314,18 @@ def _turn(cs, sn, cr, sr, n):
 
 @kernel
 def _plant_rhs(t, y, dy, mp, up, torque):
-    """The machine with the torque held: d/dt of x, xd and the user's and motor's work."""
+    """The machine with the torque held, under the built-in user (:func:`plant_rhs_with`): the sampled loop's
+    ``plant``. A call, not inlined: compiled (and cached) once, not into every family's loop."""
+    plant_rhs_with(user_force, t, y, dy, mp, up, torque)
+
+
+@kernel(inline=True)
+def plant_rhs_with(user, t, y, dy, mp, up, torque):
+    """The machine with the torque held: d/dt of x, xd and the user's and motor's work, under the force of
+    ``user(up, t, ang, xd)`` (a plug-in user's module names its own, :mod:`smartgym.families.plugin.user_loader`)."""
     ang = angle(y[0])
     xd = y[1]
-    force = user_force(up, t, ang, xd)
+    force = user(up, t, ang, xd)
     dy[0] = xd
     dy[1] = machine_acceleration(mp, ang, xd, force, torque)
     dy[2] = force * xd
@@ -320,7 +333,7 @@ def _plant_rhs(t, y, dy, mp, up, torque):
 
 
 @kernel(inline=True)
-def sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
+def sampled_steps(law, update, user, plant, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """Sampled-data loop: sense, supervise, compute, hold the torque, step the controller, integrate the plant,
     then sense the next sample and make the period's discrete update on what was measured.
 
@@ -332,18 +345,20 @@ def sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out,
     measurement at t + dt, and a loop called with ``k0 == k1`` only takes the sample at ``t0 + k0 dt`` (the
     run's first measurement, for :meth:`on_start`). The controller's dissipation is booked at the rate it
     computes at each sample (its own account); the sampled mode's departure from the continuous energy balance
-    shows up as the ledger residual."""
+    shows up as the ledger residual. ``user(up, t, ang, xd)`` is the simulated user's force at a sample
+    (:func:`smartgym.users.kernels.user_force`, or a plug-in's), ``plant`` the machine under it between samples
+    (:func:`_plant_rhs`, or a plug-in's: :func:`hold_torque_steps`)."""
     h = dt / nsub
     if not pending(io):
-        _measure(t0 + k0 * dt, dt, y, up, io)
+        _measure(user, t0 + k0 * dt, dt, y, up, io)
     for k in range(k0, k1):
         t = t0 + k * dt
         force, torque = crank_act(law, True, t, dt, y, mp, cp, q, out, work, io)
         _record(rec, k, t, y, force, torque, out, mp, io)
         y[4] += out[2] * dt
-        hold_torque_steps(t, h, nsub, y, mp, up, torque, work)
+        hold_torque_steps(plant, t, h, nsub, y, mp, up, torque, work)
         t_next = t0 + (k + 1) * dt
-        xs, xds = _measure(t_next, dt, y, up, io)
+        xs, xds = _measure(user, t_next, dt, y, up, io)
         update(cp, q, t_next, y, N_PLANT, out, xs, xds)
     if final:
         # the last sample: the law on it, no update
@@ -353,10 +368,11 @@ def sampled_steps(law, update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out,
 
 
 @kernel(inline=True)
-def hold_torque_steps(t, h, nsub, y, mp, up, torque, work):
+def hold_torque_steps(plant, t, h, nsub, y, mp, up, torque, work):
     """The crank between two samples: ``nsub`` RK4 steps of h from t of the machine and the user's and motor's
-    work, ``y[:4]``, with the torque held (zero-order hold); rows 6-10 of ``work`` hold the stages. The sampled
-    loop's plant, and :class:`smartgym.runtime.VirtualMachine`'s."""
+    work, ``y[:4]``, with the torque held (zero-order hold); rows 6-10 of ``work`` hold the stages, ``plant`` is
+    the machine with the torque held and its user (:func:`_plant_rhs` for the built-in users). The sampled loop's
+    plant, and :class:`smartgym.runtime.VirtualMachine`'s."""
     s1 = work[6]
     s2 = work[7]
     s3 = work[8]
@@ -364,22 +380,22 @@ def hold_torque_steps(t, h, nsub, y, mp, up, torque, work):
     ys = work[10]
     for sub in range(nsub):
         ts = t + sub * h
-        _plant_rhs(ts, y, s1, mp, up, torque)
+        plant(ts, y, s1, mp, up, torque)
         for i in range(4):
             ys[i] = y[i] + 0.5 * h * s1[i]
-        _plant_rhs(ts + 0.5 * h, ys, s2, mp, up, torque)
+        plant(ts + 0.5 * h, ys, s2, mp, up, torque)
         for i in range(4):
             ys[i] = y[i] + 0.5 * h * s2[i]
-        _plant_rhs(ts + 0.5 * h, ys, s3, mp, up, torque)
+        plant(ts + 0.5 * h, ys, s3, mp, up, torque)
         for i in range(4):
             ys[i] = y[i] + h * s3[i]
-        _plant_rhs(ts + h, ys, s4, mp, up, torque)
+        plant(ts + h, ys, s4, mp, up, torque)
         for i in range(4):
             y[i] += h / 6.0 * (s1[i] + 2.0 * s2[i] + 2.0 * s3[i] + s4[i])
 
 
 @kernel(inline=True)
-def _measure(t, dt, y, up, io):
+def _measure(user, t, dt, y, up, io):
     """Take the sample at t (:func:`smartgym.engine.period.measure`) of the simulated truth: the machine's state
     and the user's torque there. Returns the supervised (position, velocity)."""
-    return measure(t, dt, y[0], y[1], user_force(up, t, angle(y[0]), y[1]), True, io)
+    return measure(t, dt, y[0], y[1], user(up, t, angle(y[0]), y[1]), True, io)

@@ -18,7 +18,7 @@ def oracle(loop: ClosedLoop, t_eval: np.ndarray, x0: float, xdot0: float, rtol: 
     y0 = initial_state(loop, x0, xdot0)
     out = np.zeros(4 + len(loop.controller.output_columns) + loop.controller.scratch_size)
     q = loop.controller.initial_discrete_state()
-    rhs = loop.controller.rhs
+    rhs = (loop.controller if loop.loops is None else loop.loops).rhs
 
     def f(t, y):
         dy = np.empty_like(y)

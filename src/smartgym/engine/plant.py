@@ -11,7 +11,6 @@ from smartgym._jit import kernel
 from smartgym.circle.packed import angle
 from smartgym.engine.safety import tank_torque
 from smartgym.machines.kernels import machine_acceleration, saturate_torque
-from smartgym.users.kernels import user_force, user_force_given
 
 N_PLANT = 5  # x, xd, W_user, W_motor, E_diss
 
@@ -40,23 +39,26 @@ def plant_derivatives(mp, ang, xd, force, out, dy, w_motor):
 
 
 @kernel(inline=True)
-def closed_loop_rhs(law, t, y, dy, mp, up, cp, q, out, full):
-    """The continuous closed loop with a family's ``law`` (the engine's ``rhs``): the user's force at the state,
-    the law (which reads it as its measurement), the plant and the ledger. Returns (force, applied torque)."""
+def closed_loop_rhs(law, user, t, y, dy, mp, up, cp, q, out, full):
+    """The continuous closed loop (the engine's ``rhs``) with a family's ``law`` and a ``user(up, t, ang, xd) ->
+    force`` (the built-in :func:`smartgym.users.kernels.user_force`, or a plug-in's,
+    :mod:`smartgym.families.plugin.user_loader`): the user's force at the state, the law (which reads it as its
+    measurement), the plant and the ledger. Returns (force, applied torque)."""
     ang = angle(y[0])
     xd = y[1]
-    force = user_force(up, t, ang, xd)
+    force = user(up, t, ang, xd)
     law(cp, q, t, ang, xd, force, y, dy, N_PLANT, out, full)
     return force, plant_derivatives(mp, ang, xd, force, out, dy, y[3])
 
 
 @kernel(inline=True)
-def closed_loop_stage_rhs(law, st, h, t, e, y, base, dy, mp, up, cp, q, out, full):
+def closed_loop_stage_rhs(law, user_given, st, h, t, e, y, base, dy, mp, up, cp, q, out, full):
     """:func:`closed_loop_rhs` for :func:`smartgym.engine.closed_loop.split_steps`: the law also gets the RK4
     stage ``st``, the step h and the step's initial state ``base``; the user's time part at t is given
-    (``e = user_time_part(up, t)``, computed once per instant by the loop)."""
+    (``e = user_time(up, t)``, computed once per instant by the loop) to ``user_given(up, e, ang, xd)`` (the
+    built-in :func:`smartgym.users.kernels.user_force_given`)."""
     ang = angle(y[0])
     xd = y[1]
-    force = user_force_given(up, e, ang, xd)
+    force = user_given(up, e, ang, xd)
     law(cp, q, t, ang, xd, force, y, base, st, h, dy, N_PLANT, out, full)
     return force, plant_derivatives(mp, ang, xd, force, out, dy, y[3])

@@ -27,6 +27,9 @@ class ClosedLoop:
     machine: RotaryMachine
     user: User
     controller: object  # a controller design, see :class:`Controller`
+    #: the loops run (``rhs``, ``continuous_loop``, ``sampled_loop``): the controller's own (None), or its family's
+    #: rebuilt on a plug-in user (:func:`smartgym.families.plugin.user_loader.family_loops`)
+    loops: object = None
 
 
 @dataclass(frozen=True)
@@ -182,7 +185,8 @@ def run(
     # Column-major, so that the DataFrame of the result wraps the columns without copying them.
     # Every row is written by the loop, so the record needs no initial fill.
     rec = np.empty((n_steps // every + 1, len(columns)), order="F")
-    step = ctrl.continuous_loop if mode == "continuous" else ctrl.sampled_loop
+    loops = ctrl if loop.loops is None else loop.loops
+    step = loops.continuous_loop if mode == "continuous" else loops.sampled_loop
     io = make_io(n_steps, dt, torque_noise_samples(torque_noise, seed, n_steps), safety, faults)
     sampled = mode == "sampled"
 

@@ -52,7 +52,7 @@ ENTRY_POINT_GROUP = "smartgym.families"
 
 #: the machines a crank controller runs on, and the users that push a crank (not a stimulated muscle)
 CRANK_MACHINES = ("rotary", "constant_inertia")
-CRANK_USERS = ("hill", "exponential", "damper", "random", "recorded")
+CRANK_USERS = ("hill", "exponential", "damper", "random", "recorded", "plugin")
 
 
 @dataclass(frozen=True)

@@ -769,6 +769,25 @@ USER = KindTable(
                 ),
             ),
         ),
+        "plugin": Kind(
+            "A user model of your own, compiled, from a file or a module (smartgym.plugins.CompiledUser: a force "
+            "kernel force(p, t, x, xd) in N m; check_user to check it). For a crank (machine.kind rotary or "
+            "constant_inertia).",
+            (
+                Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
+                Field(
+                    "module", String(nonempty=True), "", "The plug-in's importable module (or give file).", OPTIONAL
+                ),  # fmt: skip
+                Field(
+                    "class",
+                    String(nonempty=True),
+                    "",
+                    "The plug-in's class, a smartgym.plugins.CompiledUser.",
+                    REQUIRED,
+                ),  # fmt: skip
+                Field("params", NumberMap(), "", "Values of the plug-in's parameters (absent: its defaults).", {}),
+            ),
+        ),
     }
 )
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smartgym.controllers.base import Controller
+from smartgym.controllers.base import Controller, LoopRecipe
 from smartgym.families.isokinetic import kernels as k
 
 
@@ -26,6 +26,7 @@ class IsokineticController(Controller):
     rhs = staticmethod(k.isokinetic_rhs)
     law = staticmethod(k.isokinetic_control)
     update = staticmethod(k.isokinetic_update)
+    loop_recipe = LoopRecipe(k.__name__, "isokinetic_control", "isokinetic_update")
     continuous_loop = staticmethod(k.isokinetic_continuous)
     sampled_loop = staticmethod(k.isokinetic_sampled)
     period = staticmethod(k.isokinetic_period)

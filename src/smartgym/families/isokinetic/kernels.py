@@ -22,9 +22,10 @@ Parameter layout ``cp``: see the header indices below. Continuous state ``y[o:]`
 from __future__ import annotations
 
 from smartgym._jit import kernel
-from smartgym.engine.closed_loop import continuous_steps, sampled_steps
+from smartgym.engine.closed_loop import _plant_rhs, continuous_steps, sampled_steps
 from smartgym.engine.period import crank_period
 from smartgym.engine.plant import closed_loop_rhs
+from smartgym.users.kernels import user_force
 
 ISOKINETIC = 5.0
 KIND, VC, KP, KI, TMAX = range(5)
@@ -63,7 +64,7 @@ def isokinetic_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
 @kernel
 def isokinetic_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``)."""
-    return closed_loop_rhs(isokinetic_control, t, y, dy, mp, up, cp, q, out, full)
+    return closed_loop_rhs(isokinetic_control, user_force, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel
@@ -82,8 +83,8 @@ def isokinetic_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work
 @kernel
 def isokinetic_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(isokinetic_control, isokinetic_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io,
-                  final)  # fmt: skip
+    sampled_steps(isokinetic_control, isokinetic_update, user_force, _plant_rhs, k0, k1, t0, dt, nsub, y, rec, mp,
+                  up, cp, q, out, work, io, final)  # fmt: skip
 
 
 @kernel

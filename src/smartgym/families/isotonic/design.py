@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smartgym.controllers.base import Controller
+from smartgym.controllers.base import Controller, LoopRecipe
 from smartgym.families.isotonic import kernels as k
 
 
@@ -23,6 +23,7 @@ class IsotonicController(Controller):
     rhs = staticmethod(k.isotonic_rhs)
     law = staticmethod(k.isotonic_control)
     update = staticmethod(k.isotonic_update)
+    loop_recipe = LoopRecipe(k.__name__, "isotonic_control", "isotonic_update")
     continuous_loop = staticmethod(k.isotonic_continuous)
     sampled_loop = staticmethod(k.isotonic_sampled)
     period = staticmethod(k.isotonic_period)

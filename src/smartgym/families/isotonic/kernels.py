@@ -14,9 +14,10 @@ Parameter layout ``cp``: ``[kind, T_0, v_eps]``. No continuous state.
 from __future__ import annotations
 
 from smartgym._jit import kernel
-from smartgym.engine.closed_loop import continuous_steps, sampled_steps
+from smartgym.engine.closed_loop import _plant_rhs, continuous_steps, sampled_steps
 from smartgym.engine.period import crank_period
 from smartgym.engine.plant import closed_loop_rhs
+from smartgym.users.kernels import user_force
 
 ISOTONIC = 6.0
 KIND, T0, VEPS = range(3)
@@ -44,7 +45,7 @@ def isotonic_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
 @kernel
 def isotonic_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``)."""
-    return closed_loop_rhs(isotonic_control, t, y, dy, mp, up, cp, q, out, full)
+    return closed_loop_rhs(isotonic_control, user_force, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel
@@ -62,7 +63,27 @@ def isotonic_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, 
 @kernel
 def isotonic_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(isotonic_control, isotonic_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)
+    sampled_steps(
+        isotonic_control,
+        isotonic_update,
+        user_force,
+        _plant_rhs,
+        k0,
+        k1,
+        t0,
+        dt,
+        nsub,
+        y,
+        rec,
+        mp,
+        up,
+        cp,
+        q,
+        out,
+        work,
+        io,
+        final,
+    )
 
 
 @kernel

@@ -44,6 +44,12 @@ class PluginController(Controller):
         return self.loops.update
 
     @property
+    def loop_recipe(self):
+        from smartgym.controllers.base import LoopRecipe
+
+        return LoopRecipe(self.loops.__name__, "law", "update")
+
+    @property
     def continuous_loop(self):
         return self.loops.continuous_loop
 

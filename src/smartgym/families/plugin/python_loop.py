@@ -25,10 +25,10 @@ import numpy as np
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle
-from smartgym.engine.closed_loop import BASE_COLUMNS, _record, make_work
+from smartgym.engine.closed_loop import BASE_COLUMNS, _plant_rhs, _record, make_work
 from smartgym.engine.period import crank_act_on_outputs, measure
 from smartgym.engine.safety import O_STATE, S_F
-from smartgym.engine.virtual import R_FORCE, RES_SIZE, crank_advance
+from smartgym.engine.virtual import R_FORCE, RES_SIZE, crank_advance_with
 from smartgym.users.kernels import user_force
 
 #: ``smp``: the supervised sample the law and the update run on: position (rad), velocity (rad/s), user force (N m)
@@ -46,19 +46,32 @@ def _sample(t, dt, y, force, io, smp):
 @kernel
 def first_sample(dt, y, up, io, smp):
     """The run's first sample, at t = 0 (the batch loop's, before its first period)."""
-    _sample(0.0, dt, y, user_force(up, 0.0, angle(y[0]), y[1]), io, smp)
+    first_sample_with(user_force, dt, y, up, io, smp)
+
+
+@kernel(inline=True)
+def first_sample_with(user, dt, y, up, io, smp):
+    """:func:`first_sample` under the force of ``user(up, t, ang, xd)`` (a plug-in user's loops module names its
+    own, :mod:`smartgym.families.plugin.user_loader`)."""
+    _sample(0.0, dt, y, user(up, 0.0, angle(y[0]), y[1]), io, smp)
 
 
 @kernel
 def period_given(k, n, dt, nsub, y, mp, up, out, rec, work, res, io, smp):
     """Period k of n on the law's outputs given in ``out`` (step 2 of the module's docstring); the last sample
     (k = n) only acts and records, as the batch loop's. Returns the applied torque."""
+    return period_given_with(user_force, _plant_rhs, k, n, dt, nsub, y, mp, up, out, rec, work, res, io, smp)
+
+
+@kernel(inline=True)
+def period_given_with(user, plant, k, n, dt, nsub, y, mp, up, out, rec, work, res, io, smp):
+    """:func:`period_given` under the force of ``user(up, t, ang, xd)``."""
     t = k * dt
     force, torque = crank_act_on_outputs(t, dt, mp, out, io)
     _record(rec, k, t, y, force, torque, out, mp, io)
     if k < n:
         y[4] += out[2] * dt
-        crank_advance(1, k, dt, nsub, torque, y, mp, up, work, res)
+        crank_advance_with(user, plant, 1, k, dt, nsub, torque, y, mp, up, work, res)
         _sample((k + 1) * dt, dt, y, res[R_FORCE], io, smp)
     return torque
 
@@ -91,9 +104,12 @@ def run(design, plan, progress=None):
     rec = np.empty((n + 1, len(columns)), order="F")
     io = make_io(n, dt, torque_noise_samples(plan.torque_noise, plan.seed, n), plan.safety, list(plan.faults))
     # the compiled entry points, compiled (or loaded) on copies: the warm-up call changes nothing of the run's
-    first = _entry_point(first_sample, (dt, y.copy(), up, io.copy(), smp.copy()))
+    from smartgym.families.plugin.user_loader import user_kernels
+
+    uk = user_kernels(plan.loop.user)  # the built-in users' kernels, or a plug-in user's
+    first = _entry_point(uk.first_sample, (dt, y.copy(), up, io.copy(), smp.copy()))
     rec2 = np.empty((2, len(columns)), order="F")
-    step = _entry_point(period_given, (0, 0, dt, nsub, y.copy(), mp, up, out.copy(), rec2, work.copy(), res.copy(),
+    step = _entry_point(uk.period_given, (0, 0, dt, nsub, y.copy(), mp, up, out.copy(), rec2, work.copy(), res.copy(),
                                        io.copy(), smp.copy()))  # fmt: skip
     first(dt, y, up, io, smp)
     x, xd, f = smp.tolist()

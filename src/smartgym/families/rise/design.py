@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from smartgym.controllers.base import Controller
+from smartgym.controllers.base import Controller, LoopRecipe
 from smartgym.families.rise import kernels as k
 from smartgym.references.extremum_kernels import BRENT_STATE_SIZE, brent_point, brent_start
 
@@ -99,6 +99,7 @@ class RiseController(Controller):
     rhs = staticmethod(k.rise_rhs)
     law = staticmethod(k.rise_control)
     update = staticmethod(k.rise_update)
+    loop_recipe = LoopRecipe(k.__name__, "rise_control", "rise_update")
     continuous_loop = staticmethod(k.rise_continuous)
     sampled_loop = staticmethod(k.rise_sampled)
     period = staticmethod(k.rise_period)

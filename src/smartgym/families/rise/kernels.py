@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 
 from smartgym._jit import kernel
-from smartgym.engine.closed_loop import continuous_steps, sampled_steps
+from smartgym.engine.closed_loop import _plant_rhs, continuous_steps, sampled_steps
 from smartgym.engine.period import crank_period
 from smartgym.engine.plant import closed_loop_rhs
 from smartgym.references.extremum_kernels import (
@@ -41,6 +41,7 @@ from smartgym.references.extremum_kernels import (
     brent_point,
     brent_report,
 )
+from smartgym.users.kernels import user_force
 
 RISE = 3
 TWO_PI = 2.0 * math.pi
@@ -112,7 +113,7 @@ def rise_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
 @kernel
 def rise_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
-    return closed_loop_rhs(rise_control, t, y, dy, mp, up, cp, q, out, full)
+    return closed_loop_rhs(rise_control, user_force, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel
@@ -187,7 +188,27 @@ def rise_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, 
 @kernel
 def rise_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(rise_control, rise_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)
+    sampled_steps(
+        rise_control,
+        rise_update,
+        user_force,
+        _plant_rhs,
+        k0,
+        k1,
+        t0,
+        dt,
+        nsub,
+        y,
+        rec,
+        mp,
+        up,
+        cp,
+        q,
+        out,
+        work,
+        io,
+        final,
+    )
 
 
 @kernel

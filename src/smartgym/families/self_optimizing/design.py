@@ -19,7 +19,7 @@ from functools import cached_property
 import numpy as np
 
 from smartgym.circle.basis import PeriodicBasis
-from smartgym.controllers.base import Controller, DesignError
+from smartgym.controllers.base import Controller, DesignError, LoopRecipe
 from smartgym.families.self_optimizing import kernels as k
 from smartgym.machines import RotaryMachine
 
@@ -121,6 +121,14 @@ class SelfOptimizingController(Controller):
     rhs = staticmethod(k.self_optimizing_rhs)
     law = staticmethod(k.self_optimizing_control)
     update = staticmethod(k.self_optimizing_update)
+    loop_recipe = LoopRecipe(
+        k.__name__,
+        "self_optimizing_control",
+        "self_optimizing_update",
+        stage_law="self_optimizing_stage_control",
+        advance="self_optimizing_advance",
+        n_rk="self_optimizing_n_rk",
+    )
     continuous_loop = staticmethod(k.self_optimizing_continuous)
     sampled_loop = staticmethod(k.self_optimizing_sampled)
     period = staticmethod(k.self_optimizing_period)

@@ -71,11 +71,12 @@ from smartgym.circle.basis_kernels import (
     stage_candidates_size,
 )
 from smartgym.circle.packed import periodic_eval
-from smartgym.engine.closed_loop import linear_rk4_weights, sampled_steps, split_steps
+from smartgym.engine.closed_loop import _plant_rhs, linear_rk4_weights, sampled_steps, split_steps
 from smartgym.engine.period import crank_period
 from smartgym.engine.plant import N_PLANT, closed_loop_rhs, closed_loop_stage_rhs
 from smartgym.families.velocity_field.kernels import damping_outputs, dynamic_damping
 from smartgym.machines.kernels import INERTIA_OFFSET, TORQUE_LIMIT
+from smartgym.users.kernels import time_sinusoids, user_force, user_force_given, user_time_part
 
 SELF_OPTIMIZING = 2
 
@@ -465,13 +466,15 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
 @kernel
 def self_optimizing_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law, P in the ODE (for the oracle): user, law, plant and ledger."""
-    return closed_loop_rhs(self_optimizing_control, t, y, dy, mp, up, cp, q, out, full)
+    return closed_loop_rhs(self_optimizing_control, user_force, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel
 def self_optimizing_stage_rhs(st, h, t, e, y, base, dy, mp, up, cp, q, out, full):
     """The continuous closed loop at RK4 stage st, P in closed form (:func:`split_steps`)."""
-    return closed_loop_stage_rhs(self_optimizing_stage_control, st, h, t, e, y, base, dy, mp, up, cp, q, out, full)
+    return closed_loop_stage_rhs(
+        self_optimizing_stage_control, user_force_given, st, h, t, e, y, base, dy, mp, up, cp, q, out, full
+    )
 
 
 @kernel(inline=True)
@@ -649,16 +652,24 @@ def self_optimizing_update(cp, q, t, y, o, out, x, xd):
 
 
 # -- the engine's loops for this family (smartgym.engine.closed_loop): compiled with its kernels, cached --
+@kernel(inline=True)
+def self_optimizing_n_rk(cp):
+    """The length of the state RK4 integrates in :func:`split_steps` (the plant, then the states before P)."""
+    return N_PLANT + state_offsets(2 * int(cp[NB]))[1]
+
+
 @kernel
 def self_optimizing_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The continuous closed loop of this family (:func:`~smartgym.engine.closed_loop.split_steps`: RK4, P in
     closed form)."""
-    n_rk = N_PLANT + state_offsets(2 * int(cp[NB]))[1]
+    n_rk = self_optimizing_n_rk(cp)
     split_steps(
         self_optimizing_stage_rhs,
         self_optimizing_update,
         self_optimizing_advance,
         n_rk,
+        user_time_part,
+        time_sinusoids,
         k0,
         k1,
         t0,
@@ -683,6 +694,8 @@ def self_optimizing_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, wo
     sampled_steps(
         self_optimizing_control,
         self_optimizing_update,
+        user_force,
+        _plant_rhs,
         k0,
         k1,
         t0,

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from smartgym.controllers.base import Controller, DesignError
+from smartgym.controllers.base import Controller, DesignError, LoopRecipe
 from smartgym.families.velocity_field import kernels as k
 from smartgym.machines import RotaryMachine
 from smartgym.references import VelocityField
@@ -76,6 +76,7 @@ class VelocityFieldController(Controller):
     rhs = staticmethod(k.velocity_field_rhs)
     law = staticmethod(k.velocity_field_control)
     update = staticmethod(k.no_update)
+    loop_recipe = LoopRecipe(k.__name__, "velocity_field_control", "no_update")
     continuous_loop = staticmethod(k.velocity_field_continuous)
     sampled_loop = staticmethod(k.velocity_field_sampled)
     period = staticmethod(k.velocity_field_period)

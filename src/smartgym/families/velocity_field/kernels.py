@@ -29,12 +29,12 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import periodic_eval
-from smartgym.engine.closed_loop import continuous_steps, sampled_steps
+from smartgym.engine.closed_loop import _plant_rhs, continuous_steps, sampled_steps
 from smartgym.engine.period import crank_period
 from smartgym.engine.plant import closed_loop_rhs
 from smartgym.machines.kernels import INERTIA_OFFSET, TORQUE_LIMIT
 from smartgym.references.kernels import reference_eval
-from smartgym.users.kernels import hill_force
+from smartgym.users.kernels import hill_force, user_force
 
 PVFC = 0
 DYNAMIC_DAMPING = 1
@@ -98,7 +98,7 @@ def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma, lim):
 @kernel
 def velocity_field_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
-    return closed_loop_rhs(velocity_field_control, t, y, dy, mp, up, cp, q, out, full)
+    return closed_loop_rhs(velocity_field_control, user_force, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel
@@ -163,7 +163,27 @@ def velocity_field_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, 
 @kernel
 def velocity_field_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(velocity_field_control, no_update, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)
+    sampled_steps(
+        velocity_field_control,
+        no_update,
+        user_force,
+        _plant_rhs,
+        k0,
+        k1,
+        t0,
+        dt,
+        nsub,
+        y,
+        rec,
+        mp,
+        up,
+        cp,
+        q,
+        out,
+        work,
+        io,
+        final,
+    )
 
 
 @kernel
