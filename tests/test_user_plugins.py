@@ -149,6 +149,17 @@ def test_a_plugin_user_under_a_plugin_controller(tmp_path):
         assert r.timeseries["xdot"].iloc[-1] == pytest.approx(11.0 / 3.0, abs=1e-6), mode
 
 
+def test_a_plugin_user_under_a_python_plugin_controller(tmp_path):
+    """The Python twin of the speed limiter (examples/speed_limit_python.py, sampled mode: its loop closed in Python
+    on the user's generated kernels) against the same plug-in user: the same v = (20 + 8 * 3)/(4 + 8) = 11/3."""
+    user = part1_user(tmp_path) | {"params": {"a1": 0.0, "a2": 0.0, "b1": 0.0}}
+    controller = {"kind": "plugin", "file": str(ROOT / "examples" / "speed_limit_python.py"),
+                  "class": "SpeedLimitPython"}  # fmt: skip
+    r = run(scenario(user, controller, duration=10.0, mode="sampled",
+                     machine={"kind": "constant_inertia", "inertia": 1.0}))  # fmt: skip
+    assert r.timeseries["xdot"].iloc[-1] == pytest.approx(11.0 / 3.0, abs=1e-6)
+
+
 def test_the_virtual_machine_runs_a_plugin_user(tmp_path):
     """Runtime + VirtualMachine closed in Python on the plug-in user reproduce simulate() in the sampled mode, to
     the bit (both run the same compiled period and the same generated crank_advance)."""
