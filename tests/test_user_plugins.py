@@ -124,10 +124,21 @@ def test_a_plugin_user_equal_to_a_builtin_one_runs_as_it_does(tmp_path, family, 
         assert np.max(np.abs(a[col].to_numpy() - b[col].to_numpy())) <= 1e-9 * scale, col
 
 
-def test_the_split_loop_of_part_two_runs_on_a_plugin_user(tmp_path):
-    """Part II's self-optimizing family integrates its information matrix in closed form (split_steps): its
-    continuous loop, rebuilt on the plug-in Part I user, is the built-in user's run to round-off."""
-    sc = smartgym.load_scenario(smartgym.builtin_path("crank-part2"), ["simulation.duration=0.5"])
+@pytest.mark.parametrize(
+    ("name", "why"),
+    [
+        (
+            "crank-part2",
+            "Part II's self-optimizing family integrates its information matrix in closed form "
+            "(split_steps): its continuous loop",
+        ),
+        ("kapadia-sec6", "RISE with its online extremum search (Kapadia et al.)"),
+    ],
+)
+def test_part_two_and_rise_run_on_a_plugin_user(tmp_path, name, why):
+    """The built-in scenario's controller, rebuilt on the plug-in Part I user, runs as on the built-in Hill user of
+    the same surface, to round-off."""
+    sc = smartgym.load_scenario(smartgym.builtin_path(name), ["simulation.duration=0.5"])
     data = json.loads(json.dumps(sc.data))
     data["user"] = {**PART1_HILL}
     builtin = run(data)
@@ -135,7 +146,8 @@ def test_the_split_loop_of_part_two_runs_on_a_plugin_user(tmp_path):
     plugin = run(data)
     for col in ("xdot", "user_force", "motor_torque"):
         b = builtin.timeseries[col].to_numpy()
-        assert np.max(np.abs(plugin.timeseries[col].to_numpy() - b)) <= 1e-9 * max(1.0, float(np.max(np.abs(b))))
+        scale = max(1.0, float(np.max(np.abs(b))))
+        assert np.max(np.abs(plugin.timeseries[col].to_numpy() - b)) <= 1e-9 * scale, f"{why}: {col}"
 
 
 def test_a_plugin_user_under_a_plugin_controller(tmp_path):
