@@ -19,6 +19,7 @@ from smartgym.controllers.base import DesignError
 from smartgym.engine import ClosedLoop
 from smartgym.engine.closed_loop import BASE_COLUMNS
 from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, TANK_THRESHOLD_DEFAULT
+from smartgym.families.plugin import USER_KIND as PLUGIN_USER
 from smartgym.machines import ConstantInertiaMachine, ElbowMachine, RotaryMachine
 from smartgym.objectives import ModifiedPower
 from smartgym.scenarios import Scenario, ScenarioError
@@ -113,7 +114,7 @@ def build_user(d: dict, seed: int, base_dir: Path) -> User:
         return FesMuscle(float(d["effectiveness"]), float(d["pulse_width_max"]), fatigue)
     if kind == "random":
         return RandomUser(float(d["amplitude"]), float(d["bandwidth"]), int(d.get("seed", seed)), int(d["components"]))
-    if kind == "plugin":
+    if kind == PLUGIN_USER:
         return build_plugin_user(d, base_dir)
     if kind == "recorded":
         path = Path(d["file"])
@@ -528,7 +529,7 @@ def _plant_rates(scenario: Scenario, machine, user: User) -> list[tuple[str, flo
     elif u["kind"] == "exponential":
         ab = e_max * float(u["a"]) * float(u["b"])
         out.append(("user.b", ab / m, f"the slope a b / M_min = {ab:.4g} / {m:.4g} at rest"))
-    elif u["kind"] == "plugin":
+    elif u["kind"] == PLUGIN_USER:
         # the engine cannot know a plug-in's dynamics: the rates it declares (smartgym.plugins.CompiledUser.rates)
         rates = user.rates()
         if rates["damping"] > 0.0:

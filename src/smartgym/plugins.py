@@ -212,9 +212,9 @@ def check_user(plugin, params: dict | None = None, duration: float = 2.0) -> dic
     (2) the compiled force equals its uncompiled source, to round-off, on 256 random (t, x, xd) with
     t in [0, 100] s, x in [0, 4 pi] rad, xd in [-10, 10] rad/s, and is finite there; (3) its declared
     ``rates`` are numbers >= 0, and ``damping`` bounds the slope ``-dF/dxd`` measured at those points (by a
-    central difference); (4) a ``duration`` s run of an isotonic load (a constant 2 N m against the motion) on an
-    arm crank with this user closes the energy ledger (user work + motor work = change of kinetic energy, to
-    RK4's accuracy) and ends finite."""
+    central difference); (4) a ``duration`` s run of a viscous brake (T = -2 xd,
+    :mod:`smartgym.families.plugin.check_load`) on an arm crank with this user closes the energy ledger (user work
+    + motor work = change of kinetic energy, to RK4's accuracy) and ends finite."""
     from smartgym.families.plugin.user_loader import check
 
     return check(plugin, params or {}, duration)

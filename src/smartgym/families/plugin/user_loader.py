@@ -418,6 +418,6 @@ def _short_run(plugin: LoadedPlugin, params: dict, duration: float):
         "simulation": {"duration": float(duration), "control_rate": 1000.0},
         "machine": {"kind": "rotary", "inertia": {"cos": [0.5, 0.08], "sin": [0.03]}, "xdot0": 1.0},
         "user": user,
-        "controller": {"kind": "isotonic", "torque": 2.0},
+        "controller": {"kind": "plugin", "module": "smartgym.families.plugin.check_load", "class": "Brake"},
     }
     return simulate(parse_scenario(data))
