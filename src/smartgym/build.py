@@ -199,7 +199,7 @@ def build(scenario: Scenario) -> Plan:
     m = scenario.data["machine"]
     safety, faults = _safety(scenario, machine, float(sim["control_rate"]))
     return Plan(
-        ClosedLoop(machine, user, controller),
+        ClosedLoop(machine, user, controller, _user_loops(family, controller, user)),
         objective,
         float(sim["duration"]),
         sim["mode"],
@@ -215,6 +215,21 @@ def build(scenario: Scenario) -> Plan:
         assumptions,
         family,
     )
+
+
+def _user_loops(family, controller, user: User):
+    """The loops of the controller's family on a plug-in user (None for a built-in user: the family's own), built
+    from the design's :class:`~smartgym.controllers.base.LoopRecipe`. A Python plug-in controller closes its loop
+    in Python on the user's kernels (:func:`smartgym.users.plugin.loader.user_kernels`): no loops."""
+    from smartgym.plugins import PluginError
+    from smartgym.users.plugin.loader import PluginUser, family_loops
+
+    if not isinstance(user, PluginUser) or getattr(controller, "run", None) is not None:
+        return None
+    try:
+        return family_loops(controller.loop_recipe, user, family.name)
+    except PluginError as err:
+        raise ScenarioError("controller.kind" if err.field == "kind" else "user.class", str(err)) from None
 
 
 #: the plausibility checks allow this multiple of the largest acceleration the machine can reach

@@ -45,6 +45,7 @@ BUILTIN: tuple[str, ...] = (
     "smartgym.users.random",
     "smartgym.users.fes_muscle",
     "smartgym.users.recorded",
+    "smartgym.users.plugin",
 )
 
 #: the entry-point group through which installed packages register user models

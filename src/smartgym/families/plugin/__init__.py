@@ -1,4 +1,5 @@
-"""Controllers of one's own, from a file or a module (:mod:`smartgym.plugins`): ``controller.kind = "plugin"``."""
+"""Controllers of one's own, from a file or a module (:mod:`smartgym.plugins`): ``controller.kind = "plugin"``. (User
+models of one's own are the user model of :mod:`smartgym.users.plugin`.)"""
 
 from smartgym.families.registry import CRANK_MACHINES, CRANK_USERS, Family
 

@@ -65,6 +65,12 @@ class PluginController(_PluginDesign):
     sampled_loop = _FromLoops()
     period = _FromLoops()
 
+    @property
+    def loop_recipe(self):
+        from smartgym.controllers.base import LoopRecipe
+
+        return LoopRecipe(self.loops.__name__, "law", "update")
+
     @classmethod
     def of(cls, plugin, p: np.ndarray, z0: np.ndarray, loops) -> PluginController:
         return cls(plugin.name, tuple(float(v) for v in p), tuple(float(v) for v in z0), plugin.cls, loops)

@@ -1,0 +1,15 @@
+"""A user model of one's own, compiled, from a file or a module (:class:`smartgym.plugins.CompiledUser`):
+``user.kind = "plugin"``. Its force does not go through the built-in dispatch (:mod:`smartgym.users.kernels`):
+the loops of the scenario's family are generated on it (:mod:`smartgym.users.plugin.loader`)."""
+
+from smartgym.users.registry import CRANK, UserModel
+
+USER_MODEL = UserModel(
+    "plugin",
+    ("plugin",),
+    schema="smartgym.users.plugin.scenario:SCHEMA",
+    build="smartgym.users.plugin.scenario:build",
+    rates="smartgym.users.plugin.scenario:rates",
+    acts_on=CRANK,
+    doc="A compiled user model of one's own (a force kernel force(p, t, x, xd)).",
+)
