@@ -274,3 +274,17 @@ def test_part2_from_a_runaway_start_stops_instead_of_saving_nan(tmp_path):
                    "passivity": "tank"}  # fmt: skip
     result, out = cli_run(tmp_path, d)
     assert_one_line(result, 3, "error: simulation: the run diverged: ", out)
+
+
+@pytest.mark.parametrize("safety", [None, {"torque_limit": 100.0, "passivity": "tank"}])
+def test_a_saved_time_series_holds_no_nan(safety, tmp_path):
+    """A run's time series is results: no column of it is NaN, with or without the passivity layer (before, a run
+    without the layer saved a ``tank_energy`` column of NaN, the level of a tank that is not there)."""
+    d = base(duration=0.5)
+    if safety is not None:
+        d["safety"] = safety
+    result = smartgym.simulate(parse_scenario(d))
+    result.save(tmp_path / "out")
+    df = pd.read_parquet(tmp_path / "out" / "timeseries.parquet")
+    assert not df.isna().any().any(), df.columns[df.isna().any()].tolist()
+    assert ("tank_energy" in df.columns) == (safety is not None)

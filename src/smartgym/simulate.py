@@ -61,6 +61,10 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
                     f"the supervisor stopped the controller at t = {stops[0]['time']:g} s ({stops[0]['cause']}): "
                     "the theorem covers no run with a stop"
                 )
+    if df["tank_energy"].isna().all():
+        # no passivity layer: its level is no number, and a column of NaN is no result (the engine's record keeps
+        # the slot, NaN, so that every loop writes the same row)
+        df = df.drop(columns="tank_energy")
     return Result(scenario, df, summary, fields(plan))
 
 
