@@ -171,6 +171,25 @@ def test_a_compiled_loop_is_announced_once_and_timed(tmp_path, monkeypatch):
     assert _compiling.describe(probe_sampled) == ("the probe_sampled loop", list(measured.values())[0])
 
 
+def test_a_generated_loop_of_a_plugin_is_announced(tmp_path, monkeypatch):
+    """The loops generated for a plug-in (a plug-in controller's, a family's on a plug-in user) are no class's
+    attribute; they are announced too, by their generated module's prefix (before, they compiled in silence)."""
+    import numba
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+
+    def sampled_loop(x):
+        return x + 1.0
+
+    sampled_loop.__module__ = "smartgym_user_loops_0123456789abcdef"
+    loop = numba.njit(cache=False)(sampled_loop)
+    stream = io.StringIO()
+    with ProgressBar("simulating probe", stream=stream) as bar, _compile_notice(bar):
+        assert loop(1.0) == 2.0
+    lines = stream.getvalue().splitlines()
+    assert lines and lines[0].startswith("compiling the loop on the plug-in user, once"), lines
+
+
 def test_the_estimate_is_the_table_until_measured(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     loop = SimpleNamespace(py_func=SimpleNamespace(__name__="self_optimizing_continuous", __module__="m",

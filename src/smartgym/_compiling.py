@@ -74,7 +74,8 @@ def _record(dispatcher: Any, seconds: float) -> None:
 def describe(dispatcher: Any) -> tuple[str, float | None]:
     """What the notice calls the loop, and about how many seconds it takes to compile (None: unknown)."""
     name = dispatcher.py_func.__name__
-    label, table = estimates().get(name, (f"the {name} loop", None))
+    generated = [label for prefix, label in GENERATED_LOOPS if dispatcher.py_func.__module__.startswith(prefix)]
+    label, table = estimates().get(name, (generated[0] if generated else f"the {name} loop", None))
     return label, _measured().get(_key(dispatcher), table)
 
 
@@ -96,6 +97,20 @@ def _loops() -> list[Any]:
         stack.extend(cls.__subclasses__())
         found.extend(d for d in (cls.__dict__.get("continuous_loop"), cls.__dict__.get("sampled_loop")) if d)
     return [getattr(d, "__func__", d) for d in found]  # staticmethod objects hold the dispatcher
+
+
+#: the generated modules of a plug-in's loops (a plug-in controller's, a family's on a plug-in user): their loops
+#: are no class's attribute, so they are known by their module's prefix and their name
+GENERATED_LOOPS = (("smartgym_plugin_loops_", "the plug-in controller's loop"),
+                   ("smartgym_user_loops_", "the loop on the plug-in user"))  # fmt: skip
+LOOP_NAMES = ("continuous_loop", "sampled_loop")
+
+
+def _is_loop(dispatcher: Any) -> bool:
+    func = dispatcher.py_func
+    if func.__name__ in LOOP_NAMES and func.__module__.startswith(tuple(p for p, _ in GENERATED_LOOPS)):
+        return True
+    return any(dispatcher is loop for loop in _loops())
 
 
 @contextlib.contextmanager
@@ -122,7 +137,7 @@ def watch(
 
         def on_start(self, ev: event.Event) -> None:
             dispatcher = ev.data["dispatcher"]
-            if self.loop is None and any(dispatcher is loop for loop in _loops()):
+            if self.loop is None and _is_loop(dispatcher):
                 before(*describe(dispatcher))
                 self.loop = (dispatcher, clock())  # after the notice: its printing is not compilation
             self.depth += 1
