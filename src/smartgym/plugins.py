@@ -46,7 +46,8 @@ A **plug-in user model** is named the same way in the [user] table (``kind = "pl
 torque on the crank. smartgym generates the loops of the scenario's controller family on it (every crank family,
 the plug-in controllers' too, in both modes, and :class:`smartgym.runtime.VirtualMachine`:
 :mod:`smartgym.users.plugin.loader`), cached and recompiled on an edit as a plug-in controller's are.
-:func:`check_user` checks it. A :class:`PythonUser` (a plain ``force`` method) is declared but not run yet.
+:func:`check_user` checks it. A :class:`PythonUser` (a plain ``force`` method) runs in the same places, slower: its
+force is called through numba's object mode from the same generated loops.
 """
 
 from __future__ import annotations
@@ -190,16 +191,35 @@ class CompiledUser:
 
 
 class PythonUser:
-    """The Python level of a plug-in user: ``force(self, t, x, xd) -> float`` as a plain method. Not run yet: the
-    engine's loops are compiled and evaluate the user at every RK4 stage, where a Python call (about 1 us through
-    numba's object mode, against a few ns inlined) would make every family's run a Python loop. Loading one
-    refuses the scenario with that reason; write it as a :class:`CompiledUser` (docs/plugins.md)."""
+    """The Python level of a plug-in user: a plain class whose ``force(self, t, x, xd) -> float`` method is the
+    person's torque on the crank (N m), with the meaning, units and rules of :class:`CompiledUser`'s force (a
+    function of (t, x, xd) alone, finite everywhere the run goes), named in a scenario the same way.
+
+    Class attributes: ``params`` (dict name -> default float; the scenario's [user.params] override them, and the
+    instance has each as an attribute, ``self.t0``, and all of them as ``self.params``), ``doc``, and the
+    classmethod ``rates(params)`` as for :class:`CompiledUser`. The instance is built once per scenario
+    (``__init__`` takes no argument) and probed at loading as a compiled force is.
+
+    It runs everywhere a :class:`CompiledUser` runs (every crank family, both modes, the plug-in controllers,
+    :class:`smartgym.runtime.VirtualMachine`): the loops generated on a plug-in user are compiled, and a Python
+    user's force in them is one call into Python through numba's object mode at every RK4 stage
+    (:mod:`smartgym.users.plugin.python_force`). An exception inside ``force`` during a run ends it with one
+    error naming the plug-in and the time (exit 2 from the CLI); a non-finite force is the engine's divergence.
+
+    Speed: see docs/plugins.md ("The Python level"), measured on examples/hill_user_python.py against its
+    compiled twin examples/hill_user.py. Write it in Python to try a model; write it as a :class:`CompiledUser`
+    to run it long or many times."""
 
     params: dict[str, float] = {}
     doc: str = ""
 
     def force(self, t: float, x: float, xd: float) -> float:
         raise NotImplementedError("a PythonUser defines force(self, t, x, xd)")
+
+    @classmethod
+    def rates(cls, params: dict) -> dict:
+        """Its fastest dynamics at these parameters (:class:`CompiledUser`'s): none declared by default."""
+        return {}
 
 
 def check_user(plugin, params: dict | None = None, duration: float = 2.0) -> dict:

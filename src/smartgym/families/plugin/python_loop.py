@@ -139,10 +139,13 @@ def run(design, plan, progress=None):
             if progress is not None and (k + 1) % chunk == 0:
                 progress((k + 1) / n)
     except Exception as exc:
+        from smartgym.scenarios import ScenarioError
+
+        if isinstance(exc, ScenarioError):  # a Python plug-in user's force raised (users/plugin/python_force.py)
+            raise
         if where == "engine":  # the compiled pieces' own (uncompiled, math raises where kernels give inf or nan)
             raise DivergenceError(f"a quantity ({type(exc).__name__}: {exc})", t, math.inf, dt / nsub) from None
         from smartgym.families.plugin.loader import _first_line
-        from smartgym.scenarios import ScenarioError
 
         raise ScenarioError(
             "controller.class",

@@ -1,4 +1,4 @@
-"""A user model of one's own, compiled, from a file or a module (:class:`smartgym.plugins.CompiledUser`):
+"""A user model of one's own, from a file or a module (:class:`smartgym.plugins.CompiledUser` or ``PythonUser``):
 ``user.kind = "plugin"``. Its force does not go through the built-in dispatch (:mod:`smartgym.users.kernels`):
 the loops of the scenario's family are generated on it (:mod:`smartgym.users.plugin.loader`)."""
 

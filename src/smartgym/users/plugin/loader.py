@@ -38,6 +38,7 @@ from smartgym.users.base import User
 GENERATOR_VERSION = 2
 BASES = (CompiledUser, PythonUser)
 PROTOCOL = "force(p, t, x, xd) -> N m"
+PYTHON_PROTOCOL = "force(self, t, x, xd) -> N m"
 #: the probe's points (t s, x rad, xd rad/s): at rest, turning forward, backward, later in the session
 PROBES = ((0.0, 0.0, 0.0), (0.5, 1.0, 1.0), (2.0, 4.0, -1.0), (30.0, 2.0, 3.0))
 
@@ -114,7 +115,7 @@ def force_kernel(plugin: LoadedPlugin):
     return k
 
 
-def probe(plugin: LoadedPlugin, force, p: np.ndarray) -> None:
+def probe(plugin: LoadedPlugin, force, p: np.ndarray, protocol: str = PROTOCOL) -> None:
     """Run the force uncompiled at :data:`PROBES` on a parameter array of exactly its declared size: a read outside
     it, a wrong signature, an exception inside, a result that is not a finite number: refused, with what is wrong."""
     py = getattr(force, "py_func", force)
@@ -123,11 +124,13 @@ def probe(plugin: LoadedPlugin, force, p: np.ndarray) -> None:
         try:
             f = py(p, t, x, xd)
         except IndexError as exc:
+            if protocol != PROTOCOL:  # a Python user reads no parameter array
+                raise PluginError(plugin.name, f"its force raised IndexError {where}: {_first_line(exc)}") from None
             raise PluginError(plugin.name, f"its force reads outside its parameters (it declares {len(p)}): "
                               f"{_first_line(exc)}") from None  # fmt: skip
         except TypeError as exc:
             raise PluginError(plugin.name, f"its force has the wrong signature or types: {_first_line(exc)} (the "
-                              f"protocol: {PROTOCOL})") from None  # fmt: skip
+                              f"protocol: {protocol})") from None  # fmt: skip
         except Exception as exc:
             raise PluginError(plugin.name, f"its force raised {type(exc).__name__} {where}: "
                               f"{_first_line(exc)}") from None  # fmt: skip
@@ -135,7 +138,7 @@ def probe(plugin: LoadedPlugin, force, p: np.ndarray) -> None:
             value = float(f)
         except (TypeError, ValueError):
             raise PluginError(plugin.name, f"its force returns {type(f).__name__}, not a number (the protocol: "
-                              f"{PROTOCOL})") from None  # fmt: skip
+                              f"{protocol})") from None  # fmt: skip
         if not math.isfinite(value):
             raise PluginError(plugin.name, f"its force is not finite ({value}) {where}")
 
@@ -153,7 +156,7 @@ def compile_check(plugin: LoadedPlugin, force, p: np.ndarray) -> None:
 
 def build_user(d: dict, base_dir) -> PluginUser:
     """The plug-in user of a [user] table with ``kind = "plugin"``: loaded, probed, compiled (its module of
-    kernels generated). A :class:`~smartgym.plugins.PythonUser` is refused (not supported yet, docs/plugins)."""
+    kernels generated); a :class:`~smartgym.plugins.PythonUser` built and probed (:func:`python_design`)."""
     from pathlib import Path
 
     file = d.get("file")
@@ -166,13 +169,7 @@ def build_user(d: dict, base_dir) -> PluginUser:
 def design(plugin: LoadedPlugin, given: dict) -> PluginUser:
     """The engine's user for the plug-in with the scenario's parameters: probed, compiled, its module generated."""
     if issubclass(plugin.cls, PythonUser):
-        raise PluginError(
-            plugin.name,
-            "is a smartgym.plugins.PythonUser, which the engine does not run yet (its loops are compiled, and a "
-            "Python force at every RK4 stage would be called from them): write it as a CompiledUser "
-            "(docs/plugins.md)",
-            "class",
-        )
+        return python_design(plugin, given)
     force = force_kernel(plugin)
     p = parameters(plugin, given)
     probe(plugin, force, p)
@@ -180,6 +177,52 @@ def design(plugin: LoadedPlugin, given: dict) -> PluginUser:
     declared_rates(plugin.name, plugin.cls, dict(zip(plugin.cls.params, p, strict=True)))
     kernels = user_module(plugin, force)
     return PluginUser(plugin.name, tuple(float(v) for v in p), plugin.cls, kernels)
+
+
+@dataclass(frozen=True, eq=False)
+class PythonPluginUser(PluginUser):
+    """A :class:`~smartgym.plugins.PythonUser` as the engine runs it: its parameter vector ``p`` is its slot
+    (:func:`smartgym.users.plugin.python_force.register`), its parameters are the instance's (``values``)."""
+
+    instance: object = None
+    values: tuple[float, ...] = ()
+
+    @property
+    def params(self) -> dict[str, float]:
+        return dict(zip(self.plugin_class.params, self.values, strict=True))
+
+
+def python_design(plugin: LoadedPlugin, given: dict) -> PythonPluginUser:
+    """A Python plug-in user: an instance built once with its parameters (each an attribute, all of them
+    ``self.params``), its force probed at :data:`PROBES` as a compiled one's, registered in the table that the
+    shared Python-user module's force calls (:mod:`smartgym.users.plugin.python_force`)."""
+    from smartgym.users.plugin import python_force
+
+    cls = plugin.cls
+    p = parameters(plugin, given)
+    reserved = {"force", "params", "rates", "doc"}
+    clash = [k for k in cls.params if k in reserved or not str(k).isidentifier()]
+    if clash:
+        raise PluginError(plugin.name, f"parameter name {clash[0]!r} is not an identifier free for it (not one of "
+                          f"{', '.join(sorted(reserved))})")  # fmt: skip
+    try:
+        inst = cls()
+    except Exception as exc:
+        raise PluginError(plugin.name, f"building it (ClassName()) raised {type(exc).__name__}: "
+                          f"{_first_line(exc)}") from None  # fmt: skip
+    values = dict(zip(cls.params, (float(v) for v in p), strict=True))
+    inst.params = values
+    for k, v in values.items():
+        setattr(inst, k, v)
+    if not callable(getattr(inst, "force", None)):
+        raise PluginError(plugin.name, "its force is not a method (the protocol: force(self, t, x, xd) -> N m)")
+    probe(plugin, lambda _p, t, x, xd: inst.force(t, x, xd), p, PYTHON_PROTOCOL)
+    declared_rates(plugin.name, cls, values)
+    slot = python_force.register(inst, plugin.name)
+    # every Python user shares one generated module (its force is smartgym's, not the plug-in's): one compilation
+    shared = LoadedPlugin("Python users", PythonUser, python_force, "python")
+    kernels = user_module(shared, python_force.python_force)
+    return PythonPluginUser(plugin.name, (float(slot),), cls, kernels, inst, tuple(values.values()))
 
 
 def _write_and_import(mod_name: str, text: str):
@@ -367,14 +410,20 @@ def check(spec, params: dict, duration: float) -> dict:
     """:func:`smartgym.plugins.check_user`."""
     plugin = _from_spec(spec)
     user = design(plugin, params)  # (1): the probe, and the compilation
-    force = force_kernel(plugin)
+    if isinstance(user, PythonPluginUser):
+        inst = user.instance
+
+        def py(_p, t, x, xd):
+            return inst.force(t, x, xd)
+    else:
+        force = force_kernel(plugin)
+        py = getattr(force, "py_func", force)
     p = user.pack()
     report: dict = {"plugin": plugin.name}
     rng = np.random.default_rng(0)
     pts = np.column_stack([rng.uniform(0.0, 100.0, 256), rng.uniform(0.0, 4 * math.pi, 256),
                            rng.uniform(-10.0, 10.0, 256)])  # fmt: skip
     worst, slope = 0.0, 0.0
-    py = getattr(force, "py_func", force)
     for t, x, xd in pts:
         fc = float(user.kernels.force_at(p, t, x, xd))
         fp = float(py(p, t, x, xd))

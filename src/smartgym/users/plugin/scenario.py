@@ -10,14 +10,14 @@ from smartgym.scenarios.schema import OPTIONAL, REQUIRED, Field, FilePath, Kind,
 
 SCHEMA = {
     "plugin": Kind(
-        "A user model of your own, compiled, from a file or a module (smartgym.plugins.CompiledUser: a force "
-        "kernel force(p, t, x, xd) in N m; check_user to check it). For a crank (machine.kind rotary or "
-        "constant_inertia).",
+        "A user model of your own, from a file or a module: compiled (smartgym.plugins.CompiledUser: a force "
+        "kernel force(p, t, x, xd) in N m) or plain Python (smartgym.plugins.PythonUser: a method force(self, t, "
+        "x, xd), slower); check_user to check it. For a crank (machine.kind rotary or constant_inertia).",
         (
             Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
             Field("module", String(nonempty=True), "", "The plug-in's importable module (or give file).", OPTIONAL),
             Field(
-                "class", String(nonempty=True), "", "The plug-in's class, a smartgym.plugins.CompiledUser.", REQUIRED
+                "class", String(nonempty=True), "", "The plug-in's class, a smartgym.plugins.CompiledUser or PythonUser.", REQUIRED
             ),
             Field("params", NumberMap(), "", "Values of the plug-in's parameters (absent: its defaults).", {}),
         ),
@@ -26,7 +26,7 @@ SCHEMA = {
 
 
 def build(d: dict, seed: int, base_dir: Path):
-    """A plug-in user (:class:`smartgym.plugins.CompiledUser`): loaded, probed and compiled; any breach of the
+    """A plug-in user (:class:`smartgym.plugins.CompiledUser` or ``PythonUser``): loaded, probed, compiled; any breach of the
     protocol is one ScenarioError naming it and the [user] key at fault."""
     from smartgym.plugins import PluginError
     from smartgym.scenarios import ScenarioError
