@@ -17,7 +17,11 @@ SCHEMA = {
             Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
             Field("module", String(nonempty=True), "", "The plug-in's importable module (or give file).", OPTIONAL),
             Field(
-                "class", String(nonempty=True), "", "The plug-in's class, a smartgym.plugins.CompiledUser or PythonUser.", REQUIRED
+                "class",
+                String(nonempty=True),
+                "",
+                "The plug-in's class, a smartgym.plugins.CompiledUser or PythonUser.",
+                REQUIRED,
             ),
             Field("params", NumberMap(), "", "Values of the plug-in's parameters (absent: its defaults).", {}),
         ),
@@ -26,8 +30,8 @@ SCHEMA = {
 
 
 def build(d: dict, seed: int, base_dir: Path):
-    """A plug-in user (:class:`smartgym.plugins.CompiledUser` or ``PythonUser``): loaded, probed, compiled; any breach of the
-    protocol is one ScenarioError naming it and the [user] key at fault."""
+    """A plug-in user (:class:`smartgym.plugins.CompiledUser` or ``PythonUser``): loaded, probed, compiled; any
+    breach of the protocol is one ScenarioError naming it and the [user] key at fault."""
     from smartgym.plugins import PluginError
     from smartgym.scenarios import ScenarioError
     from smartgym.users.plugin.loader import build_user
