@@ -226,7 +226,6 @@ def run_cli(tmp_path: Path, user: dict, machine: str = "kind = 'constant_inertia
         ("not-a-number", "user.file", "not a number"),
         ("unknown-parameter", "user.params", "no parameter 'gain'"),
         ("bad-rates", "user.file", "rates(params)['damping']"),
-        ("python-user", "user.class", "does not run yet"),
         ("too-fast", "user.class", "too fast for the integration step"),
     ],
 )
@@ -257,9 +256,6 @@ def test_a_plugin_user_that_breaks_the_protocol_is_refused_in_one_line(tmp_path,
     elif case == "bad-rates":
         write_user(tmp_path, good, extra="\n    @classmethod\n    def rates(cls, params):\n"
                    "        return {'damping': -1.0}\n")  # fmt: skip
-    elif case == "python-user":
-        (tmp_path / "person.py").write_text("from smartgym.plugins import PythonUser\n\n\nclass Person(PythonUser):\n"
-                                            "    def force(self, t, x, xd):\n        return 5.0 - 2.0 * xd\n")  # fmt: skip
     elif case == "too-fast":
         # a damping of 2000 N m s/rad on J = 1 is a rate of 2000 1/s: x the 1 ms step = 2 > 0.5 (build.MAX_RATE_STEP)
         write_user(tmp_path, "return p[0] - 2000.0 * xd", extra="\n    @classmethod\n    def rates(cls, params):\n"

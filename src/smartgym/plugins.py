@@ -206,9 +206,10 @@ class PythonUser:
     (:mod:`smartgym.users.plugin.python_force`). An exception inside ``force`` during a run ends it with one
     error naming the plug-in and the time (exit 2 from the CLI); a non-finite force is the engine's divergence.
 
-    Speed: see docs/plugins.md ("The Python level"), measured on examples/hill_user_python.py against its
-    compiled twin examples/hill_user.py. Write it in Python to try a model; write it as a :class:`CompiledUser`
-    to run it long or many times."""
+    Speed (benchmarks/bench_python_user.py, 2026-12-17, 2 cores at load 2): examples/hill_user_python.py runs a
+    30 s session at 1 kHz in 0.42 s continuous and 0.32 s sampled, 31x its compiled twin (examples/hill_user.py),
+    2-3.5 us a force call (four a step in the continuous mode). Write it in Python to try a model; write it as a
+    :class:`CompiledUser` to run it long or many times."""
 
     params: dict[str, float] = {}
     doc: str = ""
