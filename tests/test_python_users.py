@@ -15,6 +15,7 @@ from click.testing import CliRunner
 import smartgym
 from smartgym.cli import cli
 from smartgym.plugins import check_user
+from test_user_plugins import FAMILIES, PART1_HILL
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "hill_user_python.py"
@@ -40,8 +41,7 @@ class Part1User(PythonUser):
     def rates(cls, params):
         return {"damping": abs(params["b0"]) + abs(params["b1"])}
 """
-PART1_HILL = {"kind": "hill", "a": {"cos": [20.0, 4.0], "sin": [2.0]}, "b": {"cos": [4.0, 0.5]}}
-DYNAMIC_DAMPING = {"kind": "dynamic_damping", "flywheel_inertia": 1.0, "gamma": 1.0, "hill": PART1_HILL}
+DYNAMIC_DAMPING = FAMILIES["dynamic_damping"][0]
 
 
 def part1_user(tmp_path: Path) -> dict:
@@ -49,10 +49,10 @@ def part1_user(tmp_path: Path) -> dict:
     return {"kind": "plugin", "file": str(tmp_path / "part1_user.py"), "class": "Part1User"}
 
 
-def scenario(user: dict, controller: dict, *, duration=1.0, mode="continuous", machine=None) -> dict:
+def scenario(user: dict, controller: dict, *, duration=1.0, mode="continuous", machine=None, **extra) -> dict:
     machine = machine or {"kind": "rotary", "inertia": {"cos": [0.5, 0.08], "sin": [0.03]}, "xdot0": 1.0}
     return {"name": "u", "simulation": {"duration": duration, "control_rate": 1000.0, "mode": mode},
-            "machine": machine, "user": user, "controller": controller}  # fmt: skip
+            "machine": machine, "user": user, "controller": controller, **extra}  # fmt: skip
 
 
 def run(data: dict):
@@ -60,12 +60,15 @@ def run(data: dict):
 
 
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
-def test_a_python_user_equal_to_the_builtin_hill_user_runs_as_it_does(tmp_path, mode):
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_a_python_user_equal_to_the_builtin_hill_user_runs_as_it_does(tmp_path, family, mode):
     """The Part I user written as a PythonUser from eq. 4 (PART1_USER) against the built-in Hill user of the same
-    a(x), b(x) under dynamic damping (Part I): the same motion to round-off in every column (cos and sin are
-    evaluated by different paths), so the loops run the Python force at every RK4 stage as they run a compiled one."""
-    a = run(scenario(part1_user(tmp_path), DYNAMIC_DAMPING, mode=mode)).timeseries
-    b = run(scenario(PART1_HILL, DYNAMIC_DAMPING, mode=mode)).timeseries
+    a(x), b(x), under each crank family of tests/test_user_plugins.py (dynamic damping, PVFC: Part I; isokinetic,
+    isotonic): the same motion to round-off in every column (cos and sin are evaluated by different paths), so the
+    loops run the Python force at every RK4 stage as they run a compiled one."""
+    controller, extra = FAMILIES[family]
+    a = run(scenario(part1_user(tmp_path), controller, mode=mode, **extra)).timeseries
+    b = run(scenario(PART1_HILL, controller, mode=mode, **extra)).timeseries
     assert list(a.columns) == list(b.columns)
     for col in ("x", "xdot", "user_force", "motor_torque", "supplied_energy", "motor_work"):
         scale = max(1.0, float(np.max(np.abs(b[col]))))
