@@ -229,3 +229,20 @@ def test_a_python_user_non_finite_mid_run_is_a_divergence(tmp_path):
     assert len(lines) == 1 and lines[0].startswith("error: simulation: the run diverged: "), lines
     assert "at t = 3" in lines[0], lines[0]
     assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["crank-part2", "kapadia-sec6"])
+def test_part_two_and_rise_run_on_a_python_user(tmp_path, name):
+    """The built-in scenario's controller (Part II's self-optimizing family, its continuous loop split; RISE with
+    its extremum search) rebuilt on the eq. 4 PythonUser runs as on the built-in Hill user of the same surface,
+    to round-off."""
+    sc = smartgym.load_scenario(smartgym.builtin_path(name), ["simulation.duration=0.5"])
+    data = json.loads(json.dumps(sc.data))
+    data["user"] = {**PART1_HILL}
+    builtin = run(data)
+    data["user"] = part1_user(tmp_path)
+    plugin = run(data)
+    for col in ("xdot", "user_force", "motor_torque"):
+        b = builtin.timeseries[col].to_numpy()
+        scale = max(1.0, float(np.max(np.abs(b))))
+        assert np.max(np.abs(plugin.timeseries[col].to_numpy() - b)) <= 1e-9 * scale, col

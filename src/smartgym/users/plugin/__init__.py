@@ -11,5 +11,5 @@ USER_MODEL = UserModel(
     build="smartgym.users.plugin.scenario:build",
     rates="smartgym.users.plugin.scenario:rates",
     acts_on=CRANK,
-    doc="A compiled user model of one's own (a force kernel force(p, t, x, xd)).",
+    doc="A user model of one's own: a compiled force kernel force(p, t, x, xd), or a Python force(self, t, x, xd).",
 )
