@@ -1,4 +1,4 @@
-"""A user model of one's own, compiled, from a file or a module (:class:`smartgym.plugins.CompiledUser`):
+"""A user model of one's own, from a file or a module (:class:`smartgym.plugins.CompiledUser` or ``PythonUser``):
 ``user.kind = "plugin"``. Its force does not go through the built-in dispatch (:mod:`smartgym.users.kernels`):
 the loops of the scenario's family are generated on it (:mod:`smartgym.users.plugin.loader`)."""
 
@@ -11,5 +11,5 @@ USER_MODEL = UserModel(
     build="smartgym.users.plugin.scenario:build",
     rates="smartgym.users.plugin.scenario:rates",
     acts_on=CRANK,
-    doc="A compiled user model of one's own (a force kernel force(p, t, x, xd)).",
+    doc="A user model of one's own: a compiled force kernel force(p, t, x, xd), or a Python force(self, t, x, xd).",
 )
