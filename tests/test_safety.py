@@ -570,3 +570,70 @@ def test_the_anti_windup_keeps_eq7_when_the_actuator_clips():
     assert np.mean(np.abs(torque) >= 30.0 * (1 - 1e-12)) > 0.005  # the limit binds (on 1.4% of the samples)
     margin, tol = eq7(r)
     assert margin >= -tol, (margin, tol)
+
+
+def _stronger_than_the_limit(family: str, mode: str) -> dict:
+    """A random user of amplitude 42 N m against a 30 N m [safety] torque limit (the machine's own unlimited), gamma
+    20, 2 s: for Part II the case test_drawn_part2_never_breaks_eq7_with_the_layer drew (it diverged to NaN at
+    t = 1.899 s), for Part I dynamic damping on crank-part1's machine with the same user and limit."""
+    if family == "part2":
+        d = {
+            "name": "crank-part2",
+            "machine": {"kind": "rotary", "inertia": {"cos": [0.5], "sin": []}, "x0": 0.0, "xdot0": 0.0},
+            "objective": {"rho": 1.0},
+            "reference": {"kind": "optimal"},
+            "controller": {
+                "kind": "self_optimizing",
+                "flywheel_inertia": 1.0,
+                "basis": {"kind": "fourier", "size": 1},
+                "bounds": {"a_min": 7.0, "b_min": 0.75, "b_max": 1.6875},
+                "adaptation": {"observer_rate": math.e, "forgetting": 1.0, "gain": 1.0},
+                "training": {
+                    "v_high": 1.9703703703703705,
+                    "v_low": 0.9851851851851853,
+                    "turns": 1.0,
+                    "filter_rate": 1.0,
+                },  # fmt: skip
+                "supervisor": {
+                    "rule": "stochastic",
+                    "threshold": 1.0,
+                    "gamma1": 1.0,
+                    "seed": 0,
+                    "spline_time": 0.0,
+                    "dwell_turns": 1.0,
+                },  # fmt: skip
+                "energy_margin": 1.0,
+                "gamma": 20.0,
+            },
+        }
+    else:
+        d = copy.deepcopy(load_scenario(builtin_path("crank-part1")).data)
+        d["machine"]["xdot0"] = 0.0
+        d["controller"]["gamma"] = 20.0
+        d["controller"]["hill"] = {"a": {"cos": [20.0, 4.0], "sin": [2.0]}, "b": {"cos": [4.0, 0.5]}}
+    d["simulation"] = {"duration": 2.0, "mode": mode, "control_rate": 2000.0, "substeps": 1, "seed": 3}
+    d["user"] = {"kind": "random", "amplitude": 42.0, "bandwidth": 1.0, "components": 5, "seed": 0}
+    d["faults"] = []
+    d["safety"] = {"torque_limit": 30.0, "passivity": "tank"}
+    if mode == "sampled":
+        d["safety"].update(velocity_limit=30.0, force_range=60.0, watchdog_timeout=0.005)
+    return d
+
+
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+@pytest.mark.parametrize("family", ["part1", "part2"])
+def test_the_flywheel_never_holds_more_than_it_was_given_when_safety_clips(family, mode):
+    """The controller's own ledger, Part I eq. 24 with the damping of eq. 34: d/dt kappa_a = F xd - v_a^T B v_a
+    <= F xd (B's dissipation F_d V (M xd^2 + M2 v2^2) / (2 Ebar) >= 0), so the augmented kinetic energy it holds,
+    stored_energy, never exceeds kappa_a(0) + int F xd. The anti-windup keeps eq. 24 with the torque applied only
+    if it knows the limit that cuts the command; [safety]'s was not given to it (only the machine's, here none),
+    so its flywheel booked -T xd of the uncut command, which grows with v2 (T ~ gamma R12 v2, eq. 21): v2 grew as
+    exp(gamma M V_d |xd| t) while the user held the crank backwards past the limit, to stored energies of 1e25 J
+    (Part I) or NaN (Part II, both modes), the machine itself fine. 1e-6 J of slack for round-off: with B's
+    dissipation the measured excess is 0 to the last digit."""
+    r = smartgym.simulate(parse_scenario(_stronger_than_the_limit(family, mode)))
+    ts = r.timeseries
+    torque = ts["motor_torque"].to_numpy()
+    assert np.mean(np.abs(torque) >= 30.0 * (1 - 1e-12)) > 0.05  # the limit binds
+    excess = ts["stored_energy"] - ts["stored_energy"].iloc[0] - ts["supplied_energy"]
+    assert float(excess.max()) <= 1e-6, float(excess.max())

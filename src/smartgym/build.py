@@ -8,7 +8,7 @@ needs them (Part I Assumption 1, the energy condition of eqs. 13-14). Every fail
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -111,7 +111,8 @@ def build_user(d: dict, seed: int, base_dir: Path) -> User:
 @dataclass(frozen=True)
 class Parts:
     """What a family's ``build`` is given besides the scenario: the true machine (what the controller knows of it
-    is the family's to say), the simulated user (the truth: a family reads only what a machine would know of
+    is the family's to say), its torque limit the lowest that acts on the controller's command
+    (:func:`_commanded_machine`), the simulated user (the truth: a family reads only what a machine would know of
     its user, e.g. a stimulator's range), the objective and the control rate (Hz)."""
 
     machine: RotaryMachine | ElbowMachine
@@ -122,6 +123,21 @@ class Parts:
 
 #: the scenario keys a family declares what it takes of (Family.accepts), in the order errors name them
 _PART_KEYS = ("machine.kind", "user.kind", "reference.kind")
+
+
+def _commanded_machine(scenario: Scenario, machine):
+    """The machine as its controller must know it: the torque limit the lower of the actuator's and [safety]'s,
+    which the supervisor applies to every command (in both modes: engine.safety.continuous_port). A law with an
+    anti-windup (the dynamic damping of Part I eq. 35 and Part II eq. 16, :func:`~smartgym.families.velocity_field.
+    kernels.dynamic_damping`) drives its virtual state with the torque it believes applied; left to believe in
+    the actuator's limit alone, its flywheel books ``-T xd`` of a command the supervisor cut, and since PVFC's
+    command grows with the flywheel (``T ~ gamma R12 v2``, eq. 21), v2 grows as ``exp(gamma M V_d |xd| t)``
+    whenever the user holds the crank against the cut (measured: a 42 N m user on a 30 N m [safety] limit, gamma
+    20, Part II and Part I alike: v2 from 1 to 1e13 rad/s in 0.6 s; with the limit known, v2 stays below 10)."""
+    lim = float((scenario.data.get("safety") or {}).get("torque_limit", math.inf))
+    if lim >= machine.torque_limit:
+        return machine
+    return replace(machine, torque_limit=lim)
 
 
 def _family(scenario: Scenario):
@@ -169,7 +185,7 @@ def build(scenario: Scenario) -> Plan:
     machine = build_machine(scenario.data["machine"])
     user = build_user(scenario.data["user"], int(sim.get("seed", 0)), scenario.base_dir)
     objective = ModifiedPower(float(scenario.get("objective.rho", 1.0)))
-    parts = Parts(machine, user, objective, float(sim["control_rate"]))
+    parts = Parts(_commanded_machine(scenario, machine), user, objective, float(sim["control_rate"]))
     try:
         controller = family.load("build")(scenario, parts)
     except DesignError as err:  # a design that breaks its paper's assumption names its key

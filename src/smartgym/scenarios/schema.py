@@ -768,7 +768,8 @@ SAFETY = Table(
             "torque_limit",
             POSITIVE,
             "N m",
-            "Largest torque the supervisor lets through to the actuator (continuous mode: a saturation).",
+            "Largest torque the supervisor lets through to the actuator (continuous mode: a saturation); the "
+            "controller's anti-windup takes the lower of it and machine.torque_limit.",
         ),
         Field(
             "velocity_limit",
