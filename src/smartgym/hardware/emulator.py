@@ -1,0 +1,369 @@
+"""Drive emulators: a CiA 402 drive and an ODrive that answer on a CAN bus as the real ones do, their motor and load
+being a scenario's :class:`smartgym.VirtualMachine` (its machine and simulated user).
+
+**CiA 402** (:class:`CiA402Emulator`): a canopen ``LocalNode`` with the objects of :mod:`smartgym.hardware.od`. It
+answers SDOs (the host configures it so), boots into pre-operational with its boot-up message, produces its heartbeat
+at the period the host writes into 1017h, and runs its own state machine: a LocalNode runs none, so the emulator
+decodes each controlword it receives (:func:`smartgym.hardware.cia402.command`) and makes the standard's transitions
+(:func:`~smartgym.hardware.cia402.next_state`), refusing to enable operation unless 6060h is 10 (cyclic synchronous
+torque). Its PDOs are those the host mapped (read from its own 1600h/1A0xh once NMT starts it): nothing is sent
+before. On each SYNC it applies the RPDO received since the last one, holds the target torque (only in operation
+enabled, clipped to 6072h max torque) over one period of the plant, and sends its TPDOs: so the host that answers
+SYNC k's TPDO before SYNC k+1 closes exactly the sampled loop of the simulation (measure at t_k, hold T_k over [t_k,
+t_k+1]). Its watchdog: operation enabled without a SYNC for ``sync_timeout`` is a fault (the host is lost), the torque
+drops to zero at once (fault reaction) and the drive goes to fault.
+
+**ODrive** (:class:`ODriveEmulator`): the CAN simple frames of :mod:`smartgym.hardware.odrive`. Its own clock steps
+the plant every ``period`` (closed loop with torque control: the last Set_Input_Torque; otherwise zero) and sends the
+encoder estimates after each step, the heartbeat every heartbeat period. Its watchdog: closed loop without a
+Set_Input_Torque for ``watchdog_timeout`` disarms the axis with WATCHDOG_TIMER_EXPIRED (ODrive's
+``axis.config.enable_watchdog``); an Estop disarms it with ESTOP_REQUESTED; Clear_Errors clears the error.
+
+**Faults** (:meth:`inject`, now or at a plant time by ``schedule``): ``"fault"`` a drive fault (CiA 402: fault
+reaction then fault, error code 5000h; ODrive: an axis error); ``"silence"`` the drive stops sending anything (a
+dead bus or node); ``"heartbeat"`` only its heartbeat stops; ``"torque_limit"`` the drive limits its torque to
+``value`` (CiA 402 per-mille; ODrive N m at the motor); ``"encoder_jump"`` the position jumps by ``value`` (counts;
+ODrive turns). ``python -m smartgym.hardware.emulator`` runs one in its own process, where SIGUSR1 injects a fault.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+
+from smartgym.hardware import cia402, od
+from smartgym.hardware import odrive as odc
+from smartgym.hardware.cia402 import Command, State
+from smartgym.hardware.units import DriveSettings
+
+__all__ = ["FAULT_KINDS", "CiA402Emulator", "ODriveEmulator"]
+
+FAULT_KINDS = ("fault", "silence", "heartbeat", "torque_limit", "encoder_jump")
+_GENERIC_FAULT = 0x5000  # 603Fh: "device hardware" (CiA 301's error code classes)
+
+
+class _Faults:
+    def __init__(self, schedule):
+        self.schedule = sorted(schedule or (), key=lambda f: f[0])
+        for _t, kind, *_ in self.schedule:
+            if kind not in FAULT_KINDS:
+                raise ValueError(f"emulator fault {kind!r}: give one of {FAULT_KINDS}")
+        self.silent = False
+        self.no_heartbeat = False
+
+    def due(self, t: float):
+        while self.schedule and self.schedule[0][0] <= t + 1e-12:
+            _t, kind, *value = self.schedule.pop(0)
+            yield kind, (value[0] if value else None)
+
+
+class CiA402Emulator:
+    """A CiA 402 drive in cyclic synchronous torque mode on ``bus`` (the module's docstring)."""
+
+    def __init__(self, bus, machine, settings: DriveSettings, *, period: float | None = None,
+                 sync_timeout: float = 0.1, brake_gain: float = 0.0, schedule=()):  # fmt: skip
+        import canopen
+
+        self.machine, self.settings = machine, settings
+        self.period = machine.dt if period is None else period
+        self.sync_timeout, self.brake_gain = sync_timeout, brake_gain
+        self.faults = _Faults(schedule)
+        self.lock = threading.Lock()
+        self.state = State.NOT_READY
+        self.controlword = self._previous_word = 0
+        self.target = 0  # per-mille, from the last RPDO
+        self.applied = 0.0  # N m at the joint, held over the last period
+        self.encoder_offset = 0
+        self.syncs = 0
+        self._rpdo_data: bytes | None = None
+        self._rpdo_maps: dict[int, list] = {}
+        self._tpdo_maps: dict[int, list] = {}
+        self._last_sync = time.monotonic()
+        self._t, self._x, self._xd, _f = machine.reset()
+        self.network = canopen.Network(bus)
+        self.network.connect()
+        node_id = settings.node_id
+        self.node = canopen.LocalNode(node_id, od.cia402_dictionary(node_id, round(settings.rated_torque)))
+        self.network.add_node(self.node)
+        self.node.add_read_callback(self._on_read)
+        self.network.subscribe(0x000, self._on_nmt)
+        self.network.subscribe(0x080, self._on_sync)
+        self.network.subscribe(od.RPDO_COB[1] + node_id, self._on_rpdo)
+        # power on: initialising (boot-up message) -> pre-operational (heartbeat per 1017h), and the drive's own
+        # transitions 0 and 1: not ready to switch on -> switch on disabled
+        self.node.nmt.send_command(0x81)
+        self.node.nmt.send_command(0x80)
+        self.state = State.SWITCH_ON_DISABLED
+        self._stop = threading.Event()
+        self._watchdog = threading.Thread(target=self._watch, name="cia402-emulator-watchdog", daemon=True)
+        self._watchdog.start()
+
+    # -- faults ---------------------------------------------------------------------------------------------------
+    def inject(self, kind: str, value=None) -> None:
+        with self.lock:
+            self._inject(kind, value)
+
+    def _inject(self, kind, value):
+        if kind == "fault":
+            self._fault()
+        elif kind == "silence":
+            self.faults.silent = True
+            self.node.nmt.stop_heartbeat()
+        elif kind == "heartbeat":
+            self.faults.no_heartbeat = True
+            self.node.nmt.stop_heartbeat()
+        elif kind == "torque_limit":
+            self.node.set_data(od.MAX_TORQUE, 0, struct.pack("<H", int(value)))
+        elif kind == "encoder_jump":
+            self.encoder_offset += int(value)
+        else:
+            raise ValueError(f"emulator fault {kind!r}: give one of {FAULT_KINDS}")
+
+    def _fault(self):
+        if self.state not in (State.FAULT, State.FAULT_REACTION):
+            self.state = State.FAULT_REACTION  # transition 13: the torque is off from now on
+            self.node.set_data(od.ERROR_CODE, 0, struct.pack("<H", _GENERIC_FAULT))
+
+    # -- the bus --------------------------------------------------------------------------------------------------
+    def _on_read(self, index, subindex, od):
+        if index == 0x6041:
+            return cia402.statusword(self.state)
+        if index == 0x6061:
+            return self._mode()
+        if index == 0x6064:
+            return self.settings.counts(self._x) + self.encoder_offset
+        if index == 0x606C:
+            return self.settings.counts_per_second(self._xd)
+        if index == 0x6077:
+            return self.settings.per_mille(self.applied)
+        return None
+
+    def _mode(self) -> int:
+        return _signed8(self.node.get_data(od.MODES, 0))
+
+    def _on_nmt(self, can_id, data, timestamp):
+        command, node = data[0], data[1]
+        if node in (0, self.settings.node_id) and command == 0x01:  # start remote node: operational
+            with self.lock:
+                self._rpdo_maps = self._maps(0x1400, 0x1600)
+                self._tpdo_maps = self._maps(0x1800, 0x1A00)
+                self._last_sync = time.monotonic()
+
+    def _maps(self, com, mapping) -> dict[int, list]:
+        """The PDOs the host configured: number -> (cob id, [(index, subindex, OD variable)])."""
+        found = {}
+        for n in range(1, 5):
+            if com + n - 1 not in self.node.object_dictionary:
+                break
+            cob = struct.unpack("<L", self.node.get_data(com + n - 1, 1))[0]
+            if cob & 0x80000000:
+                continue  # PDO not valid
+            count = self.node.get_data(mapping + n - 1, 0)[0]
+            entries = []
+            for sub in range(1, count + 1):
+                word = struct.unpack("<L", self.node.get_data(mapping + n - 1, sub))[0]
+                index, subindex = word >> 16, (word >> 8) & 0xFF
+                var = self.node.object_dictionary[index]
+                entries.append((index, subindex, var))
+            if entries:
+                found[n] = (cob & 0x7FF, entries)
+        return found
+
+    def _on_rpdo(self, can_id, data, timestamp):
+        self._rpdo_data = bytes(data)
+
+    def _on_sync(self, can_id, data, timestamp):
+        with self.lock:
+            if self.faults.silent or not self._tpdo_maps:
+                return
+            self._last_sync = time.monotonic()
+            if self.syncs:
+                self._apply_rpdo()
+                self._step()
+            self.syncs += 1
+            for kind, value in self.faults.due(self._t):
+                self._inject(kind, value)
+            if self.faults.silent:
+                return
+            for cob, entries in self._tpdo_maps.values():
+                payload = b"".join(var.encode_raw(self._on_read(index, sub, var)) for index, sub, var in entries)
+                self.network.send_message(cob, payload)
+
+    def _apply_rpdo(self):
+        data, self._rpdo_data = self._rpdo_data, None
+        if data is not None and 1 in self._rpdo_maps:
+            offset = 0
+            for index, _sub, var in self._rpdo_maps[1][1]:
+                size = len(var) // 8
+                value = var.decode_raw(data[offset : offset + size])
+                offset += size
+                if index == od.CONTROLWORD:
+                    self.controlword = value
+                elif index == od.TARGET_TORQUE:
+                    self.target = value
+        cmd = cia402.command(self.controlword, self._previous_word)
+        self._previous_word = self.controlword
+        if self.state == State.FAULT_REACTION:
+            self.state = State.FAULT  # transition 14: the reaction (torque off) is done within one period
+        elif cmd == Command.ENABLE_OPERATION and self.state == State.SWITCHED_ON and self._mode() != od.CST:
+            pass  # a drive refuses to enable in a mode it is not set to
+        elif cmd != Command.NONE:
+            self.state = cia402.next_state(self.state, cmd)
+            if cmd == Command.FAULT_RESET:
+                self.node.set_data(od.ERROR_CODE, 0, struct.pack("<H", 0))
+
+    def _step(self):
+        if self.state == State.ENABLED:
+            limit = struct.unpack("<H", self.node.get_data(od.MAX_TORQUE, 0))[0]
+            torque = self.settings.torque(max(-limit, min(limit, self.target)))
+        elif self.state == State.QUICK_STOP:
+            torque = -self.brake_gain * self._xd
+            if self.brake_gain <= 0 or abs(self._xd) < 1e-3:
+                self.state = State.SWITCH_ON_DISABLED  # option code 2: stopped, so switch on disabled
+        else:
+            torque = 0.0
+        self.applied = torque
+        self._t, self._x, self._xd, _f = self.machine.advance(torque, self.period)
+
+    def _watch(self):
+        while not self._stop.wait(min(self.sync_timeout / 4, 0.01)):
+            with self.lock:
+                late = time.monotonic() - self._last_sync > self.sync_timeout
+                if late and self.state in (State.ENABLED, State.QUICK_STOP) and not self.faults.silent:
+                    self._fault()  # host lost: the drive stops by its own watchdog
+                    self.applied = 0.0
+
+    def close(self) -> None:
+        self._stop.set()
+        self._watchdog.join(1.0)
+        self.node.nmt.stop_heartbeat()
+        self.network.disconnect()
+
+
+def _signed8(data: bytes) -> int:
+    return struct.unpack("b", data)[0]
+
+
+class ODriveEmulator:
+    """An ODrive axis on ``bus`` (the module's docstring)."""
+
+    def __init__(self, bus, machine, settings: DriveSettings, *, period: float | None = None,
+                 watchdog_timeout: float = 0.1, schedule=()):  # fmt: skip
+        import can
+
+        self.can = can
+        self.bus, self.machine, self.settings = bus, machine, settings
+        self.period = machine.dt if period is None else period
+        self.watchdog_timeout = watchdog_timeout
+        self.faults = _Faults(schedule)
+        self.lock = threading.Lock()
+        self.axis_state = odc.AxisState.IDLE
+        self.axis_error = 0
+        self.control_mode, self.input_mode = odc.ControlMode.VELOCITY, odc.InputMode.INACTIVE
+        self.input_torque = 0.0  # N m at the motor
+        self.torque_limit = math.inf
+        self.encoder_offset = 0.0  # turns
+        self.applied = 0.0
+        self._last_input = time.monotonic()
+        self._t, self._x, self._xd, _f = machine.reset()
+        self._stop = threading.Event()
+        self._threads = [
+            threading.Thread(target=self._receive, name="odrive-emulator-rx", daemon=True),
+            threading.Thread(target=self._run, name="odrive-emulator-clock", daemon=True),
+        ]
+        for th in self._threads:
+            th.start()
+
+    def inject(self, kind: str, value=None) -> None:
+        with self.lock:
+            self._inject(kind, value)
+
+    def _inject(self, kind, value):
+        if kind == "fault":
+            self._disarm(0x20)  # DRV_FAULT
+        elif kind == "silence":
+            self.faults.silent = True
+        elif kind == "heartbeat":
+            self.faults.no_heartbeat = True
+        elif kind == "torque_limit":
+            self.torque_limit = float(value)
+        elif kind == "encoder_jump":
+            self.encoder_offset += float(value)
+        else:
+            raise ValueError(f"emulator fault {kind!r}: give one of {FAULT_KINDS}")
+
+    def _disarm(self, error):
+        self.axis_error |= error
+        self.axis_state = odc.AxisState.IDLE
+
+    def _send(self, frame: odc.Frame):
+        if not self.faults.silent:
+            self.bus.send(self.can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
+
+    def _receive(self):
+        node = self.settings.node_id
+        while not self._stop.is_set():
+            msg = self.bus.recv(0.05)
+            if msg is None or msg.is_extended_id or (msg.arbitration_id >> 5) != node:
+                continue
+            try:
+                _n, cmd, value = odc.decode(msg.arbitration_id, msg.data) if not msg.is_remote_frame else (0, 0, 0)
+            except ValueError:
+                continue
+            with self.lock:
+                if msg.is_remote_frame:
+                    continue
+                if cmd == odc.Cmd.SET_AXIS_STATE:
+                    if value == odc.AxisState.CLOSED_LOOP_CONTROL and not self.axis_error:
+                        self.axis_state = odc.AxisState.CLOSED_LOOP_CONTROL
+                        self._last_input = time.monotonic()
+                    elif value == odc.AxisState.IDLE:
+                        self.axis_state = odc.AxisState.IDLE
+                elif cmd == odc.Cmd.SET_CONTROLLER_MODE:
+                    self.control_mode, self.input_mode = value
+                elif cmd == odc.Cmd.SET_INPUT_TORQUE:
+                    self.input_torque = value
+                    self._last_input = time.monotonic()
+                elif cmd == odc.Cmd.ESTOP:
+                    self._disarm(odc.ERROR_ESTOP_REQUESTED)
+                elif cmd == odc.Cmd.CLEAR_ERRORS:
+                    self.axis_error = 0
+
+    def _run(self):
+        node = self.settings.node_id
+        next_tick = time.monotonic()
+        next_heartbeat = next_tick
+        while not self._stop.is_set():
+            next_tick += self.period
+            with self.lock:
+                now = time.monotonic()
+                closed = self.axis_state == odc.AxisState.CLOSED_LOOP_CONTROL
+                if closed and now - self._last_input > self.watchdog_timeout:
+                    self._disarm(odc.ERROR_WATCHDOG_TIMER_EXPIRED)
+                    closed = False
+                torque = 0.0
+                if closed and self.control_mode == odc.ControlMode.TORQUE:
+                    motor = max(-self.torque_limit, min(self.torque_limit, self.input_torque))
+                    torque = self.settings.joint_torque(motor)
+                self.applied = torque
+                self._t, self._x, self._xd, _f = self.machine.advance(torque, self.period)
+                for kind, value in self.faults.due(self._t):
+                    self._inject(kind, value)
+                turns = self.settings.to_turns(self._x) + self.encoder_offset
+                self._send(odc.encoder_estimates(node, turns, self.settings.to_turns(self._xd)))
+                if now >= next_heartbeat and not self.faults.no_heartbeat:
+                    self._send(odc.heartbeat(node, odc.Heartbeat(self.axis_error, int(self.axis_state))))
+                    next_heartbeat = now + self.settings.heartbeat_period
+            delay = next_tick - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                next_tick = time.monotonic()  # overrun: the plant's clock slips rather than bunching up periods
+
+    def close(self) -> None:
+        self._stop.set()
+        for th in self._threads:
+            th.join(1.0)
+        self.bus.shutdown()

@@ -1,0 +1,273 @@
+"""The drive backends against the emulators, in one process on python-can's ``virtual`` bus.
+
+Each test opens its own channel (the virtual bus is shared by name across the process). The emulators' plant is the
+scenario ``crank-part1``'s VirtualMachine (control rate 1 kHz: one SYNC advances it 1 ms). What is checked is what a
+host must be able to rely on: the state is what the drive reports, never enabled unasked; torque reaches the plant
+only in operation enabled; the plant behind the bus is the virtual machine itself, to the encoder's resolution; a
+fault, a lost heartbeat, a silent bus trip the drive within one poll and the trip holds until the operator's request;
+a lost host stops the drive by its own watchdog; bad settings and a node that does not answer give one line naming
+the key.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import pytest
+
+pytest.importorskip("canopen")
+
+import smartgym
+from smartgym.hardware.bus import open_bus
+from smartgym.hardware.cia402 import State
+from smartgym.hardware.drive import CiA402Drive, DriveError, ODriveDrive
+from smartgym.hardware.emulator import CiA402Emulator, ODriveEmulator
+from smartgym.hardware.units import DriveSettings
+
+SETTINGS = DriveSettings(counts_per_revolution=4096, gear_ratio=10.0, rated_torque=2000.0, heartbeat_period=0.05)
+ODRIVE = DriveSettings(protocol="odrive", node_id=3, gear_ratio=10.0, heartbeat_period=0.05)
+_channels = itertools.count()
+POLL = 0.05  # s: a generous wait for the TPDOs on a loaded 2-core machine
+
+
+@pytest.fixture
+def machine():
+    return smartgym.VirtualMachine.from_scenario("crank-part1")
+
+
+@pytest.fixture
+def cia402(machine):
+    channel = f"hw-cia402-{next(_channels)}"
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, SETTINGS, sync_timeout=0.2)
+    drive = CiA402Drive(open_bus("virtual", channel), SETTINGS)
+    drive.configure()
+    yield drive, emulator
+    drive.close()
+    emulator.close()
+
+
+def _cycle(drive, torque, n=1):
+    for _ in range(n):
+        drive.write_torque(torque)
+        state = drive.poll(POLL)
+    return state
+
+
+def test_the_drive_comes_up_disabled_and_is_never_enabled_unasked(cia402):
+    drive, emulator = cia402
+    assert _cycle(drive, 0.0) is State.SWITCH_ON_DISABLED
+    for _ in range(20):
+        assert _cycle(drive, 5.0) is State.SWITCH_ON_DISABLED
+        assert emulator.applied == 0.0
+    assert drive.statusword & 0x6F == 0x40 | 0x00  # switch on disabled, as the drive reports it
+
+
+def test_an_explicit_request_walks_the_three_transitions_and_then_torque_flows(cia402):
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    seen = [_cycle(drive, 1.0) for _ in range(4)]
+    assert seen == [State.READY, State.SWITCHED_ON, State.ENABLED, State.ENABLED]
+    # 1 N m at the crank = 0.1 N m at the motor = 50 per-mille of 2 N m; applied from the period after enabling
+    assert emulator.applied == 1.0
+    assert drive.read().torque == 1.0
+
+
+def test_the_plant_behind_the_bus_is_the_virtual_machine(cia402):
+    """The measurement of SYNC k is the plant advanced over k periods with the torques written before each: the same
+    VirtualMachine advanced directly gives the same x and xdot, to half an encoder count (x) and half a count per
+    second (xdot)."""
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    _cycle(drive, 0.0, 3)
+    reference = smartgym.VirtualMachine.from_scenario("crank-part1")
+    reference.reset()
+    for _ in range(emulator.syncs - 1):
+        reference.advance(0.0)
+    for k in range(200):
+        torque = 2.0 * math.sin(0.05 * k)
+        drive.write_torque(torque)
+        assert drive.poll(POLL) is State.ENABLED
+        _t, x, xd, _f = reference.advance(SETTINGS.torque(SETTINGS.per_mille(torque)))
+        m = drive.read()
+        assert m.fresh
+        assert abs(m.x - x) <= SETTINGS.rad_per_count / 2 + 1e-12
+        assert abs(m.xdot - xd) <= SETTINGS.rad_per_count / 2 + 1e-12
+
+
+def test_a_drive_fault_trips_within_one_poll_and_holds_until_the_operator_resets(cia402):
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    _cycle(drive, 1.0, 4)
+    emulator.inject("fault")
+    assert _cycle(drive, 1.0) is State.FAULT
+    assert "drive fault" in drive.cause
+    for _ in range(10):  # the trip holds: no reset, no torque
+        assert _cycle(drive, 1.0) is State.FAULT
+        assert emulator.applied == 0.0
+        assert emulator.state is State.FAULT
+    drive.request(State.ENABLED)  # the operator's reset
+    seen = [_cycle(drive, 1.0) for _ in range(5)]
+    assert seen[-1] is State.ENABLED and drive.cause == ""
+    assert seen[:4] == [State.SWITCH_ON_DISABLED, State.READY, State.SWITCHED_ON, State.ENABLED]
+
+
+def test_a_silent_bus_trips_and_the_lost_host_stops_the_drive(cia402):
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    _cycle(drive, 1.0, 4)
+    emulator.inject("silence")
+    states = [drive.poll(0.005) for _ in range(3)]
+    assert states[-1] is State.FAULT and "bus silent" in drive.cause
+    assert not drive.read().fresh
+
+
+def test_the_drive_stops_by_its_own_watchdog_when_the_host_is_lost(cia402):
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    _cycle(drive, 1.0, 4)
+    assert emulator.state is State.ENABLED
+    time.sleep(0.5)  # no SYNC for longer than the emulator's 0.2 s watchdog
+    assert emulator.state in (State.FAULT_REACTION, State.FAULT)
+    assert emulator.applied == 0.0
+
+
+def test_a_lost_heartbeat_trips(cia402):
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    emulator.inject("heartbeat")
+    deadline = time.monotonic() + 1.0
+    while time.monotonic() < deadline and not drive.cause:
+        _cycle(drive, 0.0)
+        time.sleep(0.005)
+    assert "heartbeat" in drive.cause
+    assert drive.poll(POLL) is State.FAULT
+
+
+def test_a_drive_that_refuses_to_enable_never_gets_torque(cia402):
+    drive, emulator = cia402
+    drive.node.sdo[0x6060].raw = 1  # profile position mode: the drive will not enable in CST
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    states = {_cycle(drive, 3.0) for _ in range(10)}
+    assert State.ENABLED not in states
+    assert emulator.applied == 0.0
+
+
+def test_torque_limit_and_encoder_jump(cia402):
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    _cycle(drive, 0.0, 4)
+    emulator.inject("torque_limit", 25)  # per-mille: 25 of 2 N m at the motor = 0.5 N m at the crank
+    _cycle(drive, 3.0, 2)
+    assert emulator.applied == 0.5
+    before = drive.read().x
+    emulator.inject("encoder_jump", 4096)  # one motor revolution: 2 pi / 10 at the crank
+    _cycle(drive, 0.0)
+    assert drive.read().x - before == pytest.approx(2 * math.pi / 10, abs=0.01)
+
+
+def test_the_safe_state_is_a_quick_stop(cia402):
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    _cycle(drive, 1.0, 4)
+    emulator.inject("silence")
+    for _ in range(3):
+        drive.poll(0.002)
+    assert drive.cause
+    emulator.faults.silent = False  # the bus comes back: the tripped host commands the quick stop
+    drive.write_torque(1.0)
+    assert drive.poll(POLL) is State.FAULT  # still tripped
+    assert emulator.controlword == 0x02  # quick stop; without a brake the drive is stopped and switches off
+    assert emulator.state is State.SWITCH_ON_DISABLED
+    assert emulator.applied == 0.0
+    drive.write_torque(1.0)
+    drive.poll(POLL)
+    assert emulator.controlword == 0x00 and emulator.applied == 0.0  # then disable voltage, held
+
+
+def test_a_node_that_does_not_answer_is_one_line_naming_the_node_id():
+    drive = CiA402Drive(open_bus("virtual", f"hw-empty-{next(_channels)}"), SETTINGS, timeout=0.1)
+    try:
+        with pytest.raises(DriveError, match=r"^drive\.node_id: CANopen node 1 does not answer") as err:
+            drive.configure()
+        assert "\n" not in str(err.value)
+    finally:
+        drive.close()
+
+
+def test_a_rated_torque_that_is_not_the_drives_is_refused(machine):
+    channel = f"hw-rated-{next(_channels)}"
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, SETTINGS)
+    wrong = DriveSettings(counts_per_revolution=4096, gear_ratio=10.0, rated_torque=1500.0)
+    drive = CiA402Drive(open_bus("virtual", channel), wrong)
+    try:
+        with pytest.raises(DriveError, match=r"^drive\.rated_torque: .*6076h = 2000 mN m"):
+            drive.configure()
+    finally:
+        drive.close()
+        emulator.close()
+
+
+# -- ODrive ---------------------------------------------------------------------------------------------------------
+@pytest.fixture
+def odrive_pair(machine):
+    channel = f"hw-odrive-{next(_channels)}"
+    emulator = ODriveEmulator(open_bus("virtual", channel), machine, ODRIVE, period=0.002, watchdog_timeout=0.1)
+    drive = ODriveDrive(open_bus("virtual", channel), ODRIVE)
+    drive.configure()
+    yield drive, emulator
+    drive.close()
+    emulator.close()
+
+
+def test_odrive_is_idle_until_asked_then_applies_the_torque(odrive_pair):
+    drive, emulator = odrive_pair
+    for _ in range(20):
+        assert _cycle(drive, 2.0) is State.READY
+        assert emulator.applied == 0.0
+    drive.request(State.ENABLED)
+    deadline = time.monotonic() + 1.0
+    while _cycle(drive, 2.0) is not State.ENABLED and time.monotonic() < deadline:
+        pass
+    _cycle(drive, 2.0, 3)
+    assert emulator.applied == pytest.approx(2.0)  # 0.2 N m at the motor (float32), times the gear ratio
+    assert drive.read().fresh
+
+
+def test_odrive_fault_trips_and_the_watchdog_stops_a_lost_host(odrive_pair):
+    drive, emulator = odrive_pair
+    drive.request(State.ENABLED)
+    deadline = time.monotonic() + 1.0
+    while _cycle(drive, 1.0) is not State.ENABLED and time.monotonic() < deadline:
+        pass
+    emulator.inject("fault")
+    deadline = time.monotonic() + 1.0
+    while not drive.cause and time.monotonic() < deadline:
+        _cycle(drive, 1.0)
+    assert "drive fault" in drive.cause and emulator.applied == 0.0
+    drive.request(State.ENABLED)  # reset: Clear_Errors, closed loop
+    deadline = time.monotonic() + 1.0
+    while _cycle(drive, 1.0) is not State.ENABLED and time.monotonic() < deadline:
+        pass
+    _cycle(drive, 1.0, 3)
+    assert emulator.applied == pytest.approx(1.0)
+    time.sleep(0.3)  # the host stops sending: the axis's watchdog (0.1 s) disarms it
+    assert emulator.axis_error & 0x01000000 and emulator.applied == 0.0
+
+
+def test_odrive_without_heartbeat_is_refused():
+    drive = ODriveDrive(open_bus("virtual", f"hw-empty-{next(_channels)}"), ODRIVE, timeout=0.1)
+    try:
+        with pytest.raises(DriveError, match=r"^drive\.node_id: ODrive node 3 sends no heartbeat"):
+            drive.configure()
+    finally:
+        drive.close()
