@@ -367,3 +367,82 @@ class ODriveEmulator:
         for th in self._threads:
             th.join(1.0)
         self.bus.shutdown()
+
+
+def _fault_schedule(specs) -> list:
+    """``T:KIND[:VALUE]`` strings -> (t, kind, value) tuples."""
+    out = []
+    for spec in specs:
+        parts = spec.split(":")
+        try:
+            t = float(parts[0])
+            kind = parts[1]
+            value = float(parts[2]) if len(parts) > 2 else None
+        except (IndexError, ValueError):
+            raise ValueError(f"--fault {spec!r}: give T:KIND or T:KIND:VALUE, T in s") from None
+        if kind not in FAULT_KINDS or not math.isfinite(t) or len(parts) > 3:
+            raise ValueError(f"--fault {spec!r}: the kind is one of {', '.join(FAULT_KINDS)}")
+        out.append((t, kind, value) if value is not None else (t, kind))
+    return out
+
+
+def main(argv=None) -> int:
+    """``python -m smartgym.hardware.emulator SCENARIO --protocol cia402|odrive --bus udp_multicast --channel ADDR
+    --node N``: one emulated drive in this process, until SIGTERM/SIGINT or ``--duration`` s (a bound, so that no
+    emulator outlives its test). Prints ``ready ...`` on stdout once it answers; SIGUSR1 injects a drive fault."""
+    import argparse
+    import signal
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m smartgym.hardware.emulator", description=main.__doc__)
+    p.add_argument("scenario")
+    p.add_argument("--protocol", default="cia402", choices=("cia402", "odrive"))
+    p.add_argument("--bus", default="udp_multicast")
+    p.add_argument("--channel", default=None)
+    p.add_argument("--node", type=int, default=1)
+    p.add_argument("--counts-per-revolution", type=int, default=4096)
+    p.add_argument("--gear-ratio", type=float, default=1.0)
+    p.add_argument("--rated-torque", type=float, default=1000.0, help="mN m (6076h)")
+    p.add_argument("--heartbeat-period", type=float, default=0.1, help="s (ODrive; CiA 402 takes 1017h)")
+    p.add_argument("--period", type=float, default=None, help="s of plant per SYNC / per ODrive tick")
+    p.add_argument("--watchdog", type=float, default=0.1, help="s without SYNC / torque before the drive stops")
+    p.add_argument("--duration", type=float, default=600.0, help="s before the emulator exits by itself")
+    p.add_argument("--fault", action="append", default=[], metavar="T:KIND[:VALUE]")
+    args = p.parse_args(argv)
+
+    from smartgym.hardware.bus import BusError, open_bus
+    from smartgym.runtime import VirtualMachine
+    from smartgym.scenarios import ScenarioError
+
+    try:
+        settings = DriveSettings(
+            protocol=args.protocol,
+            node_id=args.node,
+            counts_per_revolution=args.counts_per_revolution,
+            gear_ratio=args.gear_ratio,
+            rated_torque=args.rated_torque,
+            heartbeat_period=args.heartbeat_period,
+        )
+        schedule = _fault_schedule(args.fault)
+        machine = VirtualMachine.from_scenario(args.scenario)
+        bus = open_bus(args.bus, args.channel)
+    except (ScenarioError, BusError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    cls = CiA402Emulator if args.protocol == "cia402" else ODriveEmulator
+    kw = {"sync_timeout": args.watchdog} if args.protocol == "cia402" else {"watchdog_timeout": args.watchdog}
+    emulator = cls(bus, machine, settings, period=args.period, schedule=schedule, **kw)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    signal.signal(signal.SIGUSR1, lambda *_: emulator.inject("fault"))
+    print(f"ready {args.protocol} node {args.node} on {args.bus} {args.channel}", flush=True)
+    try:
+        done.wait(args.duration)
+    finally:
+        emulator.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

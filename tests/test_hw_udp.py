@@ -1,0 +1,162 @@
+"""End to end across processes: the emulator in its own process (``python -m smartgym.hardware.emulator``), the
+host's drive in this one, on python-can's ``udp_multicast`` bus kept on the loopback interface.
+
+Each test starts its emulator, waits for its ``ready`` line, and stops it (SIGTERM, then a kill past a bound): no
+process outlives its test. The port is drawn per test so that concurrent runs on one machine do not share a bus. What
+is checked is what the in-process tests check, now through sockets and another interpreter: the bring-up, the plant
+behind the bus being the scenario's virtual machine to the encoder's resolution, a fault (SIGUSR1 to the emulator)
+tripping the host within one poll with no torque after it, and a lost host stopping the drive by its own watchdog.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("canopen")
+pytest.importorskip("msgpack")
+
+import smartgym
+from smartgym.hardware.bus import open_bus
+from smartgym.hardware.cia402 import State
+from smartgym.hardware.drive import CiA402Drive, ODriveDrive
+from smartgym.hardware.units import DriveSettings
+
+SRC = Path(smartgym.__file__).resolve().parent.parent
+SETTINGS = DriveSettings(node_id=5, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=2000.0,
+                         heartbeat_period=0.05)  # fmt: skip
+ODRIVE = DriveSettings(protocol="odrive", node_id=7, gear_ratio=10.0, heartbeat_period=0.05)
+READY_WITHIN = 240.0  # s: a fresh interpreter imports smartgym and loads (or compiles) the virtual machine
+
+
+def _channel() -> str:
+    return f"239.74.163.2:{random.randrange(20000, 60000)}"
+
+
+@contextlib.contextmanager
+def emulator(settings: DriveSettings, channel: str, *extra: str):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "smartgym.hardware.emulator", "crank-part1", "--protocol", settings.protocol,
+           "--bus", "udp_multicast", "--channel", channel, "--node", str(settings.node_id),
+           "--counts-per-revolution", str(settings.counts_per_revolution), "--gear-ratio", str(settings.gear_ratio),
+           "--rated-torque", str(settings.rated_torque), "--heartbeat-period", str(settings.heartbeat_period),
+           "--duration", "300", *extra]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + READY_WITHIN
+        line = ""
+        while time.monotonic() < deadline and proc.poll() is None:
+            line = proc.stdout.readline()
+            if line.startswith("ready"):
+                break
+        assert line.startswith("ready"), f"the emulator did not start: {proc.stderr.read() if proc.poll() else line}"
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
+        assert proc.returncode is not None
+
+
+def _cycle(drive, torque, n=1, timeout=0.05):
+    for _ in range(n):
+        drive.write_torque(torque)
+        state = drive.poll(timeout)
+    return state
+
+
+def test_cia402_end_to_end_across_processes():
+    channel = _channel()
+    with emulator(SETTINGS, channel) as proc:
+        drive = CiA402Drive(open_bus("udp_multicast", channel), SETTINGS, timeout=2.0)
+        reference = smartgym.VirtualMachine.from_scenario("crank-part1")  # before: the drive's watchdog is 0.1 s
+        try:
+            drive.configure()
+            assert _cycle(drive, 0.0) is State.SWITCH_ON_DISABLED
+            drive.request(State.ENABLED)
+            assert [_cycle(drive, 0.0) for _ in range(3)] == [State.READY, State.SWITCHED_ON, State.ENABLED]
+            m0 = drive.read()
+            # the plant behind the bus: the scenario's virtual machine, advanced one period per SYNC with the
+            # torques written; started from the measurement (the emulator's plant ran 3 periods of zero torque)
+            reference.reset()
+            for _ in range(3):
+                reference.advance(0.0)
+            assert abs(reference.x - m0.x) <= SETTINGS.rad_per_count
+            round_trips = []
+            for k in range(300):
+                torque = 2.0 * math.sin(0.05 * k)
+                drive.write_torque(torque)
+                t = time.perf_counter()
+                assert drive.poll(0.05) is State.ENABLED, drive.cause
+                round_trips.append(time.perf_counter() - t)
+                _t, x, xd, _f = reference.advance(SETTINGS.torque(SETTINGS.per_mille(torque)))
+                m = drive.read()
+                assert m.fresh
+                assert abs(m.x - x) <= SETTINGS.rad_per_count / 2 + 1e-12
+                assert abs(m.xdot - xd) <= SETTINGS.rad_per_count / 2 + 1e-12
+            round_trips.sort()
+            print(f"SYNC -> TPDOs over udp_multicast: median {round_trips[150] * 1e6:.0f} us, "
+                  f"p99 {round_trips[296] * 1e6:.0f} us")  # fmt: skip
+            proc.send_signal(signal.SIGUSR1)  # a drive fault, injected on a signal
+            deadline = time.monotonic() + 2.0
+            while not drive.cause and time.monotonic() < deadline:
+                _cycle(drive, 1.0)
+            assert "drive fault" in drive.cause
+            assert drive.read().torque == 0.0 or _cycle(drive, 1.0) is State.FAULT
+            _cycle(drive, 1.0, 2)
+            assert drive.read().torque == 0.0  # the drive reports no torque applied
+            assert drive.poll(0.05) is State.FAULT
+        finally:
+            drive.close()
+    assert proc.returncode == 0
+
+
+def test_a_lost_host_stops_the_emulated_drive_by_its_own_watchdog():
+    channel = _channel()
+    with emulator(SETTINGS, channel, "--watchdog", "0.1"):
+        drive = CiA402Drive(open_bus("udp_multicast", channel), SETTINGS, timeout=2.0)
+        try:
+            drive.configure()
+            _cycle(drive, 0.0)
+            drive.request(State.ENABLED)
+            _cycle(drive, 1.0, 5)
+            assert drive.poll(0.05) is State.ENABLED
+            time.sleep(0.4)  # the host goes quiet for 4 watchdog periods
+            drive.write_torque(1.0)
+            assert drive.poll(0.05) is State.FAULT
+            assert "drive fault" in drive.cause
+        finally:
+            drive.close()
+
+
+def test_odrive_end_to_end_across_processes():
+    channel = _channel()
+    with emulator(ODRIVE, channel, "--period", "0.002", "--watchdog", "0.2"):
+        drive = ODriveDrive(open_bus("udp_multicast", channel), ODRIVE, timeout=2.0)
+        try:
+            drive.configure()
+            assert _cycle(drive, 1.0, 10) is State.READY
+            drive.request(State.ENABLED)
+            deadline = time.monotonic() + 2.0
+            while _cycle(drive, 1.0) is not State.ENABLED and time.monotonic() < deadline:
+                pass
+            assert drive.poll(0.05) is State.ENABLED
+            x0 = drive.read().x
+            _cycle(drive, 1.0, 100)
+            m = drive.read()
+            assert m.fresh and m.x > x0 and not drive.cause
+        finally:
+            drive.close()
