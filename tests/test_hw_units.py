@@ -104,3 +104,58 @@ def test_a_bad_field_is_named(table, key, words):
     assert err.value.key == key
     message = str(err.value)
     assert message.startswith(f"{key}: ") and words in message and "\n" not in message
+
+
+DRIVE_SCENARIO = """
+name = "drive-table"
+[simulation]
+duration = 1.0
+mode = "sampled"
+control_rate = 500.0
+[machine]
+kind = "rotary"
+inertia = 0.5
+[user]
+kind = "hill"
+a = 20.0
+b = 4.0
+[controller]
+kind = "dynamic_damping"
+flywheel_inertia = 1.0
+[drive]
+"""
+
+
+@pytest.mark.parametrize(
+    ("table", "key"),
+    [
+        ('protocol = "odrive"\nnode_id = 100', "drive.node_id"),  # 7 bits fit the schema, not an ODrive's 6
+        ('protocol = "cia402"\nnode_id = 0', "drive.node_id"),
+        ('protocol = "cia402"\nnode_id = 1\ntorque_sign = 0', "drive.torque_sign"),
+        ('protocol = "cia402"\nnode_id = 1\ngear = 3.0', "drive.gear"),
+        ('protocol = "canopen"\nnode_id = 1', "drive.protocol"),
+        ('protocol = "cia402"\nnode_id = 1\nsafe_state = "brake"', "drive.safe_state"),
+    ],
+)
+def test_a_bad_drive_table_is_refused_on_loading_with_exit_2(tmp_path, table, key):
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    path = tmp_path / "drive.toml"
+    path.write_text(DRIVE_SCENARIO + table + "\n")
+    result = CliRunner().invoke(cli, ["validate", str(path)])
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {key}: "), result.stderr
+    assert "Traceback" not in result.output
+
+
+def test_a_drive_table_loads_with_its_defaults(tmp_path):
+    import smartgym
+
+    path = tmp_path / "drive.toml"
+    path.write_text(DRIVE_SCENARIO + 'protocol = "odrive"\nnode_id = 3\ngear_ratio = 10.0\n')
+    s = DriveSettings.from_scenario(smartgym.load_scenario(path))
+    assert (s.protocol, s.node_id, s.gear_ratio, s.torque_sign, s.safe_state) == ("odrive", 3, 10.0, 1, "quick_stop")
+    assert s.heartbeat_period == 0.1 and s.rated_torque == 1000.0 and s.counts_per_revolution == 4096

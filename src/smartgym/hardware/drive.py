@@ -41,11 +41,9 @@ from typing import Protocol
 from smartgym.hardware import cia402, od
 from smartgym.hardware import odrive as odc
 from smartgym.hardware.cia402 import State
-from smartgym.hardware.units import DriveSettings
+from smartgym.hardware.units import SAFE_STATES, DriveSettings
 
 __all__ = ["SAFE_STATES", "CiA402Drive", "Drive", "DriveError", "Measurement", "ODriveDrive", "open_drive"]
-
-SAFE_STATES = ("quick_stop", "disable")
 
 #: the controlword that keeps a drive where it is
 _HOLD = {State.ENABLED: 0x0F, State.SWITCHED_ON: 0x07, State.READY: 0x06, State.QUICK_STOP: 0x02}
@@ -420,6 +418,6 @@ class ODriveDrive:
 
 
 def open_drive(bus, settings: DriveSettings, **kwargs) -> CiA402Drive | ODriveDrive:
-    """The backend of ``settings.protocol`` on ``bus``."""
+    """The backend of ``settings.protocol`` on ``bus``, with the settings' safe state."""
     cls = CiA402Drive if settings.protocol == "cia402" else ODriveDrive
-    return cls(bus, settings, **kwargs)
+    return cls(bus, settings, **{"safe_state": settings.safe_state, **kwargs})

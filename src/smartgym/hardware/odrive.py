@@ -43,6 +43,8 @@ __all__ = [
 
 
 class Cmd(IntEnum):
+    """The command ids (the low 5 bits of the arbitration id)."""
+
     HEARTBEAT = 0x001
     ESTOP = 0x002
     SET_AXIS_STATE = 0x007
@@ -54,6 +56,8 @@ class Cmd(IntEnum):
 
 
 class AxisState(IntEnum):
+    """The axis states (Set_Axis_State, the heartbeat)."""
+
     UNDEFINED = 0
     IDLE = 1
     STARTUP_SEQUENCE = 2
@@ -65,6 +69,8 @@ class AxisState(IntEnum):
 
 
 class ControlMode(IntEnum):
+    """Set_Controller_Mode's control modes."""
+
     VOLTAGE = 0
     TORQUE = 1
     VELOCITY = 2
@@ -72,6 +78,8 @@ class ControlMode(IntEnum):
 
 
 class InputMode(IntEnum):
+    """Set_Controller_Mode's input modes."""
+
     INACTIVE = 0
     PASSTHROUGH = 1
 
@@ -94,6 +102,8 @@ class Frame:
 
 @dataclass(frozen=True)
 class Heartbeat:
+    """The fields of a heartbeat frame."""
+
     axis_error: int
     axis_state: int
     procedure_result: int = 0
@@ -116,14 +126,17 @@ def split_id(arbitration_id: int) -> tuple[int, int]:
 
 # -- host -> drive ---------------------------------------------------------------------------------------------
 def estop(node_id: int) -> Frame:
+    """Estop: the axis disarms at once (ESTOP_REQUESTED) until Clear_Errors."""
     return Frame(arbitration_id(node_id, Cmd.ESTOP))
 
 
 def set_axis_state(node_id: int, state: int) -> Frame:
+    """Set_Axis_State: the requested axis state (1 idle, 8 closed loop control), uint32."""
     return Frame(arbitration_id(node_id, Cmd.SET_AXIS_STATE), struct.pack("<I", int(state)))
 
 
 def set_controller_mode(node_id: int, control: int = ControlMode.TORQUE, inp: int = InputMode.PASSTHROUGH) -> Frame:
+    """Set_Controller_Mode: control mode and input mode, uint32 each (torque control with passthrough input)."""
     return Frame(arbitration_id(node_id, Cmd.SET_CONTROLLER_MODE), struct.pack("<II", int(control), int(inp)))
 
 
@@ -133,10 +146,12 @@ def set_input_torque(node_id: int, torque: float) -> Frame:
 
 
 def set_input_vel(node_id: int, velocity: float, torque_ff: float = 0.0) -> Frame:
+    """Set_Input_Vel: velocity (turns/s) and torque feed-forward (N m), float32 each."""
     return Frame(arbitration_id(node_id, Cmd.SET_INPUT_VEL), struct.pack("<ff", velocity, torque_ff))
 
 
 def clear_errors(node_id: int) -> Frame:
+    """Clear_Errors: the axis's errors cleared (the identify byte 0)."""
     return Frame(arbitration_id(node_id, Cmd.CLEAR_ERRORS), b"\x00")
 
 
@@ -147,6 +162,7 @@ def request(node_id: int, cmd: int) -> Frame:
 
 # -- drive -> host ---------------------------------------------------------------------------------------------
 def heartbeat(node_id: int, hb: Heartbeat) -> Frame:
+    """The drive's heartbeat: axis error uint32, axis state, procedure result and trajectory-done flag uint8."""
     data = struct.pack("<IBBBx", hb.axis_error, hb.axis_state, hb.procedure_result, hb.trajectory_done)
     return Frame(arbitration_id(node_id, Cmd.HEARTBEAT), data)
 

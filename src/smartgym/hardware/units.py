@@ -31,6 +31,7 @@ from smartgym.scenarios.schema import ScenarioError
 __all__ = ["PROTOCOLS", "DriveSettings"]
 
 PROTOCOLS = ("cia402", "odrive")
+SAFE_STATES = ("quick_stop", "disable")
 INT16_MIN, INT16_MAX = -32768, 32767
 TWO_PI = 2.0 * math.pi
 
@@ -47,6 +48,7 @@ class DriveSettings:
     rated_torque: float = 1000.0  # the motor's rated torque 6076h, mN m (CiA 402)
     torque_sign: int = 1  # +1: a positive motor torque turns the joint positively; -1: the other way round
     heartbeat_period: float = 0.1  # s, the drive's heartbeat (CiA 301 1017h; ODrive heartbeat_rate_ms)
+    safe_state: str = "quick_stop"  # a trip brings the drive to a quick stop, or disables it ("disable")
     key: str = "drive"  # where the settings came from, for the errors
 
     def __post_init__(self):
@@ -62,6 +64,10 @@ class DriveSettings:
         if self.torque_sign not in (1, -1) or isinstance(self.torque_sign, bool):
             raise ScenarioError(f"{k}.torque_sign", f"{self.torque_sign!r} is not a sign", "give 1 or -1")
         _positive(f"{k}.heartbeat_period", self.heartbeat_period, "the drive's heartbeat period in s")
+        if self.safe_state not in SAFE_STATES:
+            raise ScenarioError(
+                f"{k}.safe_state", f"{self.safe_state!r} is no safe state", f"give one of {SAFE_STATES}"
+            )
 
     @classmethod
     def from_mapping(cls, table: dict[str, Any], key: str = "drive") -> DriveSettings:
@@ -77,6 +83,15 @@ class DriveSettings:
                 hint = f"did you mean {close[0]!r}?" if close else f"the keys are {', '.join(known)}"
                 raise ScenarioError(f"{key}.{name}", "unknown key", hint)
         return cls(**table, key=key)
+
+    @classmethod
+    def from_scenario(cls, scenario) -> DriveSettings:
+        """The settings of a loaded scenario's ``[drive]`` table (already validated on loading); a scenario without
+        one is an error naming ``drive``."""
+        table = scenario.data.get("drive")
+        if table is None:
+            raise ScenarioError("drive", "the scenario has no [drive] table", "add one (docs/hardware.md)")
+        return cls(**table)
 
     # -- CiA 402 -------------------------------------------------------------------------------------------------
     @property

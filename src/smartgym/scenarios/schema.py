@@ -967,6 +967,59 @@ FAULT = Table(
     )
 )
 
+# -- [drive]: the motor drive of a session on a real machine (smartgym.hardware; docs/hardware.md) ----------------
+class _DriveTable(Table):
+    """The [drive] table: its fields, then the rules between them (a node id's range is the protocol's), checked by
+    :class:`smartgym.hardware.units.DriveSettings` so that a scenario and a session refuse the same tables."""
+
+    def check(self, value: Any, key: str, unit: str, ctx: Context) -> dict:
+        out = super().check(value, key, unit, ctx)
+        from smartgym.hardware.units import DriveSettings
+
+        DriveSettings(**out, key=key)
+        return out
+
+
+DRIVE = _DriveTable(
+    (
+        Field("protocol", Choice(("cia402", "odrive")), "", "CiA 402 over CANopen, or the ODrive CAN simple protocol."),
+        Field("node_id", Integer(ge=0, le=127), "1", "The drive's node id (CANopen: 1-127; ODrive: 0-63)."),
+        Field(
+            "counts_per_revolution",
+            Integer(ge=1, le=2**31 - 1),
+            "1",
+            "Encoder counts per motor revolution (CiA 402: the unit of 6064h and, per s, of 606Ch).",
+            4096,
+        ),
+        Field("gear_ratio", POSITIVE, "1", "Motor revolutions per joint revolution.", 1.0),
+        Field(
+            "rated_torque",
+            POSITIVE,
+            "mN m",
+            "The motor's rated torque, 6076h (CiA 402: torques are in per-mille of it); the session checks the drive "
+            "reports the same.",
+            1000.0,
+        ),
+        Field(
+            "torque_sign",
+            Integer(ge=-1, le=1),
+            "1",
+            "1 when a positive motor torque turns the joint positively, -1 when the motor is mounted the other way "
+            "(applies to positions and velocities too, so that the power is the same on both sides).",
+            1,
+        ),
+        Field("heartbeat_period", POSITIVE, "s", "The drive's heartbeat period (CiA 301 1017h; ODrive's).", 0.1),
+        Field(
+            "safe_state",
+            Choice(("quick_stop", "disable")),
+            "",
+            "What the drive is brought to on a trip: a quick stop (CiA 402 controlword 0x02; ODrive Estop), or "
+            "disable voltage (idle; a drive with a holding brake engages it).",
+            "quick_stop",
+        ),
+    )
+)
+
 SCHEMA = Table(
     (
         Field("name", Name(), "", "Short name of the scenario (used in file, folder and figure names)."),
@@ -986,6 +1039,7 @@ SCHEMA = Table(
             OPTIONAL,
         ),
         Field("faults", ArrayOf(FAULT), "", "Faults injected into the sensors or the actuator (sampled mode).", []),
+        Field("drive", DRIVE, "", "The motor drive of a session on a real machine (docs/hardware.md).", OPTIONAL),
     )
 )
 
