@@ -20,6 +20,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("canopen")
@@ -160,3 +161,47 @@ def test_odrive_end_to_end_across_processes():
             assert m.fresh and m.x > x0 and not drive.cause
         finally:
             drive.close()
+
+
+def test_a_session_runs_the_scenarios_controller_through_the_emulator_as_the_offline_sampled_loop():
+    """``run_session`` at 250 Hz for 2 s, the dynamic damping controller of crank-part1 (which needs no force
+    measurement) on the CiA 402 emulator in another process, against the offline sampled loop of the same scenario
+    at the same rate (Runtime and VirtualMachine closed in-process, which reproduces simulate() bit for bit,
+    tests/test_runtime.py). The differences are the drive's quantization (an encoder count, 1.5e-4 rad; a per-mille
+    of 200 mN m at a 10:1 gear, 2 mN m at the crank) and any period whose TPDOs came late (the record's fresh
+    flag): the velocity agrees within 1% RMS of its RMS when no period was late."""
+    from smartgym.hardware.session import run_session
+
+    rate, duration = 250.0, 2.0
+    overrides = [f"simulation.control_rate={rate}", "simulation.duration=4.0"]
+    settings = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
+                             heartbeat_period=0.05)  # fmt: skip
+    channel = _channel()
+    runtime = smartgym.Runtime.from_scenario("crank-part1", overrides)
+    with emulator(settings, channel, "--watchdog", "0.2", *[a for o in overrides for a in ("--set", o)]):
+        drive = CiA402Drive(open_bus("udp_multicast", channel), settings, timeout=2.0)
+        record = run_session(runtime, drive, rate=rate, duration=duration, realtime=False, miss_limit=50)
+    assert record.ended == "duration", record.ended
+    assert len(record.t) == int(rate * duration)
+    timing = record.timing
+    print(f"session at {rate:g} Hz over udp_multicast: {timing}, late frames {int((~record.fresh).sum())}")
+    # the offline loop, started where the session started: the emulator's plant ran the bring-up's periods
+    # (zero torque) before the session's first SYNC
+    offline, plant = (
+        smartgym.Runtime.from_scenario("crank-part1", overrides),
+        smartgym.VirtualMachine.from_scenario("crank-part1", overrides),
+    )
+    _t, xp, xdp, _f = plant.reset()
+    while abs(xp - record.x[0]) > 2 * settings.rad_per_count and plant.t < 1.0:
+        _t, xp, xdp, _f = plant.advance(0.0)
+    v = np.empty(len(record.t))
+    for k in range(len(record.t)):
+        v[k] = xdp
+        tau = offline.step(k / rate, xp, xdp, 0.0)
+        _t, xp, xdp, _f = plant.advance(tau)
+    err = np.sqrt(np.mean((record.xdot - v) ** 2)) / np.sqrt(np.mean(v**2))
+    print(f"velocity RMS difference session vs offline: {err:.2e} of its RMS")
+    if record.fresh.all():
+        assert err < 0.01
+    else:
+        assert err < 0.05  # late TPDOs on a loaded machine: the measured timing explains the rest

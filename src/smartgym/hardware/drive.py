@@ -138,8 +138,8 @@ class CiA402Drive:
         self.network.add_node(self.node)
         self._cond = threading.Condition()
         self._tpdo = {1: None, 2: None}
-        self._cycle = 0
-        self._received = {1: -1, 2: -1}
+        self._synced = 0  # SYNCs sent since the last resynchronization
+        self._received = {1: 0, 2: 0}  # TPDOs received since then: the j-th answers the j-th SYNC
         self._word = 0x00
         self._measurement = Measurement(math.nan, math.nan, math.nan, math.nan, False)
         self.statusword = None
@@ -201,29 +201,38 @@ class CiA402Drive:
     def _on_tpdo1(self, can_id, data, timestamp):
         with self._cond:
             self._tpdo[1] = struct.unpack("<Hlh", bytes(data))
-            self._received[1] = self._cycle
+            self._received[1] += 1
             self._cond.notify_all()
 
     def _on_tpdo2(self, can_id, data, timestamp):
         with self._cond:
             self._tpdo[2] = struct.unpack("<l", bytes(data))
-            self._received[2] = self._cycle
+            self._received[2] += 1
             self._cond.notify_all()
 
     # -- one period -----------------------------------------------------------------------------------------------
     def poll(self, timeout: float) -> State:
-        """SYNC, then the drive's TPDOs (up to ``timeout`` s): its state, decoded; FAULT while tripped."""
+        """SYNC, then the drive's TPDOs (up to ``timeout`` s): its state, decoded; FAULT while tripped.
+
+        The drive answers each SYNC with one TPDO1 and one TPDO2, in order, so the j-th of each answers the j-th
+        SYNC: a late pair (after its poll gave up) is recognized as late and consumed by the next poll, which waits
+        for its own; the loop never runs a period behind on an old measurement taken for new. A drive that drops a
+        SYNC (silent) leaves answers missing: the polls that follow are not fresh, and trip the drive after
+        ``silence_limit``; tripped, the count starts again at each poll, so that the drive's state is seen again
+        as soon as it answers."""
         with self._cond:
-            self._cycle += 1
-            cycle = self._cycle
+            if self.trips.cause:
+                self._synced = self._received[1] = self._received[2] = 0
+            self._synced += 1
+            cycle = self._synced
         self.network.send_message(0x080, b"")
         deadline = time.monotonic() + timeout
         with self._cond:
-            while not (self._received[1] == cycle and self._received[2] == cycle):
+            while not (self._received[1] >= cycle and self._received[2] >= cycle):
                 left = deadline - time.monotonic()
                 if left <= 0 or not self._cond.wait(left):
                     break
-            fresh = self._received[1] == cycle and self._received[2] == cycle
+            fresh = self._received[1] >= cycle and self._received[2] >= cycle
             t1, t2 = self._tpdo[1], self._tpdo[2]
         now = time.monotonic()
         state = self.trips.state
@@ -262,8 +271,11 @@ class CiA402Drive:
         return self._measurement
 
     def request(self, target: State) -> None:
-        """The operator's request (the only way out of a trip, and the only way into operation enabled)."""
+        """The operator's request (the only way out of a trip, and the only way into operation enabled); the SYNC
+        count starts again (the answers to SYNCs a silent drive dropped are not waited for)."""
         self.trips.acknowledge(target)
+        with self._cond:
+            self._synced = self._received[1] = self._received[2] = 0
         self._word = self._next_word(self.trips.state)
 
     def write_torque(self, torque: float) -> None:

@@ -8,7 +8,8 @@ decodes each controlword it receives (:func:`smartgym.hardware.cia402.command`) 
 (:func:`~smartgym.hardware.cia402.next_state`), refusing to enable operation unless 6060h is 10 (cyclic synchronous
 torque). Its PDOs are those the host mapped (read from its own 1600h/1A0xh once NMT starts it): nothing is sent
 before. On each SYNC it applies the RPDO received since the last one, holds the target torque (only in operation
-enabled, clipped to 6072h max torque) over one period of the plant, and sends its TPDOs: so the host that answers
+enabled, clipped to 6072h max torque, which the emulator leaves at its largest unless told ``max_torque``) over one
+period of the plant, and sends its TPDOs: so the host that answers
 SYNC k's TPDO before SYNC k+1 closes exactly the sampled loop of the simulation (measure at t_k, hold T_k over [t_k,
 t_k+1]). Its watchdog: operation enabled without a SYNC for ``sync_timeout`` is a fault (the host is lost), the torque
 drops to zero at once (fault reaction) and the drive goes to fault.
@@ -63,7 +64,8 @@ class CiA402Emulator:
     """A CiA 402 drive in cyclic synchronous torque mode on ``bus`` (the module's docstring)."""
 
     def __init__(self, bus, machine, settings: DriveSettings, *, period: float | None = None,
-                 sync_timeout: float = 0.1, brake_gain: float = 0.0, schedule=()):  # fmt: skip
+                 sync_timeout: float = 0.1, brake_gain: float = 0.0, max_torque: int = 0xFFFF,
+                 schedule=()):  # fmt: skip
         import canopen
 
         self.machine, self.settings = machine, settings
@@ -88,6 +90,8 @@ class CiA402Emulator:
         self.node = canopen.LocalNode(node_id, od.cia402_dictionary(node_id, round(settings.rated_torque)))
         self.network.add_node(self.node)
         self.node.add_read_callback(self._on_read)
+        # 6072h, per-mille: by default no limit of the drive's own (the plant saturates at the machine's limit)
+        self.node.set_data(od.MAX_TORQUE, 0, struct.pack("<H", max_torque))
         self.network.subscribe(0x000, self._on_nmt)
         self.network.subscribe(0x080, self._on_sync)
         self.network.subscribe(od.RPDO_COB[1] + node_id, self._on_rpdo)
@@ -408,6 +412,7 @@ def main(argv=None) -> int:
     p.add_argument("--watchdog", type=float, default=0.1, help="s without SYNC / torque before the drive stops")
     p.add_argument("--duration", type=float, default=600.0, help="s before the emulator exits by itself")
     p.add_argument("--fault", action="append", default=[], metavar="T:KIND[:VALUE]")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
     args = p.parse_args(argv)
 
     from smartgym.hardware.bus import BusError, open_bus
@@ -424,7 +429,7 @@ def main(argv=None) -> int:
             heartbeat_period=args.heartbeat_period,
         )
         schedule = _fault_schedule(args.fault)
-        machine = VirtualMachine.from_scenario(args.scenario)
+        machine = VirtualMachine.from_scenario(args.scenario, args.set)
         bus = open_bus(args.bus, args.channel)
     except (ScenarioError, BusError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)

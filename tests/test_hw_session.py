@@ -1,0 +1,104 @@
+"""The session loop (smartgym.hardware.session.run_session) on the CiA 402 emulator, in one process on the virtual bus.
+
+Reference: the offline sampled loop of the same scenario at the same rate, a :class:`smartgym.Runtime` closed on a
+:class:`smartgym.VirtualMachine` in-process (which reproduces ``simulate()`` in the sampled mode bit for bit,
+tests/test_runtime.py). Between them stand only the drive's quantization (an encoder count of 4096 x 10 per crank
+revolution, 1.5e-4 rad, and as much per second; a per-mille of 200 mN m at 10:1, 2 mN m at the crank) and any period
+whose TPDOs came late. The controller is crank-part1's dynamic damping (Li & Horowitz Part I eq. 35), which uses no
+force measurement: none is sent.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+pytest.importorskip("canopen")
+
+import smartgym
+from smartgym.hardware.bus import open_bus
+from smartgym.hardware.cia402 import State
+from smartgym.hardware.drive import CiA402Drive, DriveError
+from smartgym.hardware.emulator import CiA402Emulator
+from smartgym.hardware.session import run_session
+from smartgym.hardware.units import DriveSettings
+
+RATE = 250.0
+OVERRIDES = [f"simulation.control_rate={RATE}", "simulation.duration=4.0"]
+SETTINGS = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
+                         heartbeat_period=0.05)  # fmt: skip
+_channels = itertools.count()
+
+
+def _pair(**emulator_options):
+    channel = f"hw-session-{next(_channels)}"
+    machine = smartgym.VirtualMachine.from_scenario("crank-part1", OVERRIDES)
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, SETTINGS, sync_timeout=0.5, **emulator_options)
+    return CiA402Drive(open_bus("virtual", channel), SETTINGS), emulator
+
+
+def _offline_velocity(record):
+    """The offline loop from the session's first measurement (the emulator's plant ran the bring-up's periods at
+    zero torque first: advanced so here until it is where the session started)."""
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    plant = smartgym.VirtualMachine.from_scenario("crank-part1", OVERRIDES)
+    _t, x, xd, _f = plant.reset()
+    while abs(x - record.x[0]) > 2 * SETTINGS.rad_per_count and plant.t < 1.0:
+        _t, x, xd, _f = plant.advance(0.0)
+    v = np.empty(len(record.t))
+    for k in range(len(record.t)):
+        v[k] = xd
+        _t, x, xd, _f = plant.advance(runtime.step(k / RATE, x, xd, 0.0))
+    return v
+
+
+def test_the_session_is_the_offline_sampled_loop_to_the_drives_resolution():
+    drive, emulator = _pair()
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        record = run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False, miss_limit=250)
+    finally:
+        emulator.close()
+    assert record.ended == "duration" and len(record.t) == 250
+    v = _offline_velocity(record)
+    err = np.sqrt(np.mean((record.xdot - v) ** 2)) / np.sqrt(np.mean(v**2))
+    assert err < (0.01 if record.fresh.all() else 0.05), (err, int((~record.fresh).sum()))
+    timing = record.timing
+    assert set(timing) == {"rate", "period_p99_us", "jitter_p99_us", "deadline_misses"} and timing["rate"] == RATE
+    assert np.isfinite(timing["period_p99_us"]) and timing["period_p99_us"] > 0
+    assert emulator.state is State.SWITCH_ON_DISABLED  # closed: disable voltage
+
+
+def test_a_fault_ends_the_session_with_the_drive_disabled_and_the_record_kept():
+    drive, emulator = _pair(schedule=[(0.5, "fault")])  # at the plant's t = 0.5 s, mid-session
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        record = run_session(runtime, drive, rate=RATE, duration=2.0, realtime=False, miss_limit=500)
+    finally:
+        emulator.close()
+    assert record.ended.startswith("drive tripped: drive fault")
+    assert 0 < len(record.t) < 500
+    assert record.state[-1] == int(State.FAULT)
+    assert np.isfinite(record.xdot).all()
+    assert emulator.applied == 0.0 and emulator.state in (State.FAULT, State.SWITCH_ON_DISABLED)
+
+
+def test_a_drive_that_refuses_to_enable_is_one_line_and_gets_no_torque(monkeypatch):
+    drive, emulator = _pair()
+    original = drive.configure
+
+    def configure_in_the_wrong_mode():
+        original()
+        drive.node.sdo[0x6060].raw = 1  # the drive was left in profile position mode: it will not enable in CST
+
+    monkeypatch.setattr(drive, "configure", configure_in_the_wrong_mode)
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        with pytest.raises(DriveError, match=r"^drive: node 9 did not enable: it reports SWITCHED_ON") as err:
+            run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False, enable_timeout=0.2)
+        assert "\n" not in str(err.value)
+        assert emulator.applied == 0.0
+    finally:
+        emulator.close()
