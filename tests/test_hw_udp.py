@@ -143,6 +143,75 @@ def test_a_lost_host_stops_the_emulated_drive_by_its_own_watchdog():
             drive.close()
 
 
+@contextlib.contextmanager
+def drive_sim(args: list[str]):
+    """``python -m smartgym drive-sim ...`` in its own process, stopped as :func:`emulator` stops its."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, "-m", "smartgym", "drive-sim", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+    try:
+        deadline, line = time.monotonic() + READY_WITHIN, ""
+        while time.monotonic() < deadline and proc.poll() is None:
+            line = proc.stdout.readline()
+            if line.startswith("ready"):
+                break
+        assert line.startswith("ready"), f"drive-sim did not start: {proc.stderr.read() if proc.poll() else line}"
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
+
+
+def test_drive_sim_takes_the_scenarios_drive_table(tmp_path):
+    """``smartgym drive-sim`` on a scenario whose [drive] table is an ODrive, node 7, 10:1: the host with the same
+    settings (read from the same file) finds it, enables it and moves the crank."""
+    builtin = Path(smartgym.builtin_path("crank-part1")).read_text()
+    path = tmp_path / "odrive.toml"
+    path.write_text(
+        builtin + '\n[drive]\nprotocol = "odrive"\nnode_id = 7\ngear_ratio = 10.0\nheartbeat_period = 0.05\n'
+    )
+    settings = DriveSettings.from_scenario(smartgym.load_scenario(path))
+    channel = _channel()
+    with drive_sim([str(path), "--channel", channel, "--watchdog", "0.2", "--duration", "120"]) as proc:
+        drive = ODriveDrive(open_bus("udp_multicast", channel), settings, timeout=2.0)
+        try:
+            drive.configure()
+            assert _cycle(drive, 1.0, 5) is State.READY
+            drive.request(State.ENABLED)
+            deadline = time.monotonic() + 2.0
+            while _cycle(drive, 1.0) is not State.ENABLED and time.monotonic() < deadline:
+                pass
+            x0 = drive.read().x
+            _cycle(drive, 1.0, 50)
+            assert drive.read().x > x0 and not drive.cause
+        finally:
+            drive.close()
+    assert proc.returncode == 0
+
+
+def test_drive_sim_refuses_bad_input_with_one_line_and_exit_2(tmp_path):
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    for args, key in (
+        (["crank-part1", "--channel", "ff15::1"], "channel"),
+        (["crank-part1", "--node", "0"], "drive.node_id"),
+        (["crank-part1", "--bus", "nosuch"], "bus"),
+        (["crank-part1", "--fault", "1:melt"], "--fault"),
+        (["no-such-scenario"], "SCENARIO"),  # the CLI names the argument
+    ):
+        result = CliRunner().invoke(cli, ["drive-sim", *args])
+        assert result.exit_code == 2, (args, result.output)
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"error: {key}"), (args, result.stderr)
+
+
 def test_odrive_end_to_end_across_processes():
     channel = _channel()
     with emulator(ODRIVE, channel, "--period", "0.002", "--watchdog", "0.2"):

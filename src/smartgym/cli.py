@@ -1,4 +1,4 @@
-"""The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``.
+"""The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``, ``drive-sim``.
 
 Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
 one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
@@ -576,6 +576,36 @@ def _assumption_lines(assumptions: Iterable[Any]) -> list[str]:
             verdict = "does not hold (a sufficient condition, not a necessary one: gain_condition = 'report')"
         lines.append(f"{a.name}: {a.value:.4g}{unit} {a.relation} {a.bound:.4g}{unit}, {margin}; {verdict}")
     return lines
+
+
+@cli.command(name="drive-sim")
+@click.argument("scenario")
+@click.option("--protocol", type=click.Choice(["cia402", "odrive"]), default=None, help="Default: the [drive] table's.")
+@click.option("--bus", default="udp_multicast", show_default=True, help="A python-can interface.")
+@click.option("--channel", default=None, help="The bus's channel (udp_multicast: GROUP[:PORT], IPv4).")
+@click.option("--node", type=int, default=None, help="Node id. Default: the [drive] table's.")
+@click.option("--watchdog", type=float, default=0.1, show_default=True, help="s without the host before it stops.")
+@click.option("--duration", type=float, default=600.0, show_default=True, help="s before it exits by itself.")
+@click.option("--fault", "faults", multiple=True, metavar="T:KIND[:VALUE]", help="A fault at the plant's time T.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@_bad_input
+def drive_sim(scenario, protocol, bus, channel, node, watchdog, duration, faults, overrides) -> None:
+    """Emulate SCENARIO's motor drive on a CAN bus (docs/hardware.md): a CiA 402 drive or an ODrive whose motor and
+    load are the scenario's machine and simulated user. Runs until Ctrl-C or --duration; needs the [hw] extra."""
+    try:
+        from smartgym.hardware.bus import BusError
+        from smartgym.hardware.emulator import serve
+    except ModuleNotFoundError as exc:
+        raise InputError(
+            f"drive-sim: needs the [hw] extra ({exc.name} is missing): pip install 'smartgym[hw]'"
+        ) from None
+    try:
+        serve(_load(scenario, overrides), protocol=protocol, bus=bus, channel=channel, node=node,
+              watchdog=watchdog, duration=duration, faults=faults, echo=lambda line: click.echo(line))  # fmt: skip
+    except (BusError, ValueError) as exc:
+        if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
+            raise
+        raise InputError(str(exc)) from None
 
 
 def main(argv: list[str] | None = None) -> None:

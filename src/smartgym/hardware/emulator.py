@@ -390,62 +390,78 @@ def _fault_schedule(specs) -> list:
     return out
 
 
+def serve(scenario, *, protocol=None, bus="udp_multicast", channel=None, node=None, counts_per_revolution=None,
+          gear_ratio=None, rated_torque=None, heartbeat_period=None, period=None, watchdog=0.1, duration=600.0,
+          faults=(), overrides=(), echo=print) -> None:  # fmt: skip
+    """One emulated drive in this process (``smartgym drive-sim``, ``python -m smartgym.hardware.emulator``), until
+    SIGTERM/SIGINT or ``duration`` s (a bound, so that no emulator outlives its test). Its settings are the
+    scenario's ``[drive]`` table where it has one, each overridden by an argument that is not None; ``faults`` are
+    ``T:KIND[:VALUE]`` strings. Echoes ``ready ...`` once it answers; SIGUSR1 injects a drive fault. Bad input
+    raises ScenarioError, BusError or ValueError, one line naming the key, before anything runs."""
+    import signal
+    from dataclasses import replace
+
+    from smartgym.hardware.bus import open_bus
+    from smartgym.runtime import VirtualMachine, sampled_plan
+
+    plan, sc = sampled_plan(scenario, overrides)
+    base = DriveSettings(**sc.data["drive"]) if "drive" in sc.data else DriveSettings()
+    given = {"protocol": protocol, "node_id": node, "counts_per_revolution": counts_per_revolution,
+             "gear_ratio": gear_ratio, "rated_torque": rated_torque, "heartbeat_period": heartbeat_period}  # fmt: skip
+    settings = replace(base, **{k: v for k, v in given.items() if v is not None})
+    schedule = _fault_schedule(faults)
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"--duration {duration!r}: give a number of seconds > 0")
+    machine = VirtualMachine(plan, sc)
+    the_bus = open_bus(bus, channel)
+    cls = CiA402Emulator if settings.protocol == "cia402" else ODriveEmulator
+    kw = {"sync_timeout": watchdog} if settings.protocol == "cia402" else {"watchdog_timeout": watchdog}
+    emulator = cls(the_bus, machine, settings, period=period, schedule=schedule, **kw)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    signal.signal(signal.SIGINT, lambda *_: done.set())
+    signal.signal(signal.SIGUSR1, lambda *_: emulator.inject("fault"))
+    echo(f"ready {settings.protocol} node {settings.node_id} on {bus} {channel or ''}".rstrip())
+    try:
+        done.wait(duration)
+    finally:
+        emulator.close()
+
+
 def main(argv=None) -> int:
     """``python -m smartgym.hardware.emulator SCENARIO --protocol cia402|odrive --bus udp_multicast --channel ADDR
-    --node N``: one emulated drive in this process, until SIGTERM/SIGINT or ``--duration`` s (a bound, so that no
-    emulator outlives its test). Prints ``ready ...`` on stdout once it answers; SIGUSR1 injects a drive fault."""
+    --node N``: :func:`serve` from the command line; bad input is one ``error: ...`` line and exit 2."""
     import argparse
-    import signal
     import sys
 
     p = argparse.ArgumentParser(prog="python -m smartgym.hardware.emulator", description=main.__doc__)
     p.add_argument("scenario")
-    p.add_argument("--protocol", default="cia402", choices=("cia402", "odrive"))
+    p.add_argument("--protocol", default=None, choices=("cia402", "odrive"))
     p.add_argument("--bus", default="udp_multicast")
     p.add_argument("--channel", default=None)
-    p.add_argument("--node", type=int, default=1)
-    p.add_argument("--counts-per-revolution", type=int, default=4096)
-    p.add_argument("--gear-ratio", type=float, default=1.0)
-    p.add_argument("--rated-torque", type=float, default=1000.0, help="mN m (6076h)")
-    p.add_argument("--heartbeat-period", type=float, default=0.1, help="s (ODrive; CiA 402 takes 1017h)")
+    p.add_argument("--node", type=int, default=None)
+    p.add_argument("--counts-per-revolution", type=int, default=None)
+    p.add_argument("--gear-ratio", type=float, default=None)
+    p.add_argument("--rated-torque", type=float, default=None, help="mN m (6076h)")
+    p.add_argument("--heartbeat-period", type=float, default=None, help="s (ODrive; CiA 402 takes 1017h)")
     p.add_argument("--period", type=float, default=None, help="s of plant per SYNC / per ODrive tick")
     p.add_argument("--watchdog", type=float, default=0.1, help="s without SYNC / torque before the drive stops")
     p.add_argument("--duration", type=float, default=600.0, help="s before the emulator exits by itself")
     p.add_argument("--fault", action="append", default=[], metavar="T:KIND[:VALUE]")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
-    args = p.parse_args(argv)
+    a = p.parse_args(argv)
 
-    from smartgym.hardware.bus import BusError, open_bus
-    from smartgym.runtime import VirtualMachine
+    from smartgym.hardware.bus import BusError
     from smartgym.scenarios import ScenarioError
 
     try:
-        settings = DriveSettings(
-            protocol=args.protocol,
-            node_id=args.node,
-            counts_per_revolution=args.counts_per_revolution,
-            gear_ratio=args.gear_ratio,
-            rated_torque=args.rated_torque,
-            heartbeat_period=args.heartbeat_period,
-        )
-        schedule = _fault_schedule(args.fault)
-        machine = VirtualMachine.from_scenario(args.scenario, args.set)
-        bus = open_bus(args.bus, args.channel)
+        serve(a.scenario, protocol=a.protocol, bus=a.bus, channel=a.channel, node=a.node,
+              counts_per_revolution=a.counts_per_revolution, gear_ratio=a.gear_ratio, rated_torque=a.rated_torque,
+              heartbeat_period=a.heartbeat_period, period=a.period, watchdog=a.watchdog, duration=a.duration,
+              faults=a.fault, overrides=a.set, echo=lambda line: print(line, flush=True))  # fmt: skip
     except (ScenarioError, BusError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    cls = CiA402Emulator if args.protocol == "cia402" else ODriveEmulator
-    kw = {"sync_timeout": args.watchdog} if args.protocol == "cia402" else {"watchdog_timeout": args.watchdog}
-    emulator = cls(bus, machine, settings, period=args.period, schedule=schedule, **kw)
-    done = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: done.set())
-    signal.signal(signal.SIGINT, lambda *_: done.set())
-    signal.signal(signal.SIGUSR1, lambda *_: emulator.inject("fault"))
-    print(f"ready {args.protocol} node {args.node} on {args.bus} {args.channel}", flush=True)
-    try:
-        done.wait(args.duration)
-    finally:
-        emulator.close()
     return 0
 
 
