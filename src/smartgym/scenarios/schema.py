@@ -967,6 +967,7 @@ FAULT = Table(
     )
 )
 
+
 # -- [drive]: the motor drive of a session on a real machine (smartgym.hardware; docs/hardware.md) ----------------
 class _DriveTable(Table):
     """The [drive] table: its fields, then the rules between them (a node id's range is the protocol's), checked by
