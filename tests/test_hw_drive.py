@@ -98,6 +98,35 @@ def test_the_plant_behind_the_bus_is_the_virtual_machine(cia402):
         assert abs(m.xdot - xd) <= SETTINGS.rad_per_count / 2 + 1e-12
 
 
+def test_a_late_answer_is_never_taken_for_the_next_periods(cia402):
+    """The drive answers one SYNC 30 ms late (its poll gives up after 5 ms): that poll is not fresh, and the next
+    one waits for its own answer rather than take the late one, so every fresh measurement is the plant at its own
+    SYNC (the VirtualMachine advanced with the torques written, to half a count)."""
+    drive, emulator = cia402
+    _cycle(drive, 0.0)
+    drive.request(State.ENABLED)
+    _cycle(drive, 0.0, 3)
+    reference = smartgym.VirtualMachine.from_scenario("crank-part1")
+    reference.reset()
+    for _ in range(emulator.syncs - 1):
+        reference.advance(0.0)
+    fresh = []
+    for k in range(40):
+        if k == 10:
+            emulator.inject("late", 0.03)
+        torque = 3.0 * math.cos(0.1 * k)
+        drive.write_torque(torque)
+        drive.poll(0.005 if k == 10 else POLL)
+        _t, x, xd, _f = reference.advance(SETTINGS.torque(SETTINGS.per_mille(torque)))
+        m = drive.read()
+        fresh.append(m.fresh)
+        if m.fresh:
+            assert abs(m.x - x) <= SETTINGS.rad_per_count / 2 + 1e-12, k
+            assert abs(m.xdot - xd) <= SETTINGS.rad_per_count / 2 + 1e-12, k
+    assert fresh[10] is False and all(fresh[11:])
+    assert drive.cause == ""
+
+
 def test_a_drive_fault_trips_within_one_poll_and_holds_until_the_operator_resets(cia402):
     drive, emulator = cia402
     _cycle(drive, 0.0)

@@ -24,7 +24,8 @@ Set_Input_Torque for ``watchdog_timeout`` disarms the axis with WATCHDOG_TIMER_E
 reaction then fault, error code 5000h; ODrive: an axis error); ``"silence"`` the drive stops sending anything (a
 dead bus or node); ``"heartbeat"`` only its heartbeat stops; ``"torque_limit"`` the drive limits its torque to
 ``value`` (CiA 402 per-mille; ODrive N m at the motor); ``"encoder_jump"`` the position jumps by ``value`` (counts;
-ODrive turns). ``python -m smartgym.hardware.emulator`` runs one in its own process, where SIGUSR1 injects a fault.
+ODrive turns); ``"late"`` the answer to the next SYNC (CiA 402) or the next encoder estimates (ODrive) is sent
+``value`` s late. ``python -m smartgym.hardware.emulator`` runs one in its own process, where SIGUSR1 injects a fault.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ from smartgym.hardware.units import DriveSettings
 
 __all__ = ["FAULT_KINDS", "CiA402Emulator", "ODriveEmulator"]
 
-FAULT_KINDS = ("fault", "silence", "heartbeat", "torque_limit", "encoder_jump")
+FAULT_KINDS = ("fault", "silence", "heartbeat", "torque_limit", "encoder_jump", "late")
 _GENERIC_FAULT = 0x5000  # 603Fh: "device hardware" (CiA 301's error code classes)
 
 
@@ -53,6 +54,7 @@ class _Faults:
                 raise ValueError(f"emulator fault {kind!r}: give one of {FAULT_KINDS}")
         self.silent = False
         self.no_heartbeat = False
+        self.late = 0.0  # s: the next answer is held back this long (then 0 again)
 
     def due(self, t: float):
         while self.schedule and self.schedule[0][0] <= t + 1e-12:
@@ -122,6 +124,8 @@ class CiA402Emulator:
             self.node.set_data(od.MAX_TORQUE, 0, struct.pack("<H", int(value)))
         elif kind == "encoder_jump":
             self.encoder_offset += int(value)
+        elif kind == "late":
+            self.faults.late = float(value)
         else:
             raise ValueError(f"emulator fault {kind!r}: give one of {FAULT_KINDS}")
 
@@ -191,6 +195,11 @@ class CiA402Emulator:
                 self._inject(kind, value)
             if self.faults.silent:
                 return
+            if self.faults.late:
+                time.sleep(
+                    self.faults.late
+                )  # the drive's answer is late (this blocks the bus's thread, as a busy drive)
+                self.faults.late = 0.0
             for cob, entries in self._tpdo_maps.values():
                 payload = b"".join(var.encode_raw(self._on_read(index, sub, var)) for index, sub, var in entries)
                 self.network.send_message(cob, payload)
@@ -295,6 +304,8 @@ class ODriveEmulator:
             self.torque_limit = float(value)
         elif kind == "encoder_jump":
             self.encoder_offset += float(value)
+        elif kind == "late":
+            self.faults.late = float(value)
         else:
             raise ValueError(f"emulator fault {kind!r}: give one of {FAULT_KINDS}")
 
@@ -355,6 +366,9 @@ class ODriveEmulator:
                 self._t, self._x, self._xd, _f = self.machine.advance(torque, self.period)
                 for kind, value in self.faults.due(self._t):
                     self._inject(kind, value)
+                if self.faults.late:
+                    time.sleep(self.faults.late)
+                    self.faults.late = 0.0
                 turns = self.settings.to_turns(self._x) + self.encoder_offset
                 self._send(odc.encoder_estimates(node, turns, self.settings.to_turns(self._xd)))
                 if now >= next_heartbeat and not self.faults.no_heartbeat:
