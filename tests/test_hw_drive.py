@@ -127,6 +127,41 @@ def test_a_late_answer_is_never_taken_for_the_next_periods(cia402):
     assert drive.cause == ""
 
 
+def test_the_force_channel_is_the_simulated_users_torque(machine):
+    """force_sensor = "tpdo": TPDO3 carries 2000h, the user's torque in mN m; it is the VirtualMachine's user force
+    at the state of that SYNC (advance's ``force``), to half a mN m."""
+    settings = DriveSettings(counts_per_revolution=4096, gear_ratio=10.0, rated_torque=2000.0, force_sensor="tpdo")
+    channel = f"hw-force-{next(_channels)}"
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, settings, sync_timeout=0.5)
+    drive = CiA402Drive(open_bus("virtual", channel), settings)
+    try:
+        drive.configure()
+        _cycle(drive, 0.0)
+        drive.request(State.ENABLED)
+        _cycle(drive, 0.0, 3)
+        reference = smartgym.VirtualMachine.from_scenario("crank-part1")
+        reference.reset()
+        for _ in range(emulator.syncs - 1):
+            reference.advance(0.0)
+        for k in range(50):
+            torque = -2.0 + 0.1 * k
+            drive.write_torque(torque)
+            assert drive.poll(POLL) is State.ENABLED
+            _t, _x, _xd, f = reference.advance(settings.torque(settings.per_mille(torque)))
+            m = drive.read()
+            assert m.fresh and abs(m.force - f) <= 0.0005 + 1e-12
+        assert abs(f) > 1.0  # a user that pushes: the Hill surface's a(x) - b(x) xdot, ~20 N m here
+    finally:
+        drive.close()
+        emulator.close()
+
+
+def test_without_a_force_channel_the_force_is_nan(cia402):
+    drive, _emulator = cia402
+    _cycle(drive, 0.0)
+    assert drive.read().fresh and math.isnan(drive.read().force)
+
+
 def test_a_drive_fault_trips_within_one_poll_and_holds_until_the_operator_resets(cia402):
     drive, emulator = cia402
     _cycle(drive, 0.0)

@@ -36,7 +36,9 @@ def _pair(**emulator_options):
     channel = f"hw-session-{next(_channels)}"
     machine = smartgym.VirtualMachine.from_scenario("crank-part1", OVERRIDES)
     emulator = CiA402Emulator(open_bus("virtual", channel), machine, SETTINGS, sync_timeout=0.5, **emulator_options)
-    return CiA402Drive(open_bus("virtual", channel), SETTINGS), emulator
+    # silence_limit: on this loaded 2-core machine an answer can miss half a period a few times in a row; what is
+    # tested here is the loop, the silent bus is tests/test_hw_drive.py's
+    return CiA402Drive(open_bus("virtual", channel), SETTINGS, silence_limit=50), emulator
 
 
 def _offline_velocity(record):
@@ -64,6 +66,7 @@ def test_the_session_is_the_offline_sampled_loop_to_the_drives_resolution():
     assert record.ended == "duration" and len(record.t) == 250
     v = _offline_velocity(record)
     err = np.sqrt(np.mean((record.xdot - v) ** 2)) / np.sqrt(np.mean(v**2))
+    print(f"velocity RMS difference, session vs offline: {err:.2e} of its RMS; late periods {(~record.fresh).sum()}")
     assert err < (0.01 if record.fresh.all() else 0.05), (err, int((~record.fresh).sum()))
     timing = record.timing
     assert set(timing) == {"rate", "period_p99_us", "jitter_p99_us", "deadline_misses"} and timing["rate"] == RATE
@@ -102,3 +105,35 @@ def test_a_drive_that_refuses_to_enable_is_one_line_and_gets_no_torque(monkeypat
         assert emulator.applied == 0.0
     finally:
         emulator.close()
+
+
+def test_rise_runs_on_the_force_channel_as_the_offline_sampled_loop():
+    """RISE (Kapadia et al., the kapadia-sec6 scenario) needs the user's torque: with force_sensor = "tpdo" it reads
+    TPDO3 (2000h, mN m) each period, and the session's velocity is the offline sampled loop's (which gives the
+    runtime the VirtualMachine's force) to the drive's resolution, within 1% RMS of its RMS."""
+    rate = 250.0
+    overrides = [f"simulation.control_rate={rate}", "simulation.duration=4.0"]
+    settings = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
+                             heartbeat_period=0.05, force_sensor="tpdo")  # fmt: skip
+    channel = f"hw-session-{next(_channels)}"
+    machine = smartgym.VirtualMachine.from_scenario("kapadia-sec6", overrides)
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, settings, sync_timeout=0.5)
+    runtime = smartgym.Runtime.from_scenario("kapadia-sec6", overrides)
+    offline = smartgym.Runtime.from_scenario("kapadia-sec6", overrides)
+    plant = smartgym.VirtualMachine.from_scenario("kapadia-sec6", overrides)
+    try:
+        drive = CiA402Drive(open_bus("virtual", channel), settings, silence_limit=50)
+        record = run_session(runtime, drive, rate=rate, duration=1.0, realtime=False, miss_limit=500)
+    finally:
+        emulator.close()
+    assert record.ended == "duration"
+    t, x, xd, f = plant.reset()
+    while abs(x - record.x[0]) > 2 * settings.rad_per_count and plant.t < 1.0:
+        t, x, xd, f = plant.advance(0.0)
+    v = np.empty(len(record.t))
+    for k in range(len(record.t)):
+        v[k] = xd
+        t, x, xd, f = plant.advance(offline.step(k / rate, x, xd, f))
+    err = np.sqrt(np.mean((record.xdot - v) ** 2)) / np.sqrt(np.mean(v**2))
+    print(f"velocity RMS difference, session vs offline: {err:.2e} of its RMS; late periods {(~record.fresh).sum()}")
+    assert err < (0.01 if record.fresh.all() else 0.05), (err, int((~record.fresh).sum()))

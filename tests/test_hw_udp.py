@@ -248,7 +248,7 @@ def test_a_session_runs_the_scenarios_controller_through_the_emulator_as_the_off
     channel = _channel()
     runtime = smartgym.Runtime.from_scenario("crank-part1", overrides)
     with emulator(settings, channel, "--watchdog", "0.2", *[a for o in overrides for a in ("--set", o)]):
-        drive = CiA402Drive(open_bus("udp_multicast", channel), settings, timeout=2.0)
+        drive = CiA402Drive(open_bus("udp_multicast", channel), settings, timeout=2.0, silence_limit=50)
         record = run_session(runtime, drive, rate=rate, duration=duration, realtime=False, miss_limit=50)
     assert record.ended == "duration", record.ended
     assert len(record.t) == int(rate * duration)

@@ -60,14 +60,15 @@ class DriveError(RuntimeError):
 @dataclass(frozen=True)
 class Measurement:
     """What the drive reported last: its host time of arrival (s, monotonic), x (rad), xdot (rad/s), the torque it
-    applies (N m, at the joint; NaN when the protocol does not report it), and whether it arrived since the last
-    poll."""
+    applies (N m, at the joint; NaN when the protocol does not report it), whether it arrived since the last poll,
+    and the user's torque from the force channel (N m; NaN when the [drive] table declares it absent)."""
 
     t: float
     x: float
     xdot: float
     torque: float
     fresh: bool
+    force: float = math.nan
 
 
 class Drive(Protocol):
@@ -137,9 +138,10 @@ class CiA402Drive:
         self.node.sdo.RESPONSE_TIMEOUT = timeout
         self.network.add_node(self.node)
         self._cond = threading.Condition()
-        self._tpdo = {1: None, 2: None}
+        self._pdos = (1, 2, 3) if settings.force_sensor == "tpdo" else (1, 2)
+        self._tpdo = dict.fromkeys(self._pdos)
         self._synced = 0  # SYNCs sent since the last resynchronization
-        self._received = {1: 0, 2: 0}  # TPDOs received since then: the j-th answers the j-th SYNC
+        self._received = dict.fromkeys(self._pdos, 0)  # TPDOs received since: the j-th answers the j-th SYNC
         self._word = 0x00
         self._measurement = Measurement(math.nan, math.nan, math.nan, math.nan, False)
         self.statusword = None
@@ -173,7 +175,8 @@ class CiA402Drive:
             node.nmt.state = "PRE-OPERATIONAL"
             for n, objects in od.RPDO.items():
                 self._map(node.rpdo[n], objects, od.RPDO_COB[n] + nid)
-            for n, objects in od.TPDO.items():
+            tpdos = od.TPDO | (od.FORCE_TPDO if s.force_sensor == "tpdo" else {})
+            for n, objects in tpdos.items():
                 self._map(node.tpdo[n], objects, od.TPDO_COB[n] + nid)
             node.sdo[od.PRODUCER_HEARTBEAT].raw = max(1, round(s.heartbeat_period * 1000))
             node.sdo[od.MODES].raw = od.CST
@@ -182,6 +185,8 @@ class CiA402Drive:
         self.network.subscribe(0x700 + nid, self._on_heartbeat)
         self.network.subscribe(od.TPDO_COB[1] + nid, self._on_tpdo1)
         self.network.subscribe(od.TPDO_COB[2] + nid, self._on_tpdo2)
+        if 3 in self._pdos:
+            self.network.subscribe(od.TPDO_COB[3] + nid, self._on_tpdo3)
         self.trips.last_heartbeat = time.monotonic()  # the heartbeat is due from now on
         node.nmt.state = "OPERATIONAL"
         self._send_rpdo(0x00, 0)
@@ -210,6 +215,12 @@ class CiA402Drive:
             self._received[2] += 1
             self._cond.notify_all()
 
+    def _on_tpdo3(self, can_id, data, timestamp):
+        with self._cond:
+            self._tpdo[3] = struct.unpack("<l", bytes(data))
+            self._received[3] += 1
+            self._cond.notify_all()
+
     # -- one period -----------------------------------------------------------------------------------------------
     def poll(self, timeout: float) -> State:
         """SYNC, then the drive's TPDOs (up to ``timeout`` s): its state, decoded; FAULT while tripped.
@@ -222,32 +233,33 @@ class CiA402Drive:
         as soon as it answers."""
         with self._cond:
             if self.trips.cause:
-                self._synced = self._received[1] = self._received[2] = 0
+                self._resync()
             self._synced += 1
             cycle = self._synced
         self.network.send_message(0x080, b"")
         deadline = time.monotonic() + timeout
         with self._cond:
-            while not (self._received[1] >= cycle and self._received[2] >= cycle):
+            while not all(self._received[n] >= cycle for n in self._pdos):
                 left = deadline - time.monotonic()
                 if left <= 0 or not self._cond.wait(left):
                     break
-            fresh = self._received[1] >= cycle and self._received[2] >= cycle
-            t1, t2 = self._tpdo[1], self._tpdo[2]
+            fresh = all(self._received[n] >= cycle for n in self._pdos)
+            t1, t2, t3 = self._tpdo[1], self._tpdo[2], self._tpdo.get(3)
         now = time.monotonic()
         state = self.trips.state
         if fresh:
             sw, pos, tq = t1
             self.statusword = sw
             s = self.settings
-            self._measurement = Measurement(now, s.position(pos), s.velocity(t2[0]), s.torque(tq), True)
+            force = t3[0] / 1000.0 if t3 is not None else math.nan
+            self._measurement = Measurement(now, s.position(pos), s.velocity(t2[0]), s.torque(tq), True, force)
             try:
                 state = cia402.decode(sw)
             except cia402.UndefinedStatus as e:
                 self.trips.trip(str(e))
         else:
             m = self._measurement
-            self._measurement = Measurement(m.t, m.x, m.xdot, m.torque, False)
+            self._measurement = Measurement(m.t, m.x, m.xdot, m.torque, False, m.force)
         state = self.trips.check(now, state, fresh)
         self._word = self._next_word(self.trips.state)
         return state
@@ -275,8 +287,12 @@ class CiA402Drive:
         count starts again (the answers to SYNCs a silent drive dropped are not waited for)."""
         self.trips.acknowledge(target)
         with self._cond:
-            self._synced = self._received[1] = self._received[2] = 0
+            self._resync()
         self._word = self._next_word(self.trips.state)
+
+    def _resync(self) -> None:
+        self._synced = 0
+        self._received = dict.fromkeys(self._pdos, 0)
 
     def write_torque(self, torque: float) -> None:
         pm = self.settings.per_mille(torque) if self.trips.may_apply_torque else 0

@@ -43,6 +43,7 @@ from smartgym.hardware.units import DriveSettings
 __all__ = ["FAULT_KINDS", "CiA402Emulator", "ODriveEmulator"]
 
 FAULT_KINDS = ("fault", "silence", "heartbeat", "torque_limit", "encoder_jump", "late")
+_FORCE_SENSOR = od.FORCE_SENSOR  # (canopen calls the read callback with a keyword argument named od)
 _GENERIC_FAULT = 0x5000  # 603Fh: "device hardware" (CiA 301's error code classes)
 
 
@@ -85,7 +86,7 @@ class CiA402Emulator:
         self._rpdo_maps: dict[int, list] = {}
         self._tpdo_maps: dict[int, list] = {}
         self._last_sync = time.monotonic()
-        self._t, self._x, self._xd, _f = machine.reset()
+        self._t, self._x, self._xd, self._f = machine.reset()
         self.network = canopen.Network(bus)
         self.network.connect()
         node_id = settings.node_id
@@ -146,6 +147,8 @@ class CiA402Emulator:
             return self.settings.counts_per_second(self._xd)
         if index == 0x6077:
             return self.settings.per_mille(self.applied)
+        if index == _FORCE_SENSOR:
+            return round(self._f * 1000.0)  # the simulated user's torque now, mN m
         return None
 
     def _mode(self) -> int:
@@ -238,7 +241,7 @@ class CiA402Emulator:
         else:
             torque = 0.0
         self.applied = torque
-        self._t, self._x, self._xd, _f = self.machine.advance(torque, self.period)
+        self._t, self._x, self._xd, self._f = self.machine.advance(torque, self.period)
 
     def _watch(self):
         while not self._stop.wait(min(self.sync_timeout / 4, 0.01)):

@@ -9,8 +9,10 @@ torque, 6077h torque actual value.
 
 The PDOs (:data:`RPDO`, :data:`TPDO`): a CAN frame carries 8 bytes, so the host's command (controlword 2 + target
 torque 2) fits one RPDO and the drive's report (statusword 2 + position 4 + velocity 4 + torque 2 = 12 bytes) takes
-two TPDOs: TPDO1 statusword, position, torque; TPDO2 velocity. All synchronous (transmission type 1): the drive
-samples and sends on every SYNC, and applies the RPDO received since the last one at the next.
+two TPDOs: TPDO1 statusword, position, torque; TPDO2 velocity. The user's torque, when the machine has a force or
+torque sensor on the drive's node, is TPDO3 of its own: 2000h, INTEGER32 in mN m at the joint. All synchronous
+(transmission type 1): the drive samples and sends on every SYNC, and applies the RPDO received since the last one
+at the next.
 """
 
 from __future__ import annotations
@@ -33,10 +35,13 @@ MODES, MODES_DISPLAY = 0x6060, 0x6061
 POSITION, VELOCITY, TARGET_TORQUE, MAX_TORQUE, RATED_TORQUE, TORQUE = 0x6064, 0x606C, 0x6071, 0x6072, 0x6076, 0x6077
 PRODUCER_HEARTBEAT, CONSUMER_HEARTBEAT, DEVICE_TYPE = 0x1017, 0x1016, 0x1000
 CST = 10  # 6060h: cyclic synchronous torque
+#: the user's torque from the machine's force or torque sensor, at the joint, mN m (manufacturer-specific area)
+FORCE_SENSOR = 0x2000
 
 #: PDO number -> the objects it maps, in order
 RPDO = {1: (CONTROLWORD, TARGET_TORQUE)}
 TPDO = {1: (STATUSWORD, POSITION, TORQUE), 2: (VELOCITY,)}
+FORCE_TPDO = {3: (FORCE_SENSOR,)}  # mapped only when the [drive] table says the sensor is there
 
 #: the PDOs' default COB-IDs (CiA 301's predefined connection set), relative to the node id
 RPDO_COB = {1: 0x200}
@@ -89,6 +94,7 @@ def cia402_dictionary(node_id: int, rated_torque_mnm: int = 1000) -> canopen.Obj
         ("Max torque", MAX_TORQUE, UNSIGNED16, "rw", 3000),
         ("Motor rated torque", RATED_TORQUE, UNSIGNED32, "rw", rated_torque_mnm),
         ("Torque actual value", TORQUE, INTEGER16, "ro", 0),
+        ("User torque sensor", FORCE_SENSOR, INTEGER32, "ro", 0),
     ):
-        od.add_object(_var(name, index, 0, dtype, access, default, mappable=index >= 0x6040))
+        od.add_object(_var(name, index, 0, dtype, access, default, mappable=index >= 0x6040 or index == FORCE_SENSOR))
     return od

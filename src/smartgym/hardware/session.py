@@ -150,7 +150,8 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
                 s = drive.poll(0.5 * period)
                 m = drive.read()
                 tk = k * period
-                tau = runtime.step(tk, m.x, m.xdot, 0.0, fresh=m.fresh) if math.isfinite(m.x) else 0.0
+                f = m.force if math.isfinite(m.force) else 0.0  # no force channel: the controller is given 0
+                tau = runtime.step(tk, m.x, m.xdot, f, fresh=m.fresh) if math.isfinite(m.x) else 0.0
                 drive.write_torque(tau if s == State.ENABLED else 0.0)
                 t[k], x[k], xd[k], fresh[k], tq[k], state[k] = tk, m.x, m.xdot, m.fresh, tau, int(s)
                 if drive.cause:

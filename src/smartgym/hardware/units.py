@@ -49,6 +49,7 @@ class DriveSettings:
     torque_sign: int = 1  # +1: a positive motor torque turns the joint positively; -1: the other way round
     heartbeat_period: float = 0.1  # s, the drive's heartbeat (CiA 301 1017h; ODrive heartbeat_rate_ms)
     safe_state: str = "quick_stop"  # a trip brings the drive to a quick stop, or disables it ("disable")
+    force_sensor: str = "absent"  # "tpdo": the user's torque arrives in a TPDO of its own (CiA 402: TPDO3, 2000h)
     key: str = "drive"  # where the settings came from, for the errors
 
     def __post_init__(self):
@@ -64,6 +65,16 @@ class DriveSettings:
         if self.torque_sign not in (1, -1) or isinstance(self.torque_sign, bool):
             raise ScenarioError(f"{k}.torque_sign", f"{self.torque_sign!r} is not a sign", "give 1 or -1")
         _positive(f"{k}.heartbeat_period", self.heartbeat_period, "the drive's heartbeat period in s")
+        if self.force_sensor not in ("absent", "tpdo"):
+            raise ScenarioError(
+                f"{k}.force_sensor", f"{self.force_sensor!r} is no force channel", "give absent or tpdo"
+            )
+        if self.force_sensor == "tpdo" and self.protocol != "cia402":
+            raise ScenarioError(
+                f"{k}.force_sensor",
+                "the ODrive CAN simple protocol carries no force channel",
+                "give absent (then only controllers that need no force measurement run)",
+            )
         if self.safe_state not in SAFE_STATES:
             raise ScenarioError(
                 f"{k}.safe_state", f"{self.safe_state!r} is no safe state", f"give one of {SAFE_STATES}"

@@ -1018,6 +1018,15 @@ DRIVE = _DriveTable(
             "disable voltage (idle; a drive with a holding brake engages it).",
             "quick_stop",
         ),
+        Field(
+            "force_sensor",
+            Choice(("absent", "tpdo")),
+            "",
+            "The user's torque from a force or torque sensor in a TPDO of its own (CiA 402: TPDO3, object 2000h, "
+            "mN m at the joint), or absent: the controller is given no force measurement (0), so only controllers "
+            "that need none (PVFC, dynamic damping) run as designed.",
+            "absent",
+        ),
     )
 )
 
