@@ -137,3 +137,27 @@ def test_rise_runs_on_the_force_channel_as_the_offline_sampled_loop():
     err = np.sqrt(np.mean((record.xdot - v) ** 2)) / np.sqrt(np.mean(v**2))
     print(f"velocity RMS difference, session vs offline: {err:.2e} of its RMS; late periods {(~record.fresh).sum()}")
     assert err < (0.01 if record.fresh.all() else 0.05), (err, int((~record.fresh).sum()))
+
+
+def test_realtime_is_asked_for_every_thread_and_given_back():
+    """SCHED_FIFO and mlockall are granted (as root) or refused with the reason; either way undo_realtime leaves
+    every thread on the default scheduler."""
+    import os
+    import threading
+
+    from smartgym.hardware.session import realtime, undo_realtime
+
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait, daemon=True)  # a receiving thread, as the bus's notifier
+    worker.start()
+    granted = realtime()
+    try:
+        assert set(granted) == {"sched_fifo", "mlockall"}
+        for value in granted.values():
+            assert value == "granted" or value.startswith("refused (")
+        if granted["sched_fifo"] == "granted":
+            assert os.sched_getscheduler(worker.native_id) == os.SCHED_FIFO
+    finally:
+        undo_realtime(granted)
+        stop.set()
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER

@@ -409,7 +409,7 @@ def _fault_schedule(specs) -> list:
 
 def serve(scenario, *, protocol=None, bus="udp_multicast", channel=None, node=None, counts_per_revolution=None,
           gear_ratio=None, rated_torque=None, heartbeat_period=None, period=None, watchdog=0.1, duration=600.0,
-          faults=(), overrides=(), echo=print) -> None:  # fmt: skip
+          faults=(), overrides=(), realtime=False, echo=print) -> None:  # fmt: skip
     """One emulated drive in this process (``smartgym drive-sim``, ``python -m smartgym.hardware.emulator``), until
     SIGTERM/SIGINT or ``duration`` s (a bound, so that no emulator outlives its test). Its settings are the
     scenario's ``[drive]`` table where it has one, each overridden by an argument that is not None; ``faults`` are
@@ -438,7 +438,12 @@ def serve(scenario, *, protocol=None, bus="udp_multicast", channel=None, node=No
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     signal.signal(signal.SIGINT, lambda *_: done.set())
     signal.signal(signal.SIGUSR1, lambda *_: emulator.inject("fault"))
-    echo(f"ready {settings.protocol} node {settings.node_id} on {bus} {channel or ''}".rstrip())
+    granted = ""
+    if realtime:  # a real drive is hardware: its answers do not wait for the host's other processes
+        from smartgym.hardware.session import realtime as ask
+
+        granted = " (realtime: " + ", ".join(f"{k} {v}" for k, v in ask().items()) + ")"
+    echo(f"ready {settings.protocol} node {settings.node_id} on {bus} {channel or ''}".rstrip() + granted)
     try:
         done.wait(duration)
     finally:
@@ -466,6 +471,7 @@ def main(argv=None) -> int:
     p.add_argument("--duration", type=float, default=600.0, help="s before the emulator exits by itself")
     p.add_argument("--fault", action="append", default=[], metavar="T:KIND[:VALUE]")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
+    p.add_argument("--realtime", action="store_true", help="ask SCHED_FIFO and mlockall for the emulator")
     a = p.parse_args(argv)
 
     from smartgym.hardware.bus import BusError
@@ -475,7 +481,8 @@ def main(argv=None) -> int:
         serve(a.scenario, protocol=a.protocol, bus=a.bus, channel=a.channel, node=a.node,
               counts_per_revolution=a.counts_per_revolution, gear_ratio=a.gear_ratio, rated_torque=a.rated_torque,
               heartbeat_period=a.heartbeat_period, period=a.period, watchdog=a.watchdog, duration=a.duration,
-              faults=a.fault, overrides=a.set, echo=lambda line: print(line, flush=True))  # fmt: skip
+              faults=a.fault, overrides=a.set, realtime=a.realtime,
+              echo=lambda line: print(line, flush=True))  # fmt: skip
     except (ScenarioError, BusError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -15,6 +15,7 @@ reason it ended. Writing it as a simulation's output folder and the ``smartgym s
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import gc
 import math
@@ -27,7 +28,7 @@ import numpy as np
 from smartgym.hardware.cia402 import State
 from smartgym.hardware.drive import DriveError
 
-__all__ = ["SessionRecord", "run_session"]
+__all__ = ["SessionRecord", "realtime", "run_session", "undo_realtime"]
 
 
 @dataclass
@@ -65,11 +66,21 @@ class SessionRecord:
         }
 
 
-def _realtime() -> dict:
-    """SCHED_FIFO and mlockall where the system permits them; what was refused, and why."""
+def _threads() -> list[int]:
+    """This process's threads (the bus's receiving threads take the TPDOs: they need the priority as much)."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+def realtime(priority: int = 50) -> dict:
+    """SCHED_FIFO for every thread of this process and mlockall, where the system permits them; what was refused,
+    and why (``{"sched_fifo": "granted" | "refused (...)", "mlockall": ...}``)."""
     granted = {}
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        for tid in _threads():
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         granted["sched_fifo"] = "granted"
     except (OSError, AttributeError) as e:
         granted["sched_fifo"] = f"refused ({e})"
@@ -83,11 +94,17 @@ def _realtime() -> dict:
     return granted
 
 
-def _undo_realtime(granted: dict) -> None:
+def undo_realtime(granted: dict) -> None:
+    """Back to the default scheduler and unlocked memory, for what :func:`realtime` was granted."""
     if granted.get("sched_fifo") == "granted":
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        for tid in _threads():
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
     if granted.get("mlockall") == "granted":
         ctypes.CDLL(None).munlockall()
+
+
+_realtime_for_loop = realtime
 
 
 def _wait_until(deadline: float, spin: float) -> None:
@@ -131,7 +148,7 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
                 reason = drive.cause or f"it reports {s.name} after {enable_timeout:g} s"
                 raise DriveError("drive", f"node {drive.settings.node_id} did not enable: {reason}")
             time.sleep(period)
-        granted = _realtime() if realtime else {"sched_fifo": "not asked", "mlockall": "not asked"}
+        granted = _realtime_for_loop() if realtime else {"sched_fifo": "not asked", "mlockall": "not asked"}
         record.realtime = granted
         gc_was = gc.isenabled()
         gc.disable()
@@ -174,7 +191,7 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
         try:
             drive.close()
         finally:
-            _undo_realtime(granted)
+            undo_realtime(granted)
     for name in ("t", "x", "xdot", "fresh", "torque", "state", "period", "missed"):
         setattr(record, name, getattr(record, name)[:k])
     return record
