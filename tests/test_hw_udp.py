@@ -274,3 +274,96 @@ def test_a_session_runs_the_scenarios_controller_through_the_emulator_as_the_off
         assert err < 0.01
     else:
         assert err < 0.05  # late TPDOs on a loaded machine: the measured timing explains the rest
+
+
+def _scenario_with_drive(tmp_path, table: str) -> Path:
+    path = tmp_path / "machine.toml"
+    path.write_text(Path(smartgym.builtin_path("crank-part1")).read_text() + "\n[drive]\n" + table)
+    return path
+
+
+def test_smartgym_session_writes_its_record_against_drive_sim(tmp_path):
+    """``smartgym session`` (this process) against ``smartgym drive-sim`` (another), both from the scenario's
+    [drive] table, 1 s at 50 Hz (slow enough that this loaded machine answers every SYNC within half a period: three
+    late answers in a row trip a session, as they should): exit 0, the record's time series without NaN and
+    ``timing`` in summary.json."""
+    import json
+
+    import pandas as pd
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    path = _scenario_with_drive(tmp_path, 'protocol = "cia402"\nnode_id = 13\ngear_ratio = 10.0\nrated_torque = 200.0\n'
+                                'heartbeat_period = 0.05\n')  # fmt: skip
+    channel, out = _channel(), tmp_path / "record"
+    sim = [str(path), "--channel", channel, "--watchdog", "0.5", "--duration", "120", "--set",
+           "simulation.control_rate=50"]  # fmt: skip
+    with drive_sim(sim):
+        result = CliRunner().invoke(cli, ["session", str(path), "--bus", "udp_multicast", "--channel", channel,
+                                          "--rate", "50", "--duration", "1", "--out", str(out), "--no-realtime"])  # fmt: skip
+    assert result.exit_code == 0, (result.output, result.exception)
+    assert "50 periods at 50 Hz" in result.stdout
+    df = pd.read_parquet(out / "timeseries.parquet")
+    assert len(df) == 50 and {"t", "x", "xdot", "motor_torque", "drive_state", "period", "deadline_miss"} <= set(df)
+    assert df.select_dtypes("number").notna().all().all()
+    assert (df.drive_state == int(State.ENABLED)).all()
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["timing"]) == {"rate", "period_p99_us", "jitter_p99_us", "deadline_misses"}
+    assert summary["ended"] == "duration" and summary["drive"] == {"protocol": "cia402", "node_id": 13}
+
+
+@pytest.mark.parametrize(
+    ("table", "args", "key"),
+    [
+        (None, [], "drive"),  # no [drive] table
+        ('protocol = "cia402"\nnode_id = 21\n', ["--bus", "virtual", "--channel", "hw-nobody"], "drive.node_id"),
+        ('protocol = "odrive"\nnode_id = 21\n', ["--bus", "virtual", "--channel", "hw-nobody"], "drive.node_id"),
+        ('protocol = "cia402"\nnode_id = 21\n', ["--bus", "nosuch"], "bus"),
+        ('protocol = "cia402"\nnode_id = 21\n', ["--bus", "udp_multicast", "--channel", "ff15::1"], "channel"),
+        ('protocol = "cia402"\nnode_id = 200\n', ["--bus", "virtual"], "drive.node_id"),
+        ('protocol = "cia402"\nnode_id = 21\n', ["--bus", "virtual", "--rate", "-5"], "--rate"),
+    ],
+)
+def test_smartgym_session_refuses_with_one_line_and_exit_2(tmp_path, table, args, key):
+    """A bad [drive] table, an unreachable bus, a node that does not answer: one line naming the key, exit 2, no
+    traceback, nothing written (and no torque: nothing answered, or nothing was opened)."""
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    path = _scenario_with_drive(tmp_path, table) if table else Path(smartgym.builtin_path("crank-part1"))
+    out = tmp_path / "record"
+    result = CliRunner().invoke(
+        cli, ["session", str(path), *args, "--duration", "1", "--out", str(out), "--no-realtime"]
+    )
+    assert result.exit_code == 2, (result.output, result.exception)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {key}: "), result.stderr
+    assert "Traceback" not in result.output and not out.exists()
+
+
+def test_a_fault_ends_smartgym_session_with_exit_3_and_the_record_saved(tmp_path):
+    """drive-sim with a drive fault at the plant's t = 0.6 s: the session stops at the trip, the drive disabled, one
+    ``error: session: drive tripped: ...`` line, exit 3, and the record up to the trip is saved."""
+    import json
+
+    import pandas as pd
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    path = _scenario_with_drive(tmp_path, 'protocol = "cia402"\nnode_id = 14\ngear_ratio = 10.0\nrated_torque = 200.0\n'
+                                'heartbeat_period = 0.05\n')  # fmt: skip
+    channel, out = _channel(), tmp_path / "record"
+    sim = [str(path), "--channel", channel, "--watchdog", "0.5", "--duration", "120", "--fault", "0.6:fault",
+           "--set", "simulation.control_rate=50"]  # fmt: skip
+    with drive_sim(sim):
+        result = CliRunner().invoke(cli, ["session", str(path), "--bus", "udp_multicast", "--channel", channel,
+                                          "--rate", "50", "--duration", "3", "--out", str(out), "--no-realtime"])  # fmt: skip
+    assert result.exit_code == 3, (result.output, result.exception)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: session: drive tripped: drive fault"), result.stderr
+    df = pd.read_parquet(out / "timeseries.parquet")
+    assert 0 < len(df) < 150 and df.drive_state.iloc[-1] == int(State.FAULT)
+    assert json.loads((out / "summary.json").read_text())["ended"].startswith("drive tripped")

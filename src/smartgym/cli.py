@@ -1,4 +1,5 @@
-"""The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``, ``drive-sim``.
+"""The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``, ``drive-sim``,
+``session``.
 
 Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
 one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
@@ -606,6 +607,53 @@ def drive_sim(scenario, protocol, bus, channel, node, watchdog, duration, faults
         if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
             raise
         raise InputError(str(exc)) from None
+
+
+class SessionStopped(InputError):
+    """A session that a trip or missed deadlines ended early: one ``error: session: ...`` line, exit status 3,
+    the drive disabled and the record saved."""
+
+    exit_code = 3
+
+
+@cli.command()
+@click.argument("scenario")
+@click.option("--protocol", type=click.Choice(["cia402", "odrive"]), default=None, help="Default: the [drive] table's.")
+@click.option("--bus", default="socketcan", show_default=True, help="A python-can interface (udp_multicast, virtual).")
+@click.option("--channel", default=None, help="The bus's channel (socketcan: can0; udp_multicast: GROUP[:PORT]).")
+@click.option("--node", type=int, default=None, help="Node id. Default: the [drive] table's.")
+@click.option("--rate", type=float, default=None, help="Hz. Default: the scenario's simulation.control_rate.")
+@click.option("--duration", type=float, default=60.0, show_default=True, help="s.")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="A new folder for the record.")
+@click.option("--realtime/--no-realtime", default=True, show_default=True, help="Ask SCHED_FIFO and mlockall.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@_bad_input
+def session(scenario, protocol, bus, channel, node, rate, duration, out, realtime, overrides) -> None:
+    """Run SCENARIO's controller on its motor drive at a fixed rate (docs/hardware.md): the drive brought up from
+    the [drive] table, enabled on this explicit request, disabled at the end whatever happens; the record (time
+    series and timing) written to --out. Needs the [hw] extra."""
+    try:
+        from smartgym.hardware.bus import BusError
+        from smartgym.hardware.drive import DriveError
+        from smartgym.hardware.session import session as run
+    except ModuleNotFoundError as exc:
+        raise InputError(f"session: needs the [hw] extra ({exc.name} is missing): pip install 'smartgym[hw]'") from None
+    try:
+        record = run(scenario, bus=bus, channel=channel, protocol=protocol, node=node, rate=rate, duration=duration,
+                     out=out, realtime=realtime, overrides=overrides, echo=click.echo)  # fmt: skip
+    except (BusError, DriveError) as exc:
+        raise InputError(str(exc)) from None
+    timing = record.timing
+    click.echo(
+        f"wrote {_shown(out)}: {len(record.t)} periods at {timing['rate']:g} Hz, period p99 "
+        f"{timing['period_p99_us']:.1f} us, jitter p99 {timing['jitter_p99_us']:.1f} us, "
+        f"{timing['deadline_misses']} deadline misses; realtime: "
+        + ", ".join(f"{k} {v}" for k, v in record.realtime.items())
+    )
+    if record.ended == "interrupted":
+        raise Interrupted()
+    if record.ended != "duration":
+        raise SessionStopped(f"session: {record.ended}; the drive is disabled and the record saved in {_shown(out)}")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -10,7 +10,9 @@ held off inside the loop; SCHED_FIFO and mlockall are asked for when ``realtime`
 It ends, whatever happens (the duration, a trip of the drive, ``miss_limit`` consecutive deadline misses, Ctrl-C,
 an exception), with :meth:`~smartgym.hardware.drive.Drive.close` (zero torque, the drive disabled) and returns the
 record up to that period: time series and timing (the measured period of each loop, deadline misses) with the
-reason it ended. Writing it as a simulation's output folder and the ``smartgym session`` command are not done yet.
+reason it ended. :func:`session` is the ``smartgym session`` command: the scenario's [drive] brought up on a bus,
+the loop, and the record written (:func:`save_record`: the time series and summary.json with ``timing``; not yet
+the figures and report of a simulation's folder).
 """
 
 from __future__ import annotations
@@ -34,10 +36,11 @@ __all__ = ["SessionRecord", "realtime", "run_session", "undo_realtime"]
 @dataclass
 class SessionRecord:
     """What a session recorded, one row per period run (``k`` periods): the nominal time t (s), the measurement
-    (x rad, xdot rad/s, fresh), the torque commanded (N m), the drive's state (its code), the period measured
-    from the previous loop's start (s; NaN for the first) and whether the loop started late (a deadline miss: it
-    began after its deadline plus the ``late`` margin); ``timing`` sums them up, ``ended`` says why it stopped,
-    ``realtime`` what the system granted."""
+    (x rad, xdot rad/s, fresh; the user's torque from the force channel, NaN without one), the torque commanded
+    (N m), the drive's state (its code), the runtime's v_desired and supervisor state, the period measured from the
+    previous loop's start (s; the first from its nominal predecessor, a period before its deadline) and whether the
+    loop started late (a deadline miss: it began after its deadline plus the ``late`` margin); ``timing`` sums them
+    up, ``ended`` says why it stopped, ``realtime`` what the system granted."""
 
     rate: float
     t: np.ndarray
@@ -48,13 +51,16 @@ class SessionRecord:
     state: np.ndarray
     period: np.ndarray
     missed: np.ndarray
+    force: np.ndarray | None = None
+    v_desired: np.ndarray | None = None
+    safety_state: np.ndarray | None = None
     ended: str = ""
     realtime: dict = field(default_factory=dict)
 
     @property
     def timing(self) -> dict:
         """``rate``, ``period_p99_us``, ``jitter_p99_us`` (|period - 1/rate|), ``deadline_misses``."""
-        p = self.period[1:]
+        p = self.period
         p = p[np.isfinite(p)]
         if p.size == 0:
             return {"rate": self.rate, "period_p99_us": math.nan, "jitter_p99_us": math.nan, "deadline_misses": 0}
@@ -130,7 +136,9 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
     t, x, xd, tq, pe = (np.full(n, math.nan) for _ in range(5))
     fresh, missed = np.zeros(n, bool), np.zeros(n, bool)
     state = np.zeros(n, np.int8)
-    record = SessionRecord(rate, t, x, xd, fresh, tq, state, pe, missed)
+    force, v_desired, safety = (np.full(n, math.nan) for _ in range(3))
+    record = SessionRecord(rate, t, x, xd, fresh, tq, state, pe, missed, force=force, v_desired=v_desired,
+                           safety_state=safety)  # fmt: skip
     k = 0
     granted: dict = {}
     try:
@@ -154,7 +162,7 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
         gc.disable()
         try:
             start = time.perf_counter()
-            previous = math.nan
+            previous = start - period  # the first period is counted from its nominal predecessor
             misses = 0
             for k in range(n):  # noqa: B007 (k is the record's length after the loop)
                 deadline = start + k * period
@@ -171,6 +179,7 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
                 tau = runtime.step(tk, m.x, m.xdot, f, fresh=m.fresh) if math.isfinite(m.x) else 0.0
                 drive.write_torque(tau if s == State.ENABLED else 0.0)
                 t[k], x[k], xd[k], fresh[k], tq[k], state[k] = tk, m.x, m.xdot, m.fresh, tau, int(s)
+                force[k], v_desired[k], safety[k] = m.force, runtime.v_desired, runtime.safety_state
                 if drive.cause:
                     record.ended = f"drive tripped: {drive.cause}"
                     k += 1
@@ -192,6 +201,99 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
             drive.close()
         finally:
             undo_realtime(granted)
-    for name in ("t", "x", "xdot", "fresh", "torque", "state", "period", "missed"):
+    for name in ("t", "x", "xdot", "fresh", "torque", "state", "period", "missed", "force", "v_desired",
+                 "safety_state"):  # fmt: skip
         setattr(record, name, getattr(record, name)[:k])
+    return record
+
+
+def _columns(record: SessionRecord) -> dict:
+    cols = {
+        "t": record.t,
+        "x": record.x,
+        "xdot": record.xdot,
+        "motor_torque": record.torque,
+        "v_desired": record.v_desired,
+        "safety_state": record.safety_state,
+        "drive_state": record.state.astype(np.int64),
+        "fresh": record.fresh,
+        "period": record.period,
+        "deadline_miss": record.missed,
+    }
+    if record.force is not None and np.isfinite(record.force).all() and record.force.size:
+        cols["user_force"] = record.force
+    return cols
+
+
+def save_record(record: SessionRecord, out, summary: dict) -> None:
+    """``out``/timeseries.parquet (t, x, xdot, motor_torque, v_desired, safety_state, drive_state, fresh, period,
+    deadline_miss, and user_force when measured) and ``out``/summary.json (``summary`` with ``timing`` and how the
+    session ended), written into a hidden sibling then renamed: no half-written folder. A non-finite value in a
+    column is an error (a session record holds measurements, never NaN)."""
+    import json
+    import secrets
+    import shutil
+    from pathlib import Path
+
+    import pandas as pd
+
+    out = Path(out).expanduser().absolute()
+    cols = _columns(record)
+    for name, values in cols.items():
+        if values.dtype.kind == "f" and not np.isfinite(values).all():
+            raise ValueError(f"session record: column {name} holds a non-finite value; nothing written")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+    tmp.mkdir()
+    try:
+        pd.DataFrame(cols).to_parquet(tmp / "timeseries.parquet", index=False)
+        body = {**summary, "timing": record.timing, "ended": record.ended, "realtime": record.realtime,
+                "periods": len(record.t)}  # fmt: skip
+        (tmp / "summary.json").write_text(json.dumps(body, indent=2, allow_nan=False) + "\n")
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def session(scenario, *, bus: str, channel: str | None = None, protocol: str | None = None, node: int | None = None,
+            rate: float | None = None, duration: float = 60.0, out=None, realtime: bool = True, overrides=(),
+            timeout: float = 1.0, echo=print) -> SessionRecord:  # fmt: skip
+    """``smartgym session``: the scenario's controller on its ``[drive]`` (``protocol``, ``node`` override the
+    table's), at ``rate`` Hz (default: the scenario's control rate) for ``duration`` s; the record written to
+    ``out``. Bad input (the scenario, its [drive] table, the bus, the output folder, a node that does not answer or
+    refuses to enable) raises a one-line error naming its key (ScenarioError, BusError, DriveError, ValueError),
+    with nothing written and no torque sent."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from smartgym.hardware.bus import open_bus
+    from smartgym.hardware.drive import open_drive
+    from smartgym.hardware.units import DriveSettings
+    from smartgym.runtime import Runtime, resolve_scenario
+    from smartgym.scenarios import ScenarioError
+
+    sc = resolve_scenario(scenario, overrides)
+    settings = DriveSettings.from_scenario(sc)
+    given = {"protocol": protocol, "node_id": node}
+    settings = replace(settings, **{k: v for k, v in given.items() if v is not None})
+    if rate is not None:
+        if not (math.isfinite(rate) and rate > 0):
+            raise ScenarioError("--rate", f"{rate!r} is not a rate", "give a number of Hz > 0")
+        sc = sc.with_overrides([f"simulation.control_rate={rate!r}"])
+    if not (math.isfinite(duration) and duration > 0):
+        raise ScenarioError("--duration", f"{duration!r} is not a duration", "give a number of seconds > 0")
+    if duration > float(sc.data["simulation"]["duration"]):
+        sc = sc.with_overrides([f"simulation.duration={duration!r}"])  # the runtime's schedules cover the session
+    rate = float(sc.data["simulation"]["control_rate"])
+    if out is not None and Path(out).exists():
+        raise ScenarioError("--out", f"{out} exists", "give a new folder (a session never overwrites a record)")
+    runtime = Runtime.from_scenario(sc)
+    drive = open_drive(open_bus(bus, channel), settings, timeout=timeout)
+    echo(f"session: {sc.name} on {settings.protocol} node {settings.node_id}, {rate:g} Hz for {duration:g} s")
+    record = run_session(runtime, drive, rate=rate, duration=duration, realtime=realtime)
+    if out is not None:
+        summary = {"name": sc.name, "drive": {k: getattr(settings, k) for k in ("protocol", "node_id")},
+                   "bus": bus, "channel": channel}  # fmt: skip
+        save_record(record, out, summary)
     return record
