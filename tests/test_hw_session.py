@@ -92,8 +92,8 @@ def test_a_drive_that_refuses_to_enable_is_one_line_and_gets_no_torque(monkeypat
     drive, emulator = _pair()
     original = drive.configure
 
-    def configure_in_the_wrong_mode():
-        original()
+    def configure_in_the_wrong_mode(period=None):
+        original(period)
         drive.node.sdo[0x6060].raw = 1  # the drive was left in profile position mode: it will not enable in CST
 
     monkeypatch.setattr(drive, "configure", configure_in_the_wrong_mode)
@@ -161,3 +161,16 @@ def test_realtime_is_asked_for_every_thread_and_given_back():
         undo_realtime(granted)
         stop.set()
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_a_sync_interval_the_drive_cannot_keep_is_refused_at_configuration():
+    """The host writes its SYNC interval into 1006h; the emulator's plant steps by whole control periods of its
+    scenario (4 ms here), so 1/300 s is refused with an SDO abort: the session never starts, no torque is sent."""
+    drive, emulator = _pair()
+    runtime = smartgym.Runtime.from_scenario("crank-part1", ["simulation.control_rate=300.0", "simulation.duration=4"])
+    try:
+        with pytest.raises(DriveError, match=r"^drive: node 9 refused its configuration .*0x06090030"):
+            run_session(runtime, drive, rate=300.0, duration=1.0, realtime=False)
+        assert emulator.applied == 0.0 and emulator.state is State.SWITCH_ON_DISABLED
+    finally:
+        emulator.close()

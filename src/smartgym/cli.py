@@ -588,9 +588,10 @@ def _assumption_lines(assumptions: Iterable[Any]) -> list[str]:
 @click.option("--watchdog", type=float, default=0.1, show_default=True, help="s without the host before it stops.")
 @click.option("--duration", type=float, default=600.0, show_default=True, help="s before it exits by itself.")
 @click.option("--fault", "faults", multiple=True, metavar="T:KIND[:VALUE]", help="A fault at the plant's time T.")
+@click.option("--realtime/--no-realtime", default=False, show_default=True, help="Ask SCHED_FIFO and mlockall.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
 @_bad_input
-def drive_sim(scenario, protocol, bus, channel, node, watchdog, duration, faults, overrides) -> None:
+def drive_sim(scenario, protocol, bus, channel, node, watchdog, duration, faults, realtime, overrides) -> None:
     """Emulate SCENARIO's motor drive on a CAN bus (docs/hardware.md): a CiA 402 drive or an ODrive whose motor and
     load are the scenario's machine and simulated user. Runs until Ctrl-C or --duration; needs the [hw] extra."""
     try:
@@ -602,7 +603,8 @@ def drive_sim(scenario, protocol, bus, channel, node, watchdog, duration, faults
         ) from None
     try:
         serve(_load(scenario, overrides), protocol=protocol, bus=bus, channel=channel, node=node,
-              watchdog=watchdog, duration=duration, faults=faults, echo=lambda line: click.echo(line))  # fmt: skip
+              watchdog=watchdog, duration=duration, faults=faults, realtime=realtime,
+              echo=lambda line: click.echo(line))  # fmt: skip
     except (BusError, ValueError) as exc:
         if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
             raise

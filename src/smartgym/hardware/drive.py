@@ -75,7 +75,7 @@ class Drive(Protocol):
     settings: DriveSettings
     cause: str
 
-    def configure(self) -> None: ...
+    def configure(self, period: float | None = None) -> None: ...
     def request(self, target: State) -> None: ...
     def poll(self, timeout: float) -> State: ...
     def read(self) -> Measurement: ...
@@ -150,7 +150,9 @@ class CiA402Drive:
     def cause(self) -> str:
         return self.trips.cause
 
-    def configure(self) -> None:
+    def configure(self, period: float | None = None) -> None:
+        """Bring-up (the module's docstring); ``period``: the SYNC interval the host will keep (s), written to 1006h
+        for the drive's own timing (its interpolation; the emulator's plant steps by it)."""
         from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
         s, node, nid = self.settings, self.node, self.settings.node_id
@@ -179,6 +181,8 @@ class CiA402Drive:
             for n, objects in tpdos.items():
                 self._map(node.tpdo[n], objects, od.TPDO_COB[n] + nid)
             node.sdo[od.PRODUCER_HEARTBEAT].raw = max(1, round(s.heartbeat_period * 1000))
+            if period is not None:
+                node.sdo[od.CYCLE_PERIOD].raw = round(period * 1e6)
             node.sdo[od.MODES].raw = od.CST
         except (SdoAbortedError, SdoCommunicationError) as e:
             raise DriveError("drive", f"node {nid} refused its configuration ({e})") from None
@@ -357,7 +361,9 @@ class ODriveDrive:
     def _send(self, frame: odc.Frame) -> None:
         self.bus.send(self.can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
 
-    def configure(self) -> None:
+    def configure(self, period: float | None = None) -> None:
+        """Waits for the axis's heartbeat, then torque control with passthrough input, axis idle. ``period`` is not
+        sent: the ODrive's encoder message rate is its own configuration (docs/hardware.md)."""
         nid = self.settings.node_id
         deadline = time.monotonic() + max(self.timeout, 2.5 * self.settings.heartbeat_period)
         with self._cond:

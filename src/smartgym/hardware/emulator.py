@@ -2,7 +2,9 @@
 being a scenario's :class:`smartgym.VirtualMachine` (its machine and simulated user).
 
 **CiA 402** (:class:`CiA402Emulator`): a canopen ``LocalNode`` with the objects of :mod:`smartgym.hardware.od`. It
-answers SDOs (the host configures it so), boots into pre-operational with its boot-up message, produces its heartbeat
+answers SDOs (the host configures it so; the SYNC interval it writes into 1006h becomes the plant's period, refused
+with an SDO abort unless a whole number of the scenario's control periods), boots into pre-operational with its
+boot-up message, produces its heartbeat
 at the period the host writes into 1017h, and runs its own state machine: a LocalNode runs none, so the emulator
 decodes each controlword it receives (:func:`smartgym.hardware.cia402.command`) and makes the standard's transitions
 (:func:`~smartgym.hardware.cia402.next_state`), refusing to enable operation unless 6060h is 10 (cyclic synchronous
@@ -43,6 +45,7 @@ from smartgym.hardware.units import DriveSettings
 __all__ = ["FAULT_KINDS", "CiA402Emulator", "ODriveEmulator"]
 
 FAULT_KINDS = ("fault", "silence", "heartbeat", "torque_limit", "encoder_jump", "late")
+_CYCLE_PERIOD = od.CYCLE_PERIOD
 _FORCE_SENSOR = od.FORCE_SENSOR  # (canopen calls the read callback with a keyword argument named od)
 _GENERIC_FAULT = 0x5000  # 603Fh: "device hardware" (CiA 301's error code classes)
 
@@ -93,6 +96,7 @@ class CiA402Emulator:
         self.node = canopen.LocalNode(node_id, od.cia402_dictionary(node_id, round(settings.rated_torque)))
         self.network.add_node(self.node)
         self.node.add_read_callback(self._on_read)
+        self.node.add_write_callback(self._on_write)
         # 6072h, per-mille: by default no limit of the drive's own (the plant saturates at the machine's limit)
         self.node.set_data(od.MAX_TORQUE, 0, struct.pack("<H", max_torque))
         self.network.subscribe(0x000, self._on_nmt)
@@ -150,6 +154,17 @@ class CiA402Emulator:
         if index == _FORCE_SENSOR:
             return round(self._f * 1000.0)  # the simulated user's torque now, mN m
         return None
+
+    def _on_write(self, index, subindex, od, data):
+        if index == _CYCLE_PERIOD:
+            us = struct.unpack("<L", bytes(data))[0]
+            if us:
+                n = round(us * 1e-6 / self.machine.dt)
+                if n < 1 or abs(n * self.machine.dt - us * 1e-6) > 1e-9:
+                    from canopen.sdo.exceptions import SdoAbortedError
+
+                    raise SdoAbortedError(0x06090030)  # value range of parameter exceeded
+                self.period = n * self.machine.dt  # the plant steps by the host's SYNC interval
 
     def _mode(self) -> int:
         return _signed8(self.node.get_data(od.MODES, 0))

@@ -1,11 +1,12 @@
 """The object dictionary of a CiA 402 drive in cyclic synchronous torque mode: the objects the host and the emulator
 both use, built in code (no EDS file to ship and keep in step).
 
-Communication objects (CiA 301): 1000h device type, 1016h consumer heartbeat time, 1017h producer heartbeat time,
-1400h/1600h RPDO1 communication and mapping, 1800h-1802h/1A00h-1A02h TPDO1-3. Drive objects (CiA 402): 603Fh error
-code, 6040h controlword, 6041h statusword, 605Ah quick stop option code, 6060h/6061h modes of operation (display),
-6064h position actual value, 606Ch velocity actual value, 6071h target torque, 6072h max torque, 6076h motor rated
-torque, 6077h torque actual value.
+Communication objects (CiA 301): 1000h device type, 1006h communication cycle period (the SYNC interval, us, which
+the host writes and the emulator takes as its plant's period), 1016h consumer heartbeat time, 1017h producer
+heartbeat time, 1400h/1600h RPDO1 communication and mapping, 1800h-1802h/1A00h-1A02h TPDO1-3. Drive objects
+(CiA 402): 603Fh error code, 6040h controlword, 6041h statusword, 605Ah quick stop option code, 6060h/6061h modes
+of operation (display), 6064h position actual value, 606Ch velocity actual value, 6071h target torque, 6072h max
+torque, 6076h motor rated torque, 6077h torque actual value; 2000h the user's torque (manufacturer-specific).
 
 The PDOs (:data:`RPDO`, :data:`TPDO`): a CAN frame carries 8 bytes, so the host's command (controlword 2 + target
 torque 2) fits one RPDO and the drive's report (statusword 2 + position 4 + velocity 4 + torque 2 = 12 bytes) takes
@@ -34,6 +35,7 @@ CONTROLWORD, STATUSWORD, ERROR_CODE, QUICK_STOP_OPTION = 0x6040, 0x6041, 0x603F,
 MODES, MODES_DISPLAY = 0x6060, 0x6061
 POSITION, VELOCITY, TARGET_TORQUE, MAX_TORQUE, RATED_TORQUE, TORQUE = 0x6064, 0x606C, 0x6071, 0x6072, 0x6076, 0x6077
 PRODUCER_HEARTBEAT, CONSUMER_HEARTBEAT, DEVICE_TYPE = 0x1017, 0x1016, 0x1000
+CYCLE_PERIOD = 0x1006  # CiA 301 communication cycle period: the SYNC interval, us
 CST = 10  # 6060h: cyclic synchronous torque
 #: the user's torque from the machine's force or torque sensor, at the joint, mN m (manufacturer-specific area)
 FORCE_SENSOR = 0x2000
@@ -77,6 +79,7 @@ def cia402_dictionary(node_id: int, rated_torque_mnm: int = 1000) -> canopen.Obj
     consumer.add_member(_var("Consumer heartbeat time 1", CONSUMER_HEARTBEAT, 1, UNSIGNED32, "rw", 0))
     od.add_object(consumer)
     od.add_object(_var("Producer heartbeat time", PRODUCER_HEARTBEAT, 0, UNSIGNED16, "rw", 0))
+    od.add_object(_var("Communication cycle period", CYCLE_PERIOD, 0, UNSIGNED32, "rw", 0))
     for n, cob in RPDO_COB.items():
         _pdo_records(od, 0x1400 + n - 1, 0x1600 + n - 1, f"RPDO{n}", cob + node_id)
     for n, cob in TPDO_COB.items():

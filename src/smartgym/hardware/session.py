@@ -100,6 +100,9 @@ def realtime(priority: int = 50) -> dict:
     return granted
 
 
+_ask_realtime = realtime  # run_session's argument of that name shadows it
+
+
 def undo_realtime(granted: dict) -> None:
     """Back to the default scheduler and unlocked memory, for what :func:`realtime` was granted."""
     if granted.get("sched_fifo") == "granted":
@@ -108,9 +111,6 @@ def undo_realtime(granted: dict) -> None:
                 os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
     if granted.get("mlockall") == "granted":
         ctypes.CDLL(None).munlockall()
-
-
-_realtime_for_loop = realtime
 
 
 def _wait_until(deadline: float, spin: float) -> None:
@@ -142,7 +142,10 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
     k = 0
     granted: dict = {}
     try:
-        drive.configure()
+        # before the bring-up: locking the memory takes long enough for an enabled drive's watchdog to expire
+        granted = _ask_realtime() if realtime else {"sched_fifo": "not asked", "mlockall": "not asked"}
+        record.realtime = granted
+        drive.configure(period)
         drive.write_torque(0.0)
         drive.poll(0.5 * period)
         drive.request(State.ENABLED)
@@ -156,8 +159,6 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
                 reason = drive.cause or f"it reports {s.name} after {enable_timeout:g} s"
                 raise DriveError("drive", f"node {drive.settings.node_id} did not enable: {reason}")
             time.sleep(period)
-        granted = _realtime_for_loop() if realtime else {"sched_fifo": "not asked", "mlockall": "not asked"}
-        record.realtime = granted
         gc_was = gc.isenabled()
         gc.disable()
         try:
