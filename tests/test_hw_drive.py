@@ -202,6 +202,29 @@ def test_the_drive_stops_by_its_own_watchdog_when_the_host_is_lost(cia402):
     assert emulator.applied == 0.0
 
 
+def test_the_drive_consumes_the_hosts_heartbeat(machine):
+    """The host's heartbeat stops while its SYNCs go on (the SYNC watchdog set long): the drive's heartbeat consumer
+    (1016h, three heartbeat periods = 0.15 s) faults it, and the torque is off."""
+    channel = f"hw-consumer-{next(_channels)}"
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, SETTINGS, sync_timeout=10.0)
+    drive = CiA402Drive(open_bus("virtual", channel), SETTINGS)
+    try:
+        drive.configure()
+        _cycle(drive, 0.0)
+        drive.request(State.ENABLED)
+        _cycle(drive, 1.0, 4)
+        assert emulator.state is State.ENABLED and emulator.applied == 1.0
+        drive.heartbeat.stop()
+        deadline = time.monotonic() + 1.0
+        while emulator.state is State.ENABLED and time.monotonic() < deadline:
+            _cycle(drive, 1.0)
+            time.sleep(0.005)
+        assert emulator.state in (State.FAULT_REACTION, State.FAULT) and emulator.applied == 0.0
+    finally:
+        drive.close()
+        emulator.close()
+
+
 def test_a_lost_heartbeat_trips(cia402):
     drive, emulator = cia402
     _cycle(drive, 0.0)

@@ -16,8 +16,9 @@ only in operation enabled, requested, untripped.
 **CiA 402** (:class:`CiA402Drive`, on ``canopen``): a ``RemoteNode`` with the dictionary of
 :mod:`smartgym.hardware.od`. :meth:`~CiA402Drive.configure` checks the node answers (1000h: profile 402) and that
 its rated torque 6076h is the settings', maps the PDOs (RPDO1 6040h + 6071h, TPDO1 6041h + 6064h + 6077h, TPDO2
-606Ch, all synchronous) in pre-operational, sets the heartbeat 1017h and the mode 6060h = 10 (cyclic synchronous
-torque), then starts the node (NMT operational): the state machine starts after the mapping. Each
+606Ch, all synchronous) in pre-operational, sets the heartbeat 1017h, the drive's consumer of the host's own
+heartbeat 1016h (node 127, three heartbeat periods; the host sends it from then on), and the mode 6060h = 10 (cyclic
+synchronous torque), then starts the node (NMT operational): the state machine starts after the mapping. Each
 :meth:`~CiA402Drive.poll` sends a SYNC and waits for the two TPDOs it triggers; each write sends RPDO1, controlword
 and target torque, which the drive applies at the next SYNC. (canopen's ``BaseNode402`` is not used: its state setter
 walks the transitions with blocking waits of its own; here the state is decoded once a period and the host's next
@@ -145,6 +146,8 @@ class CiA402Drive:
         self._word = 0x00
         self._measurement = Measurement(math.nan, math.nan, math.nan, math.nan, False)
         self.statusword = None
+        self.heartbeat = None  # the host's heartbeat task (from configure on)
+        self.host_id = 0x7F
 
     @property
     def cause(self) -> str:
@@ -181,6 +184,10 @@ class CiA402Drive:
             for n, objects in tpdos.items():
                 self._map(node.tpdo[n], objects, od.TPDO_COB[n] + nid)
             node.sdo[od.PRODUCER_HEARTBEAT].raw = max(1, round(s.heartbeat_period * 1000))
+            # the host's own heartbeat, which the drive consumes (1016h): a lost host stops the drive
+            self.host_id = 0x7F if nid != 0x7F else 0x7E
+            consumer_ms = min(0xFFFF, round(3 * s.heartbeat_period * 1000))
+            node.sdo[od.CONSUMER_HEARTBEAT][1].raw = self.host_id << 16 | consumer_ms
             if period is not None:
                 node.sdo[od.CYCLE_PERIOD].raw = round(period * 1e6)
             node.sdo[od.MODES].raw = od.CST
@@ -192,6 +199,7 @@ class CiA402Drive:
         if 3 in self._pdos:
             self.network.subscribe(od.TPDO_COB[3] + nid, self._on_tpdo3)
         self.trips.last_heartbeat = time.monotonic()  # the heartbeat is due from now on
+        self.heartbeat = self.network.send_periodic(0x700 + self.host_id, b"\x05", s.heartbeat_period)
         node.nmt.state = "OPERATIONAL"
         self._send_rpdo(0x00, 0)
 
@@ -316,6 +324,8 @@ class CiA402Drive:
             self._send_rpdo(0x00, 0)
             self.network.send_message(0x080, b"")
         finally:
+            if self.heartbeat is not None:
+                self.heartbeat.stop()
             self.network.disconnect()
 
 

@@ -13,8 +13,9 @@ before. On each SYNC it applies the RPDO received since the last one, holds the 
 enabled, clipped to 6072h max torque, which the emulator leaves at its largest unless told ``max_torque``) over one
 period of the plant, and sends its TPDOs: so the host that answers
 SYNC k's TPDO before SYNC k+1 closes exactly the sampled loop of the simulation (measure at t_k, hold T_k over [t_k,
-t_k+1]). Its watchdog: operation enabled without a SYNC for ``sync_timeout`` is a fault (the host is lost), the torque
-drops to zero at once (fault reaction) and the drive goes to fault.
+t_k+1]). Its watchdogs: operation enabled without a SYNC for ``sync_timeout``, or without the host's heartbeat for
+the consumer time the host wrote into 1016h (CiA 301's heartbeat consumer), is a fault (the host is lost): the
+torque drops to zero at once (fault reaction) and the drive goes to fault.
 
 **ODrive** (:class:`ODriveEmulator`): the CAN simple frames of :mod:`smartgym.hardware.odrive`. Its own clock steps
 the plant every ``period`` (closed loop with torque control: the last Set_Input_Torque; otherwise zero) and sends the
@@ -45,7 +46,7 @@ from smartgym.hardware.units import DriveSettings
 __all__ = ["FAULT_KINDS", "CiA402Emulator", "ODriveEmulator"]
 
 FAULT_KINDS = ("fault", "silence", "heartbeat", "torque_limit", "encoder_jump", "late")
-_CYCLE_PERIOD = od.CYCLE_PERIOD
+_CYCLE_PERIOD, _CONSUMER_HEARTBEAT = od.CYCLE_PERIOD, od.CONSUMER_HEARTBEAT
 _FORCE_SENSOR = od.FORCE_SENSOR  # (canopen calls the read callback with a keyword argument named od)
 _GENERIC_FAULT = 0x5000  # 603Fh: "device hardware" (CiA 301's error code classes)
 
@@ -89,6 +90,7 @@ class CiA402Emulator:
         self._rpdo_maps: dict[int, list] = {}
         self._tpdo_maps: dict[int, list] = {}
         self._last_sync = time.monotonic()
+        self._host, self._host_timeout, self._last_host = None, math.inf, time.monotonic()  # 1016h's consumer
         self._t, self._x, self._xd, self._f = machine.reset()
         self.network = canopen.Network(bus)
         self.network.connect()
@@ -156,6 +158,15 @@ class CiA402Emulator:
         return None
 
     def _on_write(self, index, subindex, od, data):
+        if index == _CONSUMER_HEARTBEAT and subindex == 1:  # CiA 301 1016h: node id << 16 | time in ms
+            word = struct.unpack("<L", bytes(data))[0]
+            node, ms = (word >> 16) & 0x7F, word & 0xFFFF
+            if self._host is not None:
+                self.network.unsubscribe(0x700 + self._host, self._on_host_heartbeat)
+            self._host, self._host_timeout = (node, ms / 1000.0) if node and ms else (None, math.inf)
+            self._last_host = time.monotonic()
+            if self._host is not None:
+                self.network.subscribe(0x700 + self._host, self._on_host_heartbeat)
         if index == _CYCLE_PERIOD:
             us = struct.unpack("<L", bytes(data))[0]
             if us:
@@ -258,11 +269,16 @@ class CiA402Emulator:
         self.applied = torque
         self._t, self._x, self._xd, self._f = self.machine.advance(torque, self.period)
 
+    def _on_host_heartbeat(self, can_id, data, timestamp):
+        self._last_host = time.monotonic()
+
     def _watch(self):
         while not self._stop.wait(min(self.sync_timeout / 4, 0.01)):
             with self.lock:
-                late = time.monotonic() - self._last_sync > self.sync_timeout
-                if late and self.state in (State.ENABLED, State.QUICK_STOP) and not self.faults.silent:
+                now = time.monotonic()
+                late = now - self._last_sync > self.sync_timeout
+                lost = now - self._last_host > self._host_timeout  # the consumer heartbeat (1016h) expired
+                if (late or lost) and self.state in (State.ENABLED, State.QUICK_STOP) and not self.faults.silent:
                     self._fault()  # host lost: the drive stops by its own watchdog
                     self.applied = 0.0
 
