@@ -174,3 +174,25 @@ def test_a_sync_interval_the_drive_cannot_keep_is_refused_at_configuration():
         assert emulator.applied == 0.0 and emulator.state is State.SWITCH_ON_DISABLED
     finally:
         emulator.close()
+
+
+def test_a_session_on_the_odrive_emulator_runs_its_duration_enabled():
+    """The same loop on the ODrive backend (its plant on the emulator's own clock, so no sample-exact reference):
+    it runs its duration with the axis in closed loop throughout and a finite record; closed, the axis is idle."""
+    from smartgym.hardware.drive import ODriveDrive
+    from smartgym.hardware.emulator import ODriveEmulator
+
+    settings = DriveSettings(protocol="odrive", node_id=3, gear_ratio=10.0, heartbeat_period=0.05)
+    channel = f"hw-session-{next(_channels)}"
+    machine = smartgym.VirtualMachine.from_scenario("crank-part1", OVERRIDES)
+    emulator = ODriveEmulator(open_bus("virtual", channel), machine, settings, watchdog_timeout=0.2)
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        drive = ODriveDrive(open_bus("virtual", channel), settings, silence_limit=50)
+        record = run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False, miss_limit=250)
+    finally:
+        emulator.close()
+    assert record.ended == "duration" and len(record.t) == 250
+    assert (record.state == int(State.ENABLED)).all()
+    assert np.isfinite(record.xdot).all() and np.isfinite(record.torque).all()
+    assert emulator.axis_state == 1  # idle
