@@ -11,6 +11,9 @@ force measurement: none is sent.
 from __future__ import annotations
 
 import itertools
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,3 +199,58 @@ def test_a_session_on_the_odrive_emulator_runs_its_duration_enabled():
     assert (record.state == int(State.ENABLED)).all()
     assert np.isfinite(record.xdot).all() and np.isfinite(record.torque).all()
     assert emulator.axis_state == 1  # idle
+
+
+CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
+
+
+def _check_output(folder):
+    if not CHECK_OUTPUT.is_file():
+        pytest.skip("shared/tools/check_output.py is not on this machine")
+    done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(folder)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize(
+    ("scenario", "force_sensor", "extra"),
+    [
+        ("crank-part1", "absent", []),
+        # experiments short enough that the 1 s session holds some (the contract wants extremum.evaluations)
+        ("kapadia-sec6", "tpdo", ["reference.settle_time=0.3", "reference.average_time=0.1"]),
+    ],
+)
+def test_a_sessions_folder_is_a_simulations(tmp_path, scenario, force_sensor, extra):
+    """save_record writes what ``smartgym run`` writes (shared/tools/check_output.py: the files, a figure, the core
+    columns, the energy ledger as the integral of user_force * xdot, passivity in the summary) plus the timing
+    columns and summary.json's ``timing``; passivity is said not measured when no force channel measured the user.
+    RISE (kapadia-sec6) reads the user's torque on TPDO3, crank-part1's dynamic damping has none."""
+    import json
+
+    import pandas as pd
+
+    from smartgym.hardware.session import save_record
+
+    overrides = [f"simulation.control_rate={RATE}", "simulation.duration=1.0", *extra]
+    settings = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
+                             heartbeat_period=0.05, force_sensor=force_sensor)  # fmt: skip
+    channel = f"hw-session-{next(_channels)}"
+    emulator = CiA402Emulator(open_bus("virtual", channel), smartgym.VirtualMachine.from_scenario(scenario, overrides),
+                              settings, sync_timeout=0.5)  # fmt: skip
+    runtime = smartgym.Runtime.from_scenario(scenario, overrides)
+    try:
+        drive = CiA402Drive(open_bus("virtual", channel), settings, silence_limit=50)
+        record = run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False, miss_limit=250)
+    finally:
+        emulator.close()
+    assert record.ended == "duration"
+    out = tmp_path / "record"
+    save_record(record, out, {"drive": {"protocol": "cia402", "node_id": 9}}, runtime, runtime.scenario)
+    _check_output(out)
+    assert (out / "report.html").is_file() and list((out / "figures").glob("*.png"))
+    df = pd.read_parquet(out / "timeseries.parquet")
+    assert {"period", "deadline_miss", "drive_state", "fresh"} <= set(df) and len(df) == 250
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["timing"]) == {"rate", "period_p99_us", "jitter_p99_us", "deadline_misses"}
+    assert summary["passivity"].get("measured", True) is (force_sensor == "tpdo")
+    with pytest.raises(FileExistsError):  # a session never overwrites a record
+        save_record(record, out, {}, runtime, runtime.scenario)

@@ -72,6 +72,16 @@ def emulator(settings: DriveSettings, channel: str, *extra: str):
         assert proc.returncode is not None
 
 
+CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
+
+
+def _check_output(folder):
+    if not CHECK_OUTPUT.is_file():
+        pytest.skip("shared/tools/check_output.py is not on this machine")
+    done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(folder)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
 def _cycle(drive, torque, n=1, timeout=0.05):
     for _ in range(n):
         drive.write_torque(torque)
@@ -311,6 +321,7 @@ def test_smartgym_session_writes_its_record_against_drive_sim(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["timing"]) == {"rate", "period_p99_us", "jitter_p99_us", "deadline_misses"}
     assert summary["ended"] == "duration" and summary["drive"] == {"protocol": "cia402", "node_id": 13}
+    _check_output(out)  # a simulation's folder: figures and report too
 
 
 @pytest.mark.parametrize(
@@ -367,3 +378,4 @@ def test_a_fault_ends_smartgym_session_with_exit_3_and_the_record_saved(tmp_path
     df = pd.read_parquet(out / "timeseries.parquet")
     assert 0 < len(df) < 150 and df.drive_state.iloc[-1] == int(State.FAULT)
     assert json.loads((out / "summary.json").read_text())["ended"].startswith("drive tripped")
+    _check_output(out)  # complete: its scenario.toml runs as long as the record

@@ -645,6 +645,10 @@ def session(scenario, protocol, bus, channel, node, rate, duration, out, realtim
                      out=out, realtime=realtime, overrides=overrides, echo=click.echo)  # fmt: skip
     except (BusError, DriveError) as exc:
         raise InputError(str(exc)) from None
+    except ValueError as exc:  # a record that cannot be saved (too short, non-finite): the drive is already disabled
+        if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
+            raise
+        raise InputError(f"session: {exc}; the drive is disabled") from None
     timing = record.timing
     click.echo(
         f"wrote {_shown(out)}: {len(record.t)} periods at {timing['rate']:g} Hz, period p99 "
@@ -652,6 +656,7 @@ def session(scenario, protocol, bus, channel, node, rate, duration, out, realtim
         f"{timing['deadline_misses']} deadline misses; realtime: "
         + ", ".join(f"{k} {v}" for k, v in record.realtime.items())
     )
+    click.echo(f"report: {_shown(out / 'report.html')}")
     if record.ended == "interrupted":
         raise Interrupted()
     if record.ended != "duration":

@@ -369,6 +369,12 @@ class Runtime:
         return {k: float(v) for k, v in head.items()} | {c: float(out[4 + j]) for j, c in enumerate(self.columns)}
 
     @property
+    def recorded(self) -> np.ndarray:
+        """The family's recorded columns (:attr:`columns`) at the last sample, a live read-only view: what a loop
+        that records every period copies without building :attr:`outputs`' dict."""
+        return _read_only(self._out[4 : 4 + len(self.columns)])
+
+    @property
     def safety_state(self) -> float:
         """The supervisor's state as the record codes it: 0 run, 1 safe, 2 ready."""
         from smartgym.engine.safety import status

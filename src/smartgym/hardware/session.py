@@ -11,8 +11,8 @@ It ends, whatever happens (the duration, a trip of the drive, ``miss_limit`` con
 an exception), with :meth:`~smartgym.hardware.drive.Drive.close` (zero torque, the drive disabled) and returns the
 record up to that period: time series and timing (the measured period of each loop, deadline misses) with the
 reason it ended. :func:`session` is the ``smartgym session`` command: the scenario's [drive] brought up on a bus,
-the loop, and the record written (:func:`save_record`: the time series and summary.json with ``timing``; not yet
-the figures and report of a simulation's folder).
+the loop, and the record written as a simulation's output folder (:func:`save_record`: time series, summary.json
+with ``timing``, scenario.toml, figures, report), even when a trip or Ctrl-C ended the session.
 """
 
 from __future__ import annotations
@@ -54,6 +54,9 @@ class SessionRecord:
     force: np.ndarray | None = None
     v_desired: np.ndarray | None = None
     safety_state: np.ndarray | None = None
+    stored: np.ndarray | None = None
+    dissipated: np.ndarray | None = None
+    outputs: np.ndarray | None = None
     ended: str = ""
     realtime: dict = field(default_factory=dict)
 
@@ -136,9 +139,11 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
     t, x, xd, tq, pe = (np.full(n, math.nan) for _ in range(5))
     fresh, missed = np.zeros(n, bool), np.zeros(n, bool)
     state = np.zeros(n, np.int8)
-    force, v_desired, safety = (np.full(n, math.nan) for _ in range(3))
+    force, v_desired, safety, stored, dissipated = (np.full(n, math.nan) for _ in range(5))
+    law = runtime.recorded  # a live read-only view of the law's recorded columns
+    outs = np.full((n, law.size), math.nan)
     record = SessionRecord(rate, t, x, xd, fresh, tq, state, pe, missed, force=force, v_desired=v_desired,
-                           safety_state=safety)  # fmt: skip
+                           safety_state=safety, stored=stored, dissipated=dissipated, outputs=outs)  # fmt: skip
     k = 0
     granted: dict = {}
     try:
@@ -181,6 +186,8 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
                 drive.write_torque(tau if s == State.ENABLED else 0.0)
                 t[k], x[k], xd[k], fresh[k], tq[k], state[k] = tk, m.x, m.xdot, m.fresh, tau, int(s)
                 force[k], v_desired[k], safety[k] = m.force, runtime.v_desired, runtime.safety_state
+                stored[k], dissipated[k] = runtime.stored_energy, runtime.dissipated_energy
+                outs[k] = law
                 if drive.cause:
                     record.ended = f"drive tripped: {drive.cause}"
                     k += 1
@@ -203,58 +210,116 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
         finally:
             undo_realtime(granted)
     for name in ("t", "x", "xdot", "fresh", "torque", "state", "period", "missed", "force", "v_desired",
-                 "safety_state"):  # fmt: skip
+                 "safety_state", "stored", "dissipated", "outputs"):  # fmt: skip
         setattr(record, name, getattr(record, name)[:k])
     return record
 
 
-def _columns(record: SessionRecord) -> dict:
+def _trapezoid(t: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The running integral of ``p`` over ``t`` by the trapezoid rule, 0 at the first sample."""
+    return np.concatenate([[0.0], np.cumsum(0.5 * (p[1:] + p[:-1]) * np.diff(t))])
+
+
+def timeseries(record: SessionRecord, runtime) -> dict:
+    """The record as a simulation's time series (:data:`smartgym.results.TIMESERIES_CORE`, then the law's own
+    columns, then the session's: drive_state, fresh, period (s), deadline_miss).
+
+    The energies are the simulation's, computed from what was measured: ``stored_energy`` is the machine's (its
+    model's kinetic energy, Part I eq. 7's storage, at the measured x, xdot) plus the controller's; the user's
+    ``supplied_energy`` and the motor's work are the trapezoid integrals of F xdot and T xdot over the samples (as
+    shared/tools/check_output.py recomputes them); ``dissipated_energy`` is the controller's own book. Without a
+    force channel the user's force is unknown: ``user_force`` is then the 0 the controller was given, and
+    :func:`build_result` says in the summary that passivity was not measured."""
+    machine = runtime.plan.loop.machine
+    energy = getattr(machine, "kinetic_energy", None) or machine.stored_energy
+    t = record.t
+    force = record.force if record.force is not None and np.isfinite(record.force).all() else np.zeros_like(t)
+    stored = np.array([energy(a, b) for a, b in zip(record.x, record.xdot, strict=True)]) + record.stored
     cols = {
-        "t": record.t,
+        "t": t,
         "x": record.x,
         "xdot": record.xdot,
+        "user_force": force,
         "motor_torque": record.torque,
         "v_desired": record.v_desired,
+        "stored_energy": stored,
+        "supplied_energy": _trapezoid(t, force * record.xdot),
+        "dissipated_energy": record.dissipated,
+        "motor_work": _trapezoid(t, record.torque * record.xdot),
         "safety_state": record.safety_state,
+    }
+    for j, name in enumerate(runtime.columns):
+        cols.setdefault(name, record.outputs[:, j])
+    cols |= {
         "drive_state": record.state.astype(np.int64),
         "fresh": record.fresh,
         "period": record.period,
         "deadline_miss": record.missed,
     }
-    if record.force is not None and np.isfinite(record.force).all() and record.force.size:
-        cols["user_force"] = record.force
     return cols
 
 
-def save_record(record: SessionRecord, out, summary: dict) -> None:
-    """``out``/timeseries.parquet (t, x, xdot, motor_torque, v_desired, safety_state, drive_state, fresh, period,
-    deadline_miss, and user_force when measured) and ``out``/summary.json (``summary`` with ``timing`` and how the
-    session ended), written into a hidden sibling then renamed: no half-written folder. A non-finite value in a
-    column is an error (a session record holds measurements, never NaN)."""
-    import json
-    import secrets
-    import shutil
-    from pathlib import Path
+def build_result(record: SessionRecord, runtime, scenario, summary: dict):
+    """The session as a :class:`smartgym.results.Result`: the time series of :func:`timeseries`, the summary of
+    the scenario's family (as ``simulate`` makes it: passivity, ledger, tracking, the family's own), the
+    supervisor's ``safety`` section, then ``summary`` (the drive, the bus), ``timing``, how the session ended and
+    what realtime the system granted. A non-finite value in a float column is a ValueError (a session record holds
+    measurements, never NaN)."""
+    from types import SimpleNamespace
 
     import pandas as pd
 
-    out = Path(out).expanduser().absolute()
-    cols = _columns(record)
+    from smartgym.results import Result
+    from smartgym.results import summary as S
+    from smartgym.simulate import fields
+
+    if len(record.t) < 2:
+        raise ValueError(f"session record: {len(record.t)} period(s) recorded, too few for a time series")
+    cols = timeseries(record, runtime)
     for name, values in cols.items():
         if values.dtype.kind == "f" and not np.isfinite(values).all():
-            raise ValueError(f"session record: column {name} holds a non-finite value; nothing written")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
-    tmp.mkdir()
+            raise ValueError(f"session record: column {name} holds a non-finite value")
+    df = pd.DataFrame(cols)
+    plan = runtime.plan
+    trajectory = SimpleNamespace(final_discrete_state=np.array(runtime.q), io=np.array(runtime.io))
     try:
-        pd.DataFrame(cols).to_parquet(tmp / "timeseries.parquet", index=False)
-        body = {**summary, "timing": record.timing, "ended": record.ended, "realtime": record.realtime,
-                "periods": len(record.t)}  # fmt: skip
-        (tmp / "summary.json").write_text(json.dumps(body, indent=2, allow_nan=False) + "\n")
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        body = plan.family.load("summarize")(scenario, plan, df, trajectory)
+    except Exception as exc:  # a family's summary that needs more of a simulation than a session has
+        body = S.common(scenario, plan, df) | {"family_summary": f"not computed for a session ({exc})"}
+    if plan.safety is not None or plan.faults:
+        from smartgym.results import summary_safety
+
+        body["safety"] = summary_safety.safety(plan, df, trajectory.io)
+    if "user_force" not in _measured(record):
+        body["passivity"] = {
+            "measured": False,
+            "why": "no force channel ([drive] force_sensor): the user's force, hence the energy the user supplied, "
+            "was not measured; user_force holds the 0 the controller was given",
+        }
+    body |= summary | {
+        "timing": record.timing,
+        "ended": record.ended,
+        "realtime": record.realtime,
+        "periods": len(record.t),
+        "session": True,
+    }
+    return Result(scenario, df, body, fields(plan))
+
+
+def _measured(record: SessionRecord) -> set[str]:
+    ok = record.force is not None and record.force.size and np.isfinite(record.force).all()
+    return {"user_force"} if ok else set()
+
+
+def save_record(record: SessionRecord, out, summary: dict, runtime, scenario):
+    """Writes the session's output folder as a simulation's (:func:`smartgym.results.save.save_result`, atomic: a
+    hidden sibling renamed into place, so no half-written folder): timeseries.parquet (:func:`timeseries`),
+    summary.json (:func:`build_result`, with ``timing``), scenario.toml (the scenario as the session ran it),
+    figures/*.png and report.html. A session never overwrites: ``out`` must not exist. Returns the folder."""
+    from smartgym.results.save import save_result
+
+    result = build_result(record, runtime, scenario, summary)
+    return save_result(result, out, overwrite=False)
 
 
 def session(scenario, *, bus: str, channel: str | None = None, protocol: str | None = None, node: int | None = None,
@@ -296,5 +361,12 @@ def session(scenario, *, bus: str, channel: str | None = None, protocol: str | N
     if out is not None:
         summary = {"name": sc.name, "drive": {k: getattr(settings, k) for k in ("protocol", "node_id")},
                    "bus": bus, "channel": channel}  # fmt: skip
-        save_record(record, out, summary)
+        # the record's scenario runs what was recorded: the session's duration, or up to where a trip ended it
+        ran = duration if record.ended == "duration" else len(record.t) / rate
+        summary["requested_duration"] = duration
+        saved = sc
+        if float(sc.data["simulation"]["duration"]) != ran:
+            with contextlib.suppress(ScenarioError):
+                saved = sc.with_overrides([f"simulation.duration={ran!r}"])
+        save_record(record, out, summary, runtime, saved)
     return record
