@@ -126,11 +126,18 @@ def _wait_until(deadline: float, spin: float) -> None:
 
 def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout: float = 1.0,
                 spin: float = 2e-4, late: float | None = None, miss_limit: int = 10,
-                realtime: bool = True) -> SessionRecord:  # fmt: skip
+                follow_tolerance: float = 0.1, realtime: bool = True) -> SessionRecord:  # fmt: skip
     """Runs ``runtime`` (a :class:`smartgym.Runtime` whose control rate is ``rate``) on ``drive`` (configured
     here) at ``rate`` Hz for ``duration`` s (the module's docstring). ``late``: the margin past a deadline that is a
     miss (default: a quarter period). A drive that does not reach operation enabled within ``enable_timeout`` is a
-    :class:`DriveError` (``drive: ...``), after the drive is closed."""
+    :class:`DriveError` (``drive: ...``), after the drive is closed.
+
+    A drive that reports its torque (CiA 402: 6077h, the ODrive's simple protocol does not) must have applied the
+    torque sent the period before (the drive applies an RPDO at the next SYNC and reports in its answer what it
+    applied): a reported torque off by more than two quanta of the command (:attr:`DriveSettings.torque_step`) plus
+    ``follow_tolerance`` of the command ends the session at that period ("torque not followed": a torque limit
+    6072h the drive imposes, a drive in another mode), since the controller's model of the machine no longer holds.
+    On a real drive whose 6077h is its measured current, ``follow_tolerance`` must cover its current loop's lag."""
     period = 1.0 / rate
     if not math.isclose(runtime.dt, period, rel_tol=1e-9):
         raise ValueError(f"rate {rate:g} Hz is not the runtime's control rate {1.0 / runtime.dt:g} Hz")
@@ -170,6 +177,8 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
             start = time.perf_counter()
             previous = start - period  # the first period is counted from its nominal predecessor
             misses = 0
+            sent = math.nan  # the torque written last period, as the drive will apply it (NaN: none, or disabled)
+            step = drive.settings.torque_step
             for k in range(n):  # noqa: B007 (k is the record's length after the loop)
                 deadline = start + k * period
                 _wait_until(deadline, spin)
@@ -183,13 +192,23 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
                 tk = k * period
                 f = m.force if math.isfinite(m.force) else 0.0  # no force channel: the controller is given 0
                 tau = runtime.step(tk, m.x, m.xdot, f, fresh=m.fresh) if math.isfinite(m.x) else 0.0
-                drive.write_torque(tau if s == State.ENABLED else 0.0)
+                unfollowed = math.isfinite(sent) and m.fresh and math.isfinite(m.torque) and s == State.ENABLED
+                unfollowed = unfollowed and abs(m.torque - sent) > 2 * step + follow_tolerance * abs(sent)
+                drive.write_torque(tau if s == State.ENABLED and not unfollowed else 0.0)
+                sent_before = sent
+                sent = drive.settings.torque(drive.settings.per_mille(tau)) if s == State.ENABLED else math.nan
                 t[k], x[k], xd[k], fresh[k], tq[k], state[k] = tk, m.x, m.xdot, m.fresh, tau, int(s)
                 force[k], v_desired[k], safety[k] = m.force, runtime.v_desired, runtime.safety_state
                 stored[k], dissipated[k] = runtime.stored_energy, runtime.dissipated_energy
                 outs[k] = law
                 if drive.cause:
                     record.ended = f"drive tripped: {drive.cause}"
+                    k += 1
+                    break
+                if unfollowed:
+                    record.ended = (
+                        f"torque not followed: the drive applied {m.torque:.4g} N m, {sent_before:.4g} N m was sent"
+                    )
                     k += 1
                     break
                 if misses >= miss_limit:
@@ -314,10 +333,16 @@ def _measured(record: SessionRecord) -> set[str]:
 def save_record(record: SessionRecord, out, summary: dict, runtime, scenario):
     """Writes the session's output folder as a simulation's (:func:`smartgym.results.save.save_result`, atomic: a
     hidden sibling renamed into place, so no half-written folder): timeseries.parquet (:func:`timeseries`),
-    summary.json (:func:`build_result`, with ``timing``), scenario.toml (the scenario as the session ran it),
+    summary.json (:func:`build_result`, with ``timing``), scenario.toml (the scenario as the session ran it, its
+    duration the record's: a trip or Ctrl-C ends it early),
     figures/*.png and report.html. A session never overwrites: ``out`` must not exist. Returns the folder."""
     from smartgym.results.save import save_result
+    from smartgym.scenarios import ScenarioError
 
+    ran = len(record.t) / record.rate  # the record's scenario runs what was recorded (a trip ends it early)
+    if float(scenario.data["simulation"]["duration"]) != ran:
+        with contextlib.suppress(ScenarioError):
+            scenario = scenario.with_overrides([f"simulation.duration={ran!r}"])
     result = build_result(record, runtime, scenario, summary)
     return save_result(result, out, overwrite=False)
 
@@ -361,12 +386,6 @@ def session(scenario, *, bus: str, channel: str | None = None, protocol: str | N
     if out is not None:
         summary = {"name": sc.name, "drive": {k: getattr(settings, k) for k in ("protocol", "node_id")},
                    "bus": bus, "channel": channel}  # fmt: skip
-        # the record's scenario runs what was recorded: the session's duration, or up to where a trip ended it
-        ran = duration if record.ended == "duration" else len(record.t) / rate
         summary["requested_duration"] = duration
-        saved = sc
-        if float(sc.data["simulation"]["duration"]) != ran:
-            with contextlib.suppress(ScenarioError):
-                saved = sc.with_overrides([f"simulation.duration={ran!r}"])
-        save_record(record, out, summary, runtime, saved)
+        save_record(record, out, summary, runtime, sc)
     return record
