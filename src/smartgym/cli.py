@@ -1,5 +1,5 @@
 """The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``, ``drive-sim``,
-``session``.
+``session``, ``replay``, ``identify``.
 
 Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
 one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
@@ -661,6 +661,69 @@ def session(scenario, protocol, bus, channel, node, rate, duration, out, realtim
         raise Interrupted()
     if record.ended != "duration":
         raise SessionStopped(f"session: {record.ended}; the drive is disabled and the record saved in {_shown(out)}")
+
+
+@cli.command()
+@click.argument("session_dir", type=click.Path(path_type=Path))
+@click.option(
+    "--controller",
+    "scenario",
+    default=None,
+    metavar="SCENARIO",
+    help="The scenario whose controller replays the log. Default: the session's own scenario.toml.",
+)
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="A new folder for the replay.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@_bad_input
+def replay(session_dir: Path, scenario: str | None, out: Path, overrides: tuple[str, ...]) -> None:
+    """Replay a recorded session's measurements through a scenario's controller off line (open loop): an output
+    folder as the session's, the replayed torques as motor_torque beside the recorded ones (recorded_torque)."""
+    import numpy as np
+
+    from smartgym.logs import replay as run
+
+    if out.exists():
+        raise InputError(f"--out: {out} exists; give a new folder (a replay never overwrites)")
+    if scenario is None:
+        own = session_dir / "scenario.toml"
+        if not own.is_file():
+            raise InputError(f"--controller: {session_dir} holds no scenario.toml; give the scenario to replay through")
+        scenario = str(own)
+    try:
+        record, recorded = run(session_dir, scenario, overrides=overrides, out=out)
+    except ValueError as exc:
+        if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
+            raise
+        raise InputError(str(exc)) from None
+    diff = record.torque - recorded
+    click.echo(
+        f"wrote {_shown(out)}: {len(record.t)} periods at {record.rate:g} Hz replayed; torque vs recorded: RMS "
+        f"{float(np.sqrt(np.mean(diff**2))):.3g} N m, max {float(np.max(np.abs(diff))):.3g} N m"
+    )
+
+
+@cli.command()
+@click.argument("log", type=click.Path(path_type=Path))
+@click.option("--harmonics", type=int, default=2, show_default=True, help="Fourier orders of a(x) and b(x).")
+@click.option("--level", type=float, default=0.95, show_default=True, help="The intervals' confidence level.")
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="A .json file, or a folder for one.")
+@_bad_input
+def identify(log: Path, harmonics: int, level: float, out: Path | None) -> None:
+    """Fit the user's Hill surface F = a(x) - b(x) xdot (Part I eq. 4) to a logged (t, x, xdot, F): a session's
+    folder, a .parquet or a .csv (the force as user_force, F or force), with the regression's confidence."""
+    from smartgym.logs import identification_lines
+    from smartgym.logs import identify as fit
+
+    if not (0.0 < level < 1.0):
+        raise InputError(f"--level: {level!r} is not a confidence level; give a number between 0 and 1")
+    try:
+        result = fit(log, harmonics=harmonics, out=out, level=level)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    for line in identification_lines(result):
+        click.echo(line)
+    if out is not None:
+        click.echo(f"wrote {_shown(out)}")
 
 
 def main(argv: list[str] | None = None) -> None:
