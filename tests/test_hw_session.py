@@ -254,3 +254,26 @@ def test_a_sessions_folder_is_a_simulations(tmp_path, scenario, force_sensor, ex
     assert summary["passivity"].get("measured", True) is (force_sensor == "tpdo")
     with pytest.raises(FileExistsError):  # a session never overwrites a record
         save_record(record, out, {}, runtime, runtime.scenario)
+
+
+def test_an_odrive_slower_than_the_session_is_refused_at_configuration():
+    """The ODrive has no 1006h: its encoder estimates' rate is its SYNC interval. An emulator sending them every
+    10 ms (its plant's 100 Hz) under a 250 Hz session: refused before any enable, one line naming --rate, no torque."""
+    from smartgym.hardware.drive import ODriveDrive
+    from smartgym.hardware.emulator import ODriveEmulator
+
+    settings = DriveSettings(protocol="odrive", node_id=3, gear_ratio=10.0, heartbeat_period=0.05)
+    channel = f"hw-session-{next(_channels)}"
+    machine = smartgym.VirtualMachine.from_scenario("crank-part1", ["simulation.control_rate=100.0"])
+    emulator = ODriveEmulator(open_bus("virtual", channel), machine, settings, watchdog_timeout=0.2)
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        drive = ODriveDrive(open_bus("virtual", channel), settings, silence_limit=50)
+        with pytest.raises(
+            DriveError, match=r"^--rate: ODrive node 3 sends every 1\d(\.\d+)? ms, the session's period is 4 ms"
+        ) as err:
+            run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False)
+        assert "\n" not in str(err.value)
+        assert emulator.applied == 0.0 and emulator.axis_state == 1  # idle
+    finally:
+        emulator.close()

@@ -372,8 +372,13 @@ class ODriveDrive:
         self.bus.send(self.can.Message(arbitration_id=frame.arbitration_id, data=frame.data, is_extended_id=False))
 
     def configure(self, period: float | None = None) -> None:
-        """Waits for the axis's heartbeat, then torque control with passthrough input, axis idle. ``period`` is not
-        sent: the ODrive's encoder message rate is its own configuration (docs/hardware.md)."""
+        """Waits for the axis's heartbeat, then torque control with passthrough input, axis idle.
+
+        ``period`` (the host's control period) cannot be sent: the ODrive has no SYNC and no 1006h, it sends its
+        encoder estimates at its own rate (``axis.config.can.encoder_msg_rate_ms``), which is its equivalent of the
+        SYNC interval. So it is checked: the estimates are counted over ``max(20 periods, 50 ms)``, and a drive that
+        sends them less often than once per period (by more than a quarter) is refused (``--rate: ...``), as a
+        CiA 402 drive that refuses 1006h is: a loop faster than its measurements would run on stale ones."""
         nid = self.settings.node_id
         deadline = time.monotonic() + max(self.timeout, 2.5 * self.settings.heartbeat_period)
         with self._cond:
@@ -386,6 +391,22 @@ class ODriveDrive:
                         "check the node id (axis.config.can.node_id), the bus and the drive's power",
                     )
                 self._cond.wait(left)
+        if period is not None:
+            window = max(20 * period, 0.05)
+            with self._cond:
+                before, start = self._count, time.monotonic()
+            time.sleep(window)
+            with self._cond:
+                count, span = self._count - before, time.monotonic() - start
+            if count == 0 or span / count > 1.25 * period:
+                every = (
+                    f"every {1e3 * span / count:.3g} ms" if count else f"no encoder estimates in {1e3 * span:.3g} ms"
+                )
+                raise DriveError(
+                    "--rate",
+                    f"ODrive node {nid} sends {every}, the session's period is {1e3 * period:.3g} ms",
+                    "set the drive's axis.config.can.encoder_msg_rate_ms to the period or less, or give a lower --rate",
+                )
         self._send(odc.set_input_torque(nid, 0.0))
         self._send(odc.set_controller_mode(nid, odc.ControlMode.TORQUE, odc.InputMode.PASSTHROUGH))
         self._send(odc.set_axis_state(nid, odc.AxisState.IDLE))
