@@ -197,3 +197,43 @@ def test_ctrl_c_ends_the_session_with_the_drive_disabled_and_every_period_record
     record, emulator, runtime = _session(scenario, interrupt)
     n = _kept(record, emulator, runtime, tmp_path, "interrupted")
     assert n == K
+
+
+def test_ctrl_c_in_smartgym_session_is_exit_130_with_the_record_saved(tmp_path, monkeypatch):
+    """The command itself, on the virtual bus with the emulator in this process: Ctrl-C at period K is one line,
+    exit 130, the drive disabled, and the record of the K periods before it saved as a complete folder."""
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    path = tmp_path / "machine.toml"
+    path.write_text(Path(smartgym.builtin_path("crank-part1")).read_text() + "\n[drive]\nprotocol = \"cia402\"\nnode_id = 9\n"
+                    "counts_per_revolution = 4096\ngear_ratio = 10.0\nrated_torque = 200.0\nheartbeat_period = 0.05\n")  # fmt: skip
+    overrides = ["simulation.control_rate=100.0"]
+    channel = f"hw-faults-{next(_channels)}"
+    emulator = CiA402Emulator(open_bus("virtual", channel), smartgym.VirtualMachine.from_scenario(path, overrides),
+                              SETTINGS, sync_timeout=0.5)  # fmt: skip
+    step, count = smartgym.Runtime.step, itertools.count()
+
+    def interrupted(self, *args, **kwargs):
+        if next(count) == K:
+            raise KeyboardInterrupt
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(smartgym.Runtime, "step", interrupted)
+    out = tmp_path / "record"
+    try:
+        result = CliRunner().invoke(cli, ["session", str(path), "--bus", "virtual", "--channel", channel, "--rate",
+                                          "100", "--duration", "2", "--out", str(out), "--no-realtime"])  # fmt: skip
+    finally:
+        emulator.close()
+    assert result.exit_code == 130, (result.output, result.exception)
+    lines = result.stderr.strip().splitlines()
+    assert lines == [f"interrupted (Ctrl-C); the drive is disabled and the record saved in {out}"], result.stderr
+    assert emulator.applied == 0.0 and emulator.state is State.SWITCH_ON_DISABLED
+    import pandas as pd
+
+    assert len(pd.read_parquet(out / "timeseries.parquet")) == K
+    if CHECK_OUTPUT.is_file():
+        done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(out)], capture_output=True, text=True)
+        assert done.returncode == 0, done.stdout

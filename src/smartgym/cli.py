@@ -94,8 +94,8 @@ class Interrupted(click.ClickException):
 
     exit_code = 130
 
-    def __init__(self) -> None:
-        super().__init__("interrupted (Ctrl-C); nothing half-written is left: a save in progress was undone")
+    def __init__(self, message: str = "nothing half-written is left: a save in progress was undone") -> None:
+        super().__init__(f"interrupted (Ctrl-C); {message}")
 
     def show(self, file: Any = None) -> None:
         newline = "\n" if _isatty(sys.stderr) else ""  # after the terminal's ^C
@@ -658,7 +658,7 @@ def session(scenario, protocol, bus, channel, node, rate, duration, out, realtim
     )
     click.echo(f"report: {_shown(out / 'report.html')}")
     if record.ended == "interrupted":
-        raise Interrupted()
+        raise Interrupted(f"the drive is disabled and the record saved in {_shown(out)}")
     if record.ended != "duration":
         raise SessionStopped(f"session: {record.ended}; the drive is disabled and the record saved in {_shown(out)}")
 
