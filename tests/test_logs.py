@@ -20,9 +20,8 @@ CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
 _channels = itertools.count()
 
 
-@pytest.fixture(scope="module")
-def session_dir(tmp_path_factory):
-    """A 1 s session of crank-part1 (dynamic damping) at 250 Hz on the CiA 402 emulator (virtual bus), saved."""
+def _saved_session(tmp_path_factory, scenario, overrides, force_sensor="absent"):
+    """A 1 s session of ``scenario`` at 250 Hz on the CiA 402 emulator (virtual bus), saved."""
     pytest.importorskip("canopen")
     from smartgym.hardware.bus import open_bus
     from smartgym.hardware.drive import CiA402Drive
@@ -30,12 +29,11 @@ def session_dir(tmp_path_factory):
     from smartgym.hardware.session import run_session, save_record
     from smartgym.hardware.units import DriveSettings
 
-    overrides = ["simulation.control_rate=250.0", "simulation.duration=1.0"]
     settings = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
-                             heartbeat_period=0.05)  # fmt: skip
+                             heartbeat_period=0.05, force_sensor=force_sensor)  # fmt: skip
     channel = f"logs-{next(_channels)}"
-    runtime = smartgym.Runtime.from_scenario("crank-part1", overrides)
-    machine = smartgym.VirtualMachine.from_scenario("crank-part1", overrides)
+    runtime = smartgym.Runtime.from_scenario(scenario, overrides)
+    machine = smartgym.VirtualMachine.from_scenario(scenario, overrides)
     emulator = CiA402Emulator(open_bus("virtual", channel), machine, settings, sync_timeout=0.5)
     try:
         drive = CiA402Drive(open_bus("virtual", channel), settings, silence_limit=50)
@@ -46,6 +44,12 @@ def session_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("logs") / "session"
     save_record(record, out, {}, runtime, runtime.scenario)
     return out
+
+
+@pytest.fixture(scope="module")
+def session_dir(tmp_path_factory):
+    """crank-part1's dynamic damping (Part I eq. 35), no force channel."""
+    return _saved_session(tmp_path_factory, "crank-part1", ["simulation.control_rate=250.0", "simulation.duration=1.0"])
 
 
 def test_replaying_a_session_through_its_own_scenario_gives_back_its_torques(session_dir, tmp_path):
@@ -64,6 +68,20 @@ def test_replaying_a_session_through_its_own_scenario_gives_back_its_torques(ses
     if CHECK_OUTPUT.is_file():
         done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(out)], capture_output=True, text=True)
         assert done.returncode == 0, done.stdout
+
+
+def test_replaying_a_rise_session_gives_back_its_torques_through_the_force_channel(tmp_path_factory, tmp_path):
+    """RISE (Kapadia et al.) reads the user's torque (TPDO3) and its extremum search fires events at sample times:
+    replayed on the recorded force at the recorded times, the torques are the recorded ones (replay's docstring)."""
+    overrides = ["simulation.control_rate=250.0", "simulation.duration=1.0", "reference.settle_time=0.3",
+                 "reference.average_time=0.1"]  # fmt: skip
+    session = _saved_session(tmp_path_factory, "kapadia-sec6", overrides, force_sensor="tpdo")
+    out = tmp_path / "replay"
+    result = CliRunner().invoke(cli, ["replay", str(session), "--out", str(out)])
+    assert result.exit_code == 0, (result.output, result.exception)
+    df = pd.read_parquet(out / "timeseries.parquet")
+    assert np.abs(df["user_force"]).max() > 1.0  # the force channel carried the user's torque
+    np.testing.assert_allclose(df["motor_torque"], df["recorded_torque"], rtol=0, atol=1e-12)
 
 
 def test_replaying_through_another_controller_runs_that_controller(session_dir, tmp_path):
