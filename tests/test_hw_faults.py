@@ -168,8 +168,8 @@ def test_a_torque_limit_is_torque_not_followed_in_the_period_it_is_reported(scen
 
 
 def test_n_consecutive_deadline_misses_end_the_session(scenario, tmp_path):
-    """From period K the controller takes 1.5 periods: each loop starts after its deadline plus a quarter period;
-    the ``miss_limit``-th miss in a row ends the session in that period."""
+    """From period K + 1 the controller takes 1.5 periods: each loop from K + 2 on starts after its deadline plus a
+    quarter period; the ``miss_limit``-th miss in a row ends the session in that period (row K + 1 + miss_limit)."""
     limit = 4
 
     def slow(emulator, runtime):
@@ -183,8 +183,9 @@ def test_n_consecutive_deadline_misses_end_the_session(scenario, tmp_path):
 
     record, emulator, runtime = _session(scenario, slow, miss_limit=limit)
     n = _kept(record, emulator, runtime, tmp_path, f"{limit} consecutive deadline misses")
-    missed = np.flatnonzero(record.missed)
-    assert record.missed[-limit:].all() and n - 1 - missed[0] == limit - 1 and missed[0] >= K + 1
+    # row K's step installs the slow one: row K + 1's sleeps 1.5 periods, so row K + 2 starts at least half a
+    # period late and the run of misses starts there (a miss the loaded machine caused earlier, alone, ended nothing)
+    assert record.missed[-limit:].all() and n == K + 2 + limit
 
 
 def test_ctrl_c_ends_the_session_with_the_drive_disabled_and_every_period_recorded(scenario, tmp_path):
