@@ -1,4 +1,5 @@
-"""The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``.
+"""The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``, ``drive-sim``,
+``session``, ``replay``, ``identify``.
 
 Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
 one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
@@ -93,8 +94,8 @@ class Interrupted(click.ClickException):
 
     exit_code = 130
 
-    def __init__(self) -> None:
-        super().__init__("interrupted (Ctrl-C); nothing half-written is left: a save in progress was undone")
+    def __init__(self, message: str = "nothing half-written is left: a save in progress was undone") -> None:
+        super().__init__(f"interrupted (Ctrl-C); {message}")
 
     def show(self, file: Any = None) -> None:
         newline = "\n" if _isatty(sys.stderr) else ""  # after the terminal's ^C
@@ -576,6 +577,153 @@ def _assumption_lines(assumptions: Iterable[Any]) -> list[str]:
             verdict = "does not hold (a sufficient condition, not a necessary one: gain_condition = 'report')"
         lines.append(f"{a.name}: {a.value:.4g}{unit} {a.relation} {a.bound:.4g}{unit}, {margin}; {verdict}")
     return lines
+
+
+@cli.command(name="drive-sim")
+@click.argument("scenario")
+@click.option("--protocol", type=click.Choice(["cia402", "odrive"]), default=None, help="Default: the [drive] table's.")
+@click.option("--bus", default="udp_multicast", show_default=True, help="A python-can interface.")
+@click.option("--channel", default=None, help="The bus's channel (udp_multicast: GROUP[:PORT], IPv4).")
+@click.option("--node", type=int, default=None, help="Node id. Default: the [drive] table's.")
+@click.option("--watchdog", type=float, default=0.1, show_default=True, help="s without the host before it stops.")
+@click.option("--duration", type=float, default=600.0, show_default=True, help="s before it exits by itself.")
+@click.option("--fault", "faults", multiple=True, metavar="T:KIND[:VALUE]", help="A fault at the plant's time T.")
+@click.option("--realtime/--no-realtime", default=False, show_default=True, help="Ask SCHED_FIFO and mlockall.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@_bad_input
+def drive_sim(scenario, protocol, bus, channel, node, watchdog, duration, faults, realtime, overrides) -> None:
+    """Emulate SCENARIO's motor drive on a CAN bus (docs/hardware.md): a CiA 402 drive or an ODrive whose motor and
+    load are the scenario's machine and simulated user. Runs until Ctrl-C or --duration; needs the [hw] extra."""
+    try:
+        from smartgym.hardware.bus import BusError
+        from smartgym.hardware.emulator import serve
+    except ModuleNotFoundError as exc:
+        raise InputError(
+            f"drive-sim: needs the [hw] extra ({exc.name} is missing): pip install 'smartgym[hw]'"
+        ) from None
+    try:
+        serve(_load(scenario, overrides), protocol=protocol, bus=bus, channel=channel, node=node,
+              watchdog=watchdog, duration=duration, faults=faults, realtime=realtime,
+              echo=lambda line: click.echo(line))  # fmt: skip
+    except (BusError, ValueError) as exc:
+        if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
+            raise
+        raise InputError(str(exc)) from None
+
+
+class SessionStopped(InputError):
+    """A session that a trip or missed deadlines ended early: one ``error: session: ...`` line, exit status 3,
+    the drive disabled and the record saved."""
+
+    exit_code = 3
+
+
+@cli.command()
+@click.argument("scenario")
+@click.option("--protocol", type=click.Choice(["cia402", "odrive"]), default=None, help="Default: the [drive] table's.")
+@click.option("--bus", default="socketcan", show_default=True, help="A python-can interface (udp_multicast, virtual).")
+@click.option("--channel", default=None, help="The bus's channel (socketcan: can0; udp_multicast: GROUP[:PORT]).")
+@click.option("--node", type=int, default=None, help="Node id. Default: the [drive] table's.")
+@click.option("--rate", type=float, default=None, help="Hz. Default: the scenario's simulation.control_rate.")
+@click.option("--duration", type=float, default=60.0, show_default=True, help="s.")
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="A new folder for the record.")
+@click.option("--realtime/--no-realtime", default=True, show_default=True, help="Ask SCHED_FIFO and mlockall.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@_bad_input
+def session(scenario, protocol, bus, channel, node, rate, duration, out, realtime, overrides) -> None:
+    """Run SCENARIO's controller on its motor drive at a fixed rate (docs/hardware.md): the drive brought up from
+    the [drive] table, enabled on this explicit request, disabled at the end whatever happens; the record (time
+    series and timing) written to --out. Needs the [hw] extra."""
+    try:
+        from smartgym.hardware.bus import BusError
+        from smartgym.hardware.drive import DriveError
+        from smartgym.hardware.session import session as run
+    except ModuleNotFoundError as exc:
+        raise InputError(f"session: needs the [hw] extra ({exc.name} is missing): pip install 'smartgym[hw]'") from None
+    try:
+        record = run(scenario, bus=bus, channel=channel, protocol=protocol, node=node, rate=rate, duration=duration,
+                     out=out, realtime=realtime, overrides=overrides, echo=click.echo)  # fmt: skip
+    except (BusError, DriveError) as exc:
+        raise InputError(str(exc)) from None
+    except ValueError as exc:  # a record that cannot be saved (too short, non-finite): the drive is already disabled
+        if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
+            raise
+        raise InputError(f"session: {exc}; the drive is disabled") from None
+    timing = record.timing
+    click.echo(
+        f"wrote {_shown(out)}: {len(record.t)} periods at {timing['rate']:g} Hz, period p99 "
+        f"{timing['period_p99_us']:.1f} us, jitter p99 {timing['jitter_p99_us']:.1f} us, "
+        f"{timing['deadline_misses']} deadline misses; realtime: "
+        + ", ".join(f"{k} {v}" for k, v in record.realtime.items())
+    )
+    click.echo(f"report: {_shown(out / 'report.html')}")
+    if record.ended == "interrupted":
+        raise Interrupted(f"the drive is disabled and the record saved in {_shown(out)}")
+    if record.ended != "duration":
+        raise SessionStopped(f"session: {record.ended}; the drive is disabled and the record saved in {_shown(out)}")
+
+
+@cli.command()
+@click.argument("session_dir", type=click.Path(path_type=Path))
+@click.option(
+    "--controller",
+    "scenario",
+    default=None,
+    metavar="SCENARIO",
+    help="The scenario whose controller replays the log. Default: the session's own scenario.toml.",
+)
+@click.option("--out", type=click.Path(path_type=Path), required=True, help="A new folder for the replay.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@_bad_input
+def replay(session_dir: Path, scenario: str | None, out: Path, overrides: tuple[str, ...]) -> None:
+    """Replay a recorded session's measurements through a scenario's controller off line (open loop): an output
+    folder as the session's, the replayed torques as motor_torque beside the recorded ones (recorded_torque)."""
+    import numpy as np
+
+    from smartgym.logs import replay as run
+
+    if out.exists():
+        raise InputError(f"--out: {out} exists; give a new folder (a replay never overwrites)")
+    if scenario is None:
+        own = session_dir / "scenario.toml"
+        if not own.is_file():
+            raise InputError(f"--controller: {session_dir} holds no scenario.toml; give the scenario to replay through")
+        scenario = str(own)
+    try:
+        record, recorded = run(session_dir, scenario, overrides=overrides, out=out)
+    except ValueError as exc:
+        if _raised(exc, "smartgym.scenarios.schema", "ScenarioError"):
+            raise
+        raise InputError(str(exc)) from None
+    diff = record.torque - recorded
+    click.echo(
+        f"wrote {_shown(out)}: {len(record.t)} periods at {record.rate:g} Hz replayed; torque vs recorded: RMS "
+        f"{float(np.sqrt(np.mean(diff**2))):.3g} N m, max {float(np.max(np.abs(diff))):.3g} N m"
+    )
+
+
+@cli.command()
+@click.argument("log", type=click.Path(path_type=Path))
+@click.option("--harmonics", type=int, default=2, show_default=True, help="Fourier orders of a(x) and b(x).")
+@click.option("--level", type=float, default=0.95, show_default=True, help="The intervals' confidence level.")
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="A .json file, or a folder for one.")
+@_bad_input
+def identify(log: Path, harmonics: int, level: float, out: Path | None) -> None:
+    """Fit the user's Hill surface F = a(x) - b(x) xdot (Part I eq. 4) to a logged (t, x, xdot, F): a session's
+    folder, a .parquet or a .csv (the force as user_force, F or force), with the regression's confidence."""
+    from smartgym.logs import identification_lines
+    from smartgym.logs import identify as fit
+
+    if not (0.0 < level < 1.0):
+        raise InputError(f"--level: {level!r} is not a confidence level; give a number between 0 and 1")
+    try:
+        result = fit(log, harmonics=harmonics, out=out, level=level)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None
+    for line in identification_lines(result):
+        click.echo(line)
+    if out is not None:
+        click.echo(f"wrote {_shown(out)}")
 
 
 def main(argv: list[str] | None = None) -> None:

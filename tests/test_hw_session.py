@@ -1,0 +1,279 @@
+"""The session loop (smartgym.hardware.session.run_session) on the CiA 402 emulator, in one process on the virtual bus.
+
+Reference: the offline sampled loop of the same scenario at the same rate, a :class:`smartgym.Runtime` closed on a
+:class:`smartgym.VirtualMachine` in-process (which reproduces ``simulate()`` in the sampled mode bit for bit,
+tests/test_runtime.py). Between them stand only the drive's quantization (an encoder count of 4096 x 10 per crank
+revolution, 1.5e-4 rad, and as much per second; a per-mille of 200 mN m at 10:1, 2 mN m at the crank) and any period
+whose TPDOs came late. The controller is crank-part1's dynamic damping (Li & Horowitz Part I eq. 35), which uses no
+force measurement: none is sent.
+"""
+
+from __future__ import annotations
+
+import itertools
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("canopen")
+
+import smartgym
+from smartgym.hardware.bus import open_bus
+from smartgym.hardware.cia402 import State
+from smartgym.hardware.drive import CiA402Drive, DriveError
+from smartgym.hardware.emulator import CiA402Emulator
+from smartgym.hardware.session import run_session
+from smartgym.hardware.units import DriveSettings
+
+RATE = 250.0
+OVERRIDES = [f"simulation.control_rate={RATE}", "simulation.duration=4.0"]
+SETTINGS = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
+                         heartbeat_period=0.05)  # fmt: skip
+_channels = itertools.count()
+
+
+def _pair(**emulator_options):
+    channel = f"hw-session-{next(_channels)}"
+    machine = smartgym.VirtualMachine.from_scenario("crank-part1", OVERRIDES)
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, SETTINGS, sync_timeout=0.5, **emulator_options)
+    # silence_limit: on this loaded 2-core machine an answer can miss half a period a few times in a row; what is
+    # tested here is the loop, the silent bus is tests/test_hw_drive.py's
+    return CiA402Drive(open_bus("virtual", channel), SETTINGS, silence_limit=50), emulator
+
+
+def _offline_velocity(record):
+    """The offline loop from the session's first measurement (the emulator's plant ran the bring-up's periods at
+    zero torque first: advanced so here until it is where the session started)."""
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    plant = smartgym.VirtualMachine.from_scenario("crank-part1", OVERRIDES)
+    _t, x, xd, _f = plant.reset()
+    while abs(x - record.x[0]) > 2 * SETTINGS.rad_per_count and plant.t < 1.0:
+        _t, x, xd, _f = plant.advance(0.0)
+    v = np.empty(len(record.t))
+    for k in range(len(record.t)):
+        v[k] = xd
+        _t, x, xd, _f = plant.advance(runtime.step(k / RATE, x, xd, 0.0))
+    return v
+
+
+def test_the_session_is_the_offline_sampled_loop_to_the_drives_resolution():
+    drive, emulator = _pair()
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        record = run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False, miss_limit=250)
+    finally:
+        emulator.close()
+    assert record.ended == "duration" and len(record.t) == 250
+    v = _offline_velocity(record)
+    err = np.sqrt(np.mean((record.xdot - v) ** 2)) / np.sqrt(np.mean(v**2))
+    print(f"velocity RMS difference, session vs offline: {err:.2e} of its RMS; late periods {(~record.fresh).sum()}")
+    assert err < (0.01 if record.fresh.all() else 0.05), (err, int((~record.fresh).sum()))
+    timing = record.timing
+    assert set(timing) == {"rate", "period_p99_us", "jitter_p99_us", "deadline_misses"} and timing["rate"] == RATE
+    assert np.isfinite(timing["period_p99_us"]) and timing["period_p99_us"] > 0
+    assert emulator.state is State.SWITCH_ON_DISABLED  # closed: disable voltage
+
+
+def test_a_fault_ends_the_session_with_the_drive_disabled_and_the_record_kept():
+    drive, emulator = _pair(schedule=[(0.5, "fault")])  # at the plant's t = 0.5 s, mid-session
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        record = run_session(runtime, drive, rate=RATE, duration=2.0, realtime=False, miss_limit=500)
+    finally:
+        emulator.close()
+    assert record.ended.startswith("drive tripped: drive fault")
+    assert 0 < len(record.t) < 500
+    assert record.state[-1] == int(State.FAULT)
+    assert np.isfinite(record.xdot).all()
+    assert emulator.applied == 0.0 and emulator.state in (State.FAULT, State.SWITCH_ON_DISABLED)
+
+
+def test_a_drive_that_refuses_to_enable_is_one_line_and_gets_no_torque(monkeypatch):
+    drive, emulator = _pair()
+    original = drive.configure
+
+    def configure_in_the_wrong_mode(period=None):
+        original(period)
+        drive.node.sdo[0x6060].raw = 1  # the drive was left in profile position mode: it will not enable in CST
+
+    monkeypatch.setattr(drive, "configure", configure_in_the_wrong_mode)
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        with pytest.raises(DriveError, match=r"^drive: node 9 did not enable: it reports SWITCHED_ON") as err:
+            run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False, enable_timeout=0.2)
+        assert "\n" not in str(err.value)
+        assert emulator.applied == 0.0
+    finally:
+        emulator.close()
+
+
+def test_rise_runs_on_the_force_channel_as_the_offline_sampled_loop():
+    """RISE (Kapadia et al., the kapadia-sec6 scenario) needs the user's torque: with force_sensor = "tpdo" it reads
+    TPDO3 (2000h, mN m) each period, and the session's velocity is the offline sampled loop's (which gives the
+    runtime the VirtualMachine's force) to the drive's resolution, within 1% RMS of its RMS."""
+    rate = 250.0
+    overrides = [f"simulation.control_rate={rate}", "simulation.duration=4.0"]
+    settings = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
+                             heartbeat_period=0.05, force_sensor="tpdo")  # fmt: skip
+    channel = f"hw-session-{next(_channels)}"
+    machine = smartgym.VirtualMachine.from_scenario("kapadia-sec6", overrides)
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, settings, sync_timeout=0.5)
+    runtime = smartgym.Runtime.from_scenario("kapadia-sec6", overrides)
+    offline = smartgym.Runtime.from_scenario("kapadia-sec6", overrides)
+    plant = smartgym.VirtualMachine.from_scenario("kapadia-sec6", overrides)
+    try:
+        drive = CiA402Drive(open_bus("virtual", channel), settings, silence_limit=50)
+        record = run_session(runtime, drive, rate=rate, duration=1.0, realtime=False, miss_limit=500)
+    finally:
+        emulator.close()
+    assert record.ended == "duration"
+    t, x, xd, f = plant.reset()
+    while abs(x - record.x[0]) > 2 * settings.rad_per_count and plant.t < 1.0:
+        t, x, xd, f = plant.advance(0.0)
+    v = np.empty(len(record.t))
+    for k in range(len(record.t)):
+        v[k] = xd
+        t, x, xd, f = plant.advance(offline.step(k / rate, x, xd, f))
+    err = np.sqrt(np.mean((record.xdot - v) ** 2)) / np.sqrt(np.mean(v**2))
+    print(f"velocity RMS difference, session vs offline: {err:.2e} of its RMS; late periods {(~record.fresh).sum()}")
+    assert err < (0.01 if record.fresh.all() else 0.05), (err, int((~record.fresh).sum()))
+
+
+def test_realtime_is_asked_for_every_thread_and_given_back():
+    """SCHED_FIFO and mlockall are granted (as root) or refused with the reason; either way undo_realtime leaves
+    every thread on the default scheduler."""
+    import os
+    import threading
+
+    from smartgym.hardware.session import realtime, undo_realtime
+
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait, daemon=True)  # a receiving thread, as the bus's notifier
+    worker.start()
+    granted = realtime()
+    try:
+        assert set(granted) == {"sched_fifo", "mlockall"}
+        for value in granted.values():
+            assert value == "granted" or value.startswith("refused (")
+        if granted["sched_fifo"] == "granted":
+            assert os.sched_getscheduler(worker.native_id) == os.SCHED_FIFO
+    finally:
+        undo_realtime(granted)
+        stop.set()
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+def test_a_sync_interval_the_drive_cannot_keep_is_refused_at_configuration():
+    """The host writes its SYNC interval into 1006h; the emulator's plant steps by whole control periods of its
+    scenario (4 ms here), so 1/300 s is refused with an SDO abort: the session never starts, no torque is sent."""
+    drive, emulator = _pair()
+    runtime = smartgym.Runtime.from_scenario("crank-part1", ["simulation.control_rate=300.0", "simulation.duration=4"])
+    try:
+        with pytest.raises(DriveError, match=r"^drive: node 9 refused its configuration .*0x06090030"):
+            run_session(runtime, drive, rate=300.0, duration=1.0, realtime=False)
+        assert emulator.applied == 0.0 and emulator.state is State.SWITCH_ON_DISABLED
+    finally:
+        emulator.close()
+
+
+def test_a_session_on_the_odrive_emulator_runs_its_duration_enabled():
+    """The same loop on the ODrive backend (its plant on the emulator's own clock, so no sample-exact reference):
+    it runs its duration with the axis in closed loop throughout and a finite record; closed, the axis is idle."""
+    from smartgym.hardware.drive import ODriveDrive
+    from smartgym.hardware.emulator import ODriveEmulator
+
+    settings = DriveSettings(protocol="odrive", node_id=3, gear_ratio=10.0, heartbeat_period=0.05)
+    channel = f"hw-session-{next(_channels)}"
+    machine = smartgym.VirtualMachine.from_scenario("crank-part1", OVERRIDES)
+    emulator = ODriveEmulator(open_bus("virtual", channel), machine, settings, watchdog_timeout=0.2)
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        drive = ODriveDrive(open_bus("virtual", channel), settings, silence_limit=50)
+        record = run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False, miss_limit=250)
+    finally:
+        emulator.close()
+    assert record.ended == "duration" and len(record.t) == 250
+    assert (record.state == int(State.ENABLED)).all()
+    assert np.isfinite(record.xdot).all() and np.isfinite(record.torque).all()
+    assert emulator.axis_state == 1  # idle
+
+
+CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
+
+
+def _check_output(folder):
+    if not CHECK_OUTPUT.is_file():
+        pytest.skip("shared/tools/check_output.py is not on this machine")
+    done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(folder)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize(
+    ("scenario", "force_sensor", "extra"),
+    [
+        ("crank-part1", "absent", []),
+        # experiments short enough that the 1 s session holds some (the contract wants extremum.evaluations)
+        ("kapadia-sec6", "tpdo", ["reference.settle_time=0.3", "reference.average_time=0.1"]),
+    ],
+)
+def test_a_sessions_folder_is_a_simulations(tmp_path, scenario, force_sensor, extra):
+    """save_record writes what ``smartgym run`` writes (shared/tools/check_output.py: the files, a figure, the core
+    columns, the energy ledger as the integral of user_force * xdot, passivity in the summary) plus the timing
+    columns and summary.json's ``timing``; passivity is said not measured when no force channel measured the user.
+    RISE (kapadia-sec6) reads the user's torque on TPDO3, crank-part1's dynamic damping has none."""
+    import json
+
+    import pandas as pd
+
+    from smartgym.hardware.session import save_record
+
+    overrides = [f"simulation.control_rate={RATE}", "simulation.duration=1.0", *extra]
+    settings = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
+                             heartbeat_period=0.05, force_sensor=force_sensor)  # fmt: skip
+    channel = f"hw-session-{next(_channels)}"
+    emulator = CiA402Emulator(open_bus("virtual", channel), smartgym.VirtualMachine.from_scenario(scenario, overrides),
+                              settings, sync_timeout=0.5)  # fmt: skip
+    runtime = smartgym.Runtime.from_scenario(scenario, overrides)
+    try:
+        drive = CiA402Drive(open_bus("virtual", channel), settings, silence_limit=50)
+        record = run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False, miss_limit=250)
+    finally:
+        emulator.close()
+    assert record.ended == "duration"
+    out = tmp_path / "record"
+    save_record(record, out, {"drive": {"protocol": "cia402", "node_id": 9}}, runtime, runtime.scenario)
+    _check_output(out)
+    assert (out / "report.html").is_file() and list((out / "figures").glob("*.png"))
+    df = pd.read_parquet(out / "timeseries.parquet")
+    assert {"period", "deadline_miss", "drive_state", "fresh"} <= set(df) and len(df) == 250
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["timing"]) == {"rate", "period_p99_us", "jitter_p99_us", "deadline_misses"}
+    assert summary["passivity"].get("measured", True) is (force_sensor == "tpdo")
+    with pytest.raises(FileExistsError):  # a session never overwrites a record
+        save_record(record, out, {}, runtime, runtime.scenario)
+
+
+def test_an_odrive_slower_than_the_session_is_refused_at_configuration():
+    """The ODrive has no 1006h: its encoder estimates' rate is its SYNC interval. An emulator sending them every
+    10 ms (its plant's 100 Hz) under a 250 Hz session: refused before any enable, one line naming --rate, no torque."""
+    from smartgym.hardware.drive import ODriveDrive
+    from smartgym.hardware.emulator import ODriveEmulator
+
+    settings = DriveSettings(protocol="odrive", node_id=3, gear_ratio=10.0, heartbeat_period=0.05)
+    channel = f"hw-session-{next(_channels)}"
+    machine = smartgym.VirtualMachine.from_scenario("crank-part1", ["simulation.control_rate=100.0"])
+    emulator = ODriveEmulator(open_bus("virtual", channel), machine, settings, watchdog_timeout=0.2)
+    runtime = smartgym.Runtime.from_scenario("crank-part1", OVERRIDES)
+    try:
+        drive = ODriveDrive(open_bus("virtual", channel), settings, silence_limit=50)
+        with pytest.raises(
+            DriveError, match=r"^--rate: ODrive node 3 sends every 1\d(\.\d+)? ms, the session's period is 4 ms"
+        ) as err:
+            run_session(runtime, drive, rate=RATE, duration=1.0, realtime=False)
+        assert "\n" not in str(err.value)
+        assert emulator.applied == 0.0 and emulator.axis_state == 1  # idle
+    finally:
+        emulator.close()
