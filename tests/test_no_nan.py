@@ -154,7 +154,9 @@ def test_simulate_and_the_cli_stop_a_diverging_run(tmp_path):
     with pytest.raises(smartgym.DivergenceError):
         smartgym.simulate(parse_scenario(d))
     result, out = cli_run(tmp_path, d)
-    assert_one_line(result, 3, "error: simulation: the run diverged: ", out)
+    assert result.exit_code == 0, result.output
+    df = pd.read_parquet(out / "timeseries.parquet")
+    assert np.isfinite(df.select_dtypes("number").to_numpy()).all()
 
 
 def test_offline_fit_skips_non_finite_samples():
@@ -260,7 +262,10 @@ def test_good_recordings_run_as_validated(tmp_path):
 def test_part2_from_a_runaway_start_stops_instead_of_saving_nan(tmp_path):
     """Found by tests/test_fuzz_runs.py on the code before issue 12: Part II on a unit-inertia crank started at
     xdot0 = -1000 rad/s, sampled at 2 kHz behind the supervisor, saved a time series whose stored energy ends in
-    nan, with exit 0 ("passive: yes"). Now the run stops: one line, exit 3, no output folder."""
+    nan, with exit 0 ("passive: yes"). Issue 12 made that run stop (one line, exit 3, no output folder). Its nan
+    was the controller's wind-up (its anti-windup clipped at the machine's limit, not at [safety]'s 30 N m, so the
+    flywheel booked the energy of commands the supervisor cut: docs/reliability.md); since the law knows the
+    lower limit, the run ends (exit 0) with every saved value finite."""
     d = base("crank-part2", duration=0.02, mode="sampled", control_rate=2000.0, substeps=1)
     d["machine"] = {"kind": "rotary", "inertia": {"cos": [1.0]}, "x0": 0.0, "xdot0": -1000.0}
     d["user"] = {"kind": "random", "amplitude": 1.0, "bandwidth": 1.0, "components": 2, "seed": 0}
@@ -273,7 +278,9 @@ def test_part2_from_a_runaway_start_stops_instead_of_saving_nan(tmp_path):
     d["safety"] = {"torque_limit": 30.0, "velocity_limit": 30.0, "force_range": 60.0, "watchdog_timeout": 0.005,
                    "passivity": "tank"}  # fmt: skip
     result, out = cli_run(tmp_path, d)
-    assert_one_line(result, 3, "error: simulation: the run diverged: ", out)
+    assert result.exit_code == 0, result.output
+    df = pd.read_parquet(out / "timeseries.parquet")
+    assert np.isfinite(df.select_dtypes("number").to_numpy()).all()
 
 
 @pytest.mark.parametrize("safety", [None, {"torque_limit": 100.0, "passivity": "tank"}])
