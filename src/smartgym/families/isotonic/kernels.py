@@ -63,27 +63,8 @@ def isotonic_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, 
 @kernel
 def isotonic_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(
-        isotonic_control,
-        isotonic_update,
-        user_force,
-        _plant_rhs,
-        k0,
-        k1,
-        t0,
-        dt,
-        nsub,
-        y,
-        rec,
-        mp,
-        up,
-        cp,
-        q,
-        out,
-        work,
-        io,
-        final,
-    )
+    sampled_steps(isotonic_control, isotonic_update, user_force, _plant_rhs,
+                  k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
 @kernel

@@ -188,27 +188,8 @@ def rise_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, 
 @kernel
 def rise_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(
-        rise_control,
-        rise_update,
-        user_force,
-        _plant_rhs,
-        k0,
-        k1,
-        t0,
-        dt,
-        nsub,
-        y,
-        rec,
-        mp,
-        up,
-        cp,
-        q,
-        out,
-        work,
-        io,
-        final,
-    )
+    sampled_steps(rise_control, rise_update, user_force, _plant_rhs,
+                  k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
 @kernel

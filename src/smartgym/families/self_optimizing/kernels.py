@@ -694,27 +694,8 @@ def self_optimizing_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out,
 @kernel
 def self_optimizing_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(
-        self_optimizing_control,
-        self_optimizing_update,
-        user_force,
-        _plant_rhs,
-        k0,
-        k1,
-        t0,
-        dt,
-        nsub,
-        y,
-        rec,
-        mp,
-        up,
-        cp,
-        q,
-        out,
-        work,
-        io,
-        final,
-    )
+    sampled_steps(self_optimizing_control, self_optimizing_update, user_force, _plant_rhs,
+                  k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
 @kernel

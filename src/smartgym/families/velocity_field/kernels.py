@@ -163,27 +163,8 @@ def velocity_field_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, 
 @kernel
 def velocity_field_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(
-        velocity_field_control,
-        no_update,
-        user_force,
-        _plant_rhs,
-        k0,
-        k1,
-        t0,
-        dt,
-        nsub,
-        y,
-        rec,
-        mp,
-        up,
-        cp,
-        q,
-        out,
-        work,
-        io,
-        final,
-    )
+    sampled_steps(velocity_field_control, no_update, user_force, _plant_rhs,
+                  k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
 @kernel
