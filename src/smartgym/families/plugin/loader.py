@@ -219,20 +219,24 @@ def compile_check(plugin: LoadedPlugin, law, update, p: np.ndarray) -> None:
 
 def generated(plugin: LoadedPlugin, law, update):
     """The module of the plug-in's engine loops (written once per source hash, then imported)."""
-    from smartgym._jit import cache_folder
-
     law_name = getattr(law, "py_func", law).__name__
     upd_name = getattr(update, "py_func", update).__name__ if update is not None else None
     key = hashlib.sha256(
         f"{GENERATOR_VERSION}:{plugin.module.__name__}:{plugin.digest}:{law_name}:{upd_name}".encode()
     ).hexdigest()[:16]
-    mod_name = f"smartgym_plugin_loops_{key}"
+    return generated_module(f"smartgym_plugin_loops_{key}", _source(plugin, law_name, upd_name))
+
+
+def generated_module(mod_name: str, text: str):
+    """The generated module ``mod_name`` of source ``text``, written beside the compiled cache once and
+    imported: the same name finds the same file, whose compiled loops the next process finds in the cache."""
+    from smartgym._jit import cache_folder
+
     if mod_name in sys.modules:
         return sys.modules[mod_name]
     folder = cache_folder() / "plugins"
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{mod_name}.py"
-    text = _source(plugin, law_name, upd_name)
     if not path.is_file() or path.read_text() != text:
         tmp = path.with_suffix(f".tmp-{os.getpid()}-{secrets.token_hex(4)}")
         tmp.write_text(text)
@@ -401,18 +405,11 @@ PYTHON_PROTOCOL = {
 }
 
 
-def python_design(plugin: LoadedPlugin, given: dict):
-    """The engine's design for a Python plug-in (:class:`smartgym.plugins.PythonController`): its parameters, an
-    instance holding them, and one probe of its law (and update) at loading, so that a plug-in that breaks the
-    protocol is refused before any run, with what is wrong."""
-    import inspect
-
-    from smartgym.families.plugin.design import PythonPluginController
-
+def python_instance(plugin: LoadedPlugin, p: np.ndarray, reserved: set[str]) -> tuple[object, dict[str, float]]:
+    """The Python plug-in's instance (its class called with no argument) holding its parameters, each as an
+    attribute and all of them as ``params``; a parameter whose name is not an identifier, or is one of the
+    protocol's ``reserved`` names, is refused. Returns the instance and the parameters by name."""
     cls = plugin.cls
-    p = parameters(plugin, given)
-    z0 = initial_states(plugin)
-    reserved = {"law", "update", "params", "states", "initial", "outputs", "doc"}
     clash = [k for k in cls.params if k in reserved or not str(k).isidentifier()]
     if clash:
         raise PluginError(plugin.name, f"parameter name {clash[0]!r} is not an identifier free for it (not one of "
@@ -426,6 +423,21 @@ def python_design(plugin: LoadedPlugin, given: dict):
     inst.params = values
     for k, v in values.items():
         setattr(inst, k, v)
+    return inst, values
+
+
+def python_design(plugin: LoadedPlugin, given: dict):
+    """The engine's design for a Python plug-in (:class:`smartgym.plugins.PythonController`): its parameters, an
+    instance holding them, and one probe of its law (and update) at loading, so that a plug-in that breaks the
+    protocol is refused before any run, with what is wrong."""
+    import inspect
+
+    from smartgym.families.plugin.design import PythonPluginController
+
+    cls = plugin.cls
+    p = parameters(plugin, given)
+    z0 = initial_states(plugin)
+    inst, values = python_instance(plugin, p, {"law", "update", "params", "states", "initial", "outputs", "doc"})
     n_s, n_o = len(cls.states), len(cls.outputs)
     z = tuple(float(v) for v in z0)
     x, xd, force = 0.0, 1.0, 0.0

@@ -21,16 +21,20 @@ An edited source gives new names, compiled afresh; the same source finds its loo
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import math
-import os
-import secrets
 import sys
 from dataclasses import dataclass
 
 import numpy as np
 
-from smartgym.families.plugin.loader import LoadedPlugin, _first_line, load, parameters
+from smartgym.families.plugin.loader import (
+    LoadedPlugin,
+    _first_line,
+    generated_module,
+    load,
+    parameters,
+    python_instance,
+)
 from smartgym.plugins import CompiledUser, PluginError, PythonUser
 from smartgym.users.base import User
 
@@ -200,20 +204,7 @@ def python_design(plugin: LoadedPlugin, given: dict) -> PythonPluginUser:
 
     cls = plugin.cls
     p = parameters(plugin, given)
-    reserved = {"force", "params", "rates", "doc"}
-    clash = [k for k in cls.params if k in reserved or not str(k).isidentifier()]
-    if clash:
-        raise PluginError(plugin.name, f"parameter name {clash[0]!r} is not an identifier free for it (not one of "
-                          f"{', '.join(sorted(reserved))})")  # fmt: skip
-    try:
-        inst = cls()
-    except Exception as exc:
-        raise PluginError(plugin.name, f"building it (ClassName()) raised {type(exc).__name__}: "
-                          f"{_first_line(exc)}") from None  # fmt: skip
-    values = dict(zip(cls.params, (float(v) for v in p), strict=True))
-    inst.params = values
-    for k, v in values.items():
-        setattr(inst, k, v)
+    inst, values = python_instance(plugin, p, {"force", "params", "rates", "doc"})
     if not callable(getattr(inst, "force", None)):
         raise PluginError(plugin.name, "its force is not a method (the protocol: force(self, t, x, xd) -> N m)")
     probe(plugin, lambda _p, t, x, xd: inst.force(t, x, xd), p, PYTHON_PROTOCOL)
@@ -223,25 +214,6 @@ def python_design(plugin: LoadedPlugin, given: dict) -> PythonPluginUser:
     shared = LoadedPlugin("Python users", PythonUser, python_force, "python")
     kernels = user_module(shared, python_force.python_force)
     return PythonPluginUser(plugin.name, (float(slot),), cls, kernels, inst, tuple(values.values()))
-
-
-def _write_and_import(mod_name: str, text: str):
-    from smartgym._jit import cache_folder
-
-    if mod_name in sys.modules:
-        return sys.modules[mod_name]
-    folder = cache_folder() / "plugins"
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{mod_name}.py"
-    if not path.is_file() or path.read_text() != text:
-        tmp = path.with_suffix(f".tmp-{os.getpid()}-{secrets.token_hex(4)}")
-        tmp.write_text(text)
-        tmp.replace(path)  # atomic: a concurrent process reads the old file or the new, never half of one
-    spec = importlib.util.spec_from_file_location(mod_name, path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[mod_name] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _key(*parts) -> str:
@@ -311,7 +283,7 @@ def first_sample(dt, y, up, io, smp):
 def period_given(k, n, dt, nsub, y, mp, up, out, rec, work, res, io, smp):
     return period_given_with(user_force, plant_rhs, k, n, dt, nsub, y, mp, up, out, rec, work, res, io, smp)
 '''
-    return _write_and_import(mod_name, text)
+    return generated_module(mod_name, text)
 
 
 def family_loops(recipe, user: PluginUser, family: str):
@@ -364,7 +336,7 @@ def rhs(t, y, dy, mp, up, cp, q, out, full):
 def sampled_loop({args}):
     sampled_steps(FAMILY_LAW, FAMILY_UPDATE, user_force, plant_rhs, {args})
 '''
-    return _write_and_import(mod_name, text)
+    return generated_module(mod_name, text)
 
 
 def user_kernels(user):
