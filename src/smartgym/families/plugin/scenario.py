@@ -6,23 +6,24 @@ from __future__ import annotations
 from smartgym.scenarios import Scenario, ScenarioError
 from smartgym.scenarios.schema import OPTIONAL, REQUIRED, Field, FilePath, Kind, NumberMap, String
 
+
+def plugin_fields(classes: str) -> tuple[Field, ...]:
+    """The keys that name a plug-in (a controller's or a user model's): its file or module, its class (one of
+    ``classes``, for the reference) and its parameters."""
+    return (
+        Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
+        Field("module", String(nonempty=True), "", "The plug-in's importable module (or give file).", OPTIONAL),
+        Field("class", String(nonempty=True), "", f"The plug-in's class, a {classes}.", REQUIRED),
+        Field("params", NumberMap(), "", "Values of the plug-in's parameters (absent: its defaults).", {}),
+    )
+
+
 SCHEMA = {
     "plugin": Kind(
         "A controller of your own, compiled or plain Python (sampled mode only), from a file or a module "
         "(smartgym.plugins: the protocol, and check_family to check it). The safety supervisor and the "
         "passivity layer stay between it and the plant.",
-        (
-            Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
-            Field("module", String(nonempty=True), "", "The plug-in's importable module (or give file).", OPTIONAL),
-            Field(
-                "class",
-                String(nonempty=True),
-                "",
-                "The plug-in's class, a smartgym.plugins.CompiledController or PythonController.",
-                REQUIRED,
-            ),  # fmt: skip
-            Field("params", NumberMap(), "", "Values of the plug-in's parameters (absent: its defaults).", {}),
-        ),
+        plugin_fields("smartgym.plugins.CompiledController or PythonController"),
     ),
 }
 

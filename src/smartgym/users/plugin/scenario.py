@@ -6,25 +6,15 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from smartgym.scenarios.schema import OPTIONAL, REQUIRED, Field, FilePath, Kind, NumberMap, String
+from smartgym.families.plugin.scenario import plugin_fields
+from smartgym.scenarios.schema import Kind
 
 SCHEMA = {
     "plugin": Kind(
         "A user model of your own, from a file or a module: compiled (smartgym.plugins.CompiledUser: a force "
         "kernel force(p, t, x, xd) in N m) or plain Python (smartgym.plugins.PythonUser: a method force(self, t, "
         "x, xd), slower); check_user to check it. For a crank (machine.kind rotary or constant_inertia).",
-        (
-            Field("file", FilePath(what="a Python file"), "", "The plug-in's file (or give module).", OPTIONAL),
-            Field("module", String(nonempty=True), "", "The plug-in's importable module (or give file).", OPTIONAL),
-            Field(
-                "class",
-                String(nonempty=True),
-                "",
-                "The plug-in's class, a smartgym.plugins.CompiledUser or PythonUser.",
-                REQUIRED,
-            ),
-            Field("params", NumberMap(), "", "Values of the plug-in's parameters (absent: its defaults).", {}),
-        ),
+        plugin_fields("smartgym.plugins.CompiledUser or PythonUser"),
     ),
 }
 
