@@ -154,9 +154,7 @@ def test_simulate_and_the_cli_stop_a_diverging_run(tmp_path):
     with pytest.raises(smartgym.DivergenceError):
         smartgym.simulate(parse_scenario(d))
     result, out = cli_run(tmp_path, d)
-    assert result.exit_code == 0, result.output
-    df = pd.read_parquet(out / "timeseries.parquet")
-    assert np.isfinite(df.select_dtypes("number").to_numpy()).all()
+    assert_one_line(result, 3, "error: simulation: the run diverged: ", out)
 
 
 def test_offline_fit_skips_non_finite_samples():
