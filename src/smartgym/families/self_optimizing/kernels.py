@@ -355,22 +355,45 @@ def self_optimizing_advance(cp, y, o, out, h):
 
 @kernel
 def self_optimizing_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
-    """The law with P in the ODE (eqs. 22-23 as derivatives): for the sampled mode and the oracle's
-    right-hand side. See :func:`self_optimizing_stage_control`."""
-    self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, y, -1, 0.0, dy, o, out, full)
+    """The law with P in the ODE (eqs. 22-23 as derivatives), for the sampled mode and the runtime: one RK4 step
+    of the controller's state per control period (:func:`smartgym.engine.period.controller_rk4_step`), whose first
+    stage is the only one with ``full`` outputs. That stage finds the projection's candidate facets and the three
+    others project on the same ones (:func:`~smartgym.circle.basis_kernels.project_update_staged`), as the
+    continuous mode's stages do; the update's :func:`~smartgym.circle.basis_kernels.restore_bounds` puts back
+    once per period what a stage overshot. Measured (Runtime.step, 100,000 periods of crank-part2, load
+    about 1): in the training window (2-12 s) p50 25 -> 6-12 us; over the run p99 30-35 -> 11-16 us. See
+    :func:`_law`."""
+    _law(cp, q, t, ang, xd, f_meas, y, y, -1, 0 if full else 1, 0.0, dy, o, out, full)
 
 
-# inlined into its two forwarders, each compiled once (the continuous loop's right-hand side, the sampled loop's and
-# the runtime's control): as a kernel of its own it was one more level at which LLVM re-optimizes the projection
-# below it (smartgym._jit)
+@kernel
+def self_optimizing_ode_control(cp, q, t, ang, xd, f_meas, y, dy, o, out, full):
+    """The law with P in the ODE and the projection decided at every evaluation (no RK4 stage to share it): the
+    closed-loop right-hand side of the oracle (:func:`self_optimizing_rhs`), whose solver calls it at states of
+    its own choosing."""
+    _law(cp, q, t, ang, xd, f_meas, y, y, -1, -1, 0.0, dy, o, out, full)
+
+
 @kernel(inline=True)
 def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy, o, out, full):
+    """The law at RK4 stage st (0-3) of a step of length h from the state ``base`` of
+    :func:`smartgym.engine.closed_loop.split_steps`, P in closed form: see :func:`_law`."""
+    _law(cp, q, t, ang, xd, f_meas, y, base, st, st, h, dy, o, out, full)
+
+
+# inlined into its forwarders, each compiled once (the continuous loop's right-hand side, the sampled loop's and
+# the runtime's control, the oracle's): as a kernel of its own it was one more level at which LLVM re-optimizes
+# the projection below it (smartgym._jit)
+@kernel(inline=True)
+def _law(cp, q, t, ang, xd, f_meas, y, base, st, pst, h, dy, o, out, full):
     """The adaptive dynamic damping controller of Part II eqs. 15-25 with the reference of Sec. IV.
 
     ``st`` is the RK4 stage (0-3) of a step of length h from the state ``base`` of
     :func:`smartgym.engine.closed_loop.split_steps`, P in closed form (:func:`stage_information`); -1 for
-    the law with P in the ODE (:func:`information_filter`; base and h unused). ``out`` holds the outputs,
-    then this law's scratch after ``4 + N_OWN_COLUMNS + 2N`` entries (:func:`scratch_offsets`)."""
+    the law with P in the ODE (:func:`information_filter`; base and h unused). ``pst`` is the projection's stage:
+    0 finds the candidate facets of the step, 1-3 project on those (:func:`_project_blocks`), -1 decides them at
+    this evaluation alone. ``out`` holds the outputs, then this law's scratch after ``4 + N_OWN_COLUMNS + 2N``
+    entries (:func:`scratch_offsets`)."""
     n_basis = int(cp[NB])
     n = 2 * n_basis
     bo = int(cp[BASIS_O])
@@ -435,7 +458,7 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
         dy[ro + n_basis + i] = -lam * y[ro + n_basis + i] - lam * xd * psi
     # each block at each stage keeps the facets its projection ended on: the next step's projection at the
     # same stage starts from them (the stage states differ, and so do their active facets)
-    slot = max(st, 0)
+    slot = max(pst, 0)
     ma = mo + slot * msz
     mb = mo + (N_MEMORIES + slot) * msz
     # the set projected on: the wide bounds, or those narrowed around the snapshot, for theta_hat - theta*_k.
@@ -444,9 +467,9 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
     if narrowed(cp, q, t):
         so_ = shift_offset(cp, n)
         shift_estimate(y, tho, q, out, so_, n, 1.0)
-        _project_blocks(cp, bo, out, so_, dy, tho, n_basis, -q[Q_DA], -q[Q_DB], q[Q_DB], out, wo, ma, mb, st)
+        _project_blocks(cp, bo, out, so_, dy, tho, n_basis, -q[Q_DA], -q[Q_DB], q[Q_DB], out, wo, ma, mb, pst)
     else:
-        _project_blocks(cp, bo, y, tho, dy, tho, n_basis, cp[A_MIN], cp[B_MIN], cp[B_MAX], out, wo, ma, mb, st)
+        _project_blocks(cp, bo, y, tho, dy, tho, n_basis, cp[A_MIN], cp[B_MIN], cp[B_MAX], out, wo, ma, mb, pst)
     mu = cp[MU]
     for i in range(n):
         dy[tho + i] *= mu
@@ -469,7 +492,7 @@ def self_optimizing_stage_control(cp, q, t, ang, xd, f_meas, y, base, st, h, dy,
 @kernel
 def self_optimizing_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law, P in the ODE (for the oracle): user, law, plant and ledger."""
-    return closed_loop_rhs(self_optimizing_control, user_force, t, y, dy, mp, up, cp, q, out, full)
+    return closed_loop_rhs(self_optimizing_ode_control, user_force, t, y, dy, mp, up, cp, q, out, full)
 
 
 @kernel
