@@ -23,6 +23,20 @@ MAX_SWEEPS = 30
 def jacobi_eigen(a, oa, n, w, ow, v, ov):
     """Eigenvalues ``w[ow:ow+n]`` (ascending) and eigenvectors (columns of ``v[ov:]``, row-major n x n) of
     the symmetric matrix ``a[oa:]``, which is overwritten. Returns the number of sweeps used."""
+    return _jacobi(a, oa, n, w, ow, v, ov)
+
+
+@kernel
+def jacobi_eigen5(a, oa, w, ow, v, ov):
+    """:func:`jacobi_eigen` for n = 5 (the ICL estimators' p), the size a constant of the compiled code: its
+    rotations' loops are unrolled and run side by side, with the same operations in the same order, so the
+    same bits (measured: 2.2-2.5x faster on an ICL stack's G, interleaved in one run)."""
+    return _jacobi(a, oa, 5, w, ow, v, ov)
+
+
+@kernel(inline=True)
+def _jacobi(a, oa, n, w, ow, v, ov):
+    """The cyclic Jacobi method of :func:`jacobi_eigen` (inlined, so that a constant n is seen as one)."""
     for i in range(n):
         for j in range(n):
             v[ov + i * n + j] = 1.0 if i == j else 0.0

@@ -54,7 +54,7 @@ from smartgym._jit import kernel
 from smartgym.engine.closed_loop import recorded_steps
 from smartgym.engine.elbow_loop import elbow_record, elbow_rhs, elbow_sampled_steps
 from smartgym.engine.period import elbow_period
-from smartgym.numerics.symmetric_eigen import jacobi_eigen
+from smartgym.numerics.symmetric_eigen import jacobi_eigen5
 from smartgym.references.trajectory import curl_trajectory
 
 ICL_SWITCHED = 3
@@ -90,9 +90,14 @@ EST_SIZE = 118
 RING_WIDTH = 6  # qd, q, Icos, Iq, IUe, IUm at a sample
 STACK_WIDTH = 6  # Y (5), U
 # scratch: a matrix, its eigenvectors and eigenvalues, a new estimate, the candidate entry, a saved entry, a
-# stored entry's projections and the reciprocal gaps of the secular equation (best_swap)
+# stored entry's projections and the reciprocal gaps of the secular equation (best_swap); after SCRATCH_SIZE, the
+# ids of best_swap's entries still in the running (one per stack entry)
 SC_MAT, SC_VEC, SC_VAL, SC_NEW, SC_CAND, SC_SAVED, SC_W, SC_D = 0, 25, 50, 55, 60, 66, 72, 77
 SCRATCH_SIZE = 82
+SC_RUNNING = SCRATCH_SIZE
+#: best_swap: an entry whose f_j(best) is not below this cannot leave the stack (a copy of the entry just solved,
+#: or a tie within rounding, does not count)
+OUT_OF_RUNNING = 1.0 - 1e-12
 
 OWN_COLUMNS = (
     "x_desired",
@@ -278,7 +283,7 @@ def refresh_estimator(cp, q, oe, ostack, n, gain, og):
     _stack_sums(q, oe, ostack, n)
     for i in range(P * P):
         q[sc + i] = q[oe + E_G + i]
-    jacobi_eigen(q, sc, P, q, oe + E_W, q, oe + E_V)
+    jacobi_eigen5(q, sc, q, oe + E_W, q, oe + E_V)
     q[oe + E_PMIN] = -1.0  # not known: best_swap, its only reader, computes it when it needs it
     q[oe + E_SETTLED] = 0.0
     q[oe + E_STALE] = 1.0
@@ -316,7 +321,7 @@ def period_matrices(cp, q, oe, gain, og):
             q[sc + i * P + j] = gain * si * q[oe + E_G + i * P + j] * math.sqrt(cp[og + j])
     lv = sc + SC_VEC
     lw = sc + SC_VAL
-    jacobi_eigen(q, sc, P, q, lw, q, lv)
+    jacobi_eigen5(q, sc, q, lw, q, lv)
     h = cp[DT]
     # exp and phi1 of each eigenvalue once (the matrix at sc is spent: its first 2 P slots are free now)
     for m in range(P):
@@ -401,34 +406,50 @@ def best_swap(cp, q, oe, ostack, n):
     for i in range(P):
         for j in range(P):
             q[h + i * P + j] = q[oe + E_G + i * P + j] + q[cand + i] * q[cand + j]
-    jacobi_eigen(q, h, P, q, ll, q, lv)
+    jacobi_eigen5(q, h, q, ll, q, lv)
     l1 = q[ll]
     best = q[oe + E_W]
     best_j = -1
     # each round takes the entry with the least f_j(best), whose root is then likely the largest, and solves its
     # secular equation; the next round looks for an entry that beats it. A round that finds none ends the search,
     # so the result is the exact maximum (to the bisection's tolerance), usually after one or two rounds.
+    # f_j(mu) grows with mu, and so does its computed value (each term w_i^2 / (l_i - mu) is rounded monotonically,
+    # and the terms are added in a fixed order): an entry out of the running at one round's best (f_j >= 1) is out
+    # at every later, larger best. So only the first round passes over the stack; the later ones pass over the
+    # entries the round before kept (their ids at SC_RUNNING), usually a handful: the same picks, to the bit, and
+    # a replacement's period passes over the stack once, not twice (Runtime.step's p99, benchmarks/README.md).
+    running = sc + SC_RUNNING
+    n_run = n
+    first = True
     for _ in range(n):
         if not best < l1:
             break
         for i in range(P):
             q[od + i] = 1.0 / (q[ll + i] - best)
         pick = -1
-        least = 1.0 - 1e-12  # a copy of the entry just solved, or a tie within rounding, does not count
-        for r in range(n):
+        least = OUT_OF_RUNNING
+        kept = 0
+        for e in range(n_run):
+            r = e if first else int(q[running + e])
             row = ostack + r * STACK_WIDTH
-            pr = _along_weakest(q, oe, row)
-            if not pr * pr < pc:
-                continue
+            if first:
+                pr = _along_weakest(q, oe, row)
+                if not pr * pr < pc:
+                    continue
             f = 0.0
             for i in range(P):
                 w = 0.0
                 for m in range(P):
                     w += q[row + m] * q[lv + m * P + i]
                 f += w * w * q[od + i]
+            if f < OUT_OF_RUNNING:
+                q[running + kept] = r
+                kept += 1
             if f < least:
                 least = f
                 pick = r
+        first = False
+        n_run = kept
         if pick < 0:
             break
         row = ostack + pick * STACK_WIDTH
