@@ -351,6 +351,25 @@ def test_odrive_fault_trips_and_the_watchdog_stops_a_lost_host(odrive_pair):
     assert emulator.axis_error & 0x01000000 and emulator.applied == 0.0
 
 
+def test_a_dead_link_stops_the_odrive_by_its_own_watchdog_while_the_host_keeps_sending(odrive_pair):
+    """A dead link ("silence": the drive neither sends nor hears) with the host still sending torque: nothing it sends
+    arrives, so the axis's watchdog (0.1 s without Set_Input_Torque) disarms it, as ODrive's enable_watchdog does.
+    Before, a silent emulator still heard the host, and its torque stayed on."""
+    drive, emulator = odrive_pair
+    drive.request(State.ENABLED)
+    deadline = time.monotonic() + 1.0
+    while _cycle(drive, 1.0) is not State.ENABLED and time.monotonic() < deadline:
+        pass
+    _cycle(drive, 1.0, 3)
+    assert emulator.applied == pytest.approx(1.0)
+    emulator.inject("silence")
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        drive.write_torque(1.0)  # the host, unaware, keeps commanding
+        time.sleep(0.002)
+    assert emulator.axis_error & 0x01000000 and emulator.applied == 0.0
+
+
 def test_odrive_without_heartbeat_is_refused():
     drive = ODriveDrive(open_bus("virtual", f"hw-empty-{next(_channels)}"), ODRIVE, timeout=0.1)
     try:

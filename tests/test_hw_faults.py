@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import struct
 import subprocess
 import sys
 import time
@@ -40,6 +39,7 @@ RATE = 100.0
 PERIOD = 1.0 / RATE
 K = 50  # the period whose step injects the fault (0.5 s into the session)
 SILENCE_LIMIT = 5
+SYNC_TIMEOUT = 0.5  # s: the emulated drive's own watchdog
 SETTINGS = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
                          heartbeat_period=0.05)  # fmt: skip
 CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
@@ -65,7 +65,7 @@ def _session(scenario, inject=None, duration=1.5, miss_limit=1000, **options):
     (closed) and the runtime."""
     channel = f"hw-faults-{next(_channels)}"
     runtime, machine = smartgym.Runtime.from_scenario(scenario), smartgym.VirtualMachine.from_scenario(scenario)
-    emulator = CiA402Emulator(open_bus("virtual", channel), machine, SETTINGS, sync_timeout=0.5)
+    emulator = CiA402Emulator(open_bus("virtual", channel), machine, SETTINGS, sync_timeout=SYNC_TIMEOUT)
     step = runtime.step
     count = itertools.count()
 
@@ -79,6 +79,10 @@ def _session(scenario, inject=None, duration=1.5, miss_limit=1000, **options):
         drive = CiA402Drive(open_bus("virtual", channel), SETTINGS, silence_limit=SILENCE_LIMIT)
         record = run_session(runtime, drive, rate=RATE, duration=duration, realtime=False, miss_limit=miss_limit,
                              **options)  # fmt: skip
+        if emulator.faults.silent:  # a dead link: the drive stops by its own watchdog, which the host cannot see
+            deadline = time.monotonic() + 2 * SYNC_TIMEOUT
+            while emulator.state is State.ENABLED and time.monotonic() < deadline:
+                time.sleep(0.01)
     finally:
         emulator.close()
     return record, emulator, runtime
@@ -86,13 +90,11 @@ def _session(scenario, inject=None, duration=1.5, miss_limit=1000, **options):
 
 def _kept(record, emulator, runtime, tmp_path, ended):
     """What every row of the matrix holds: the end, the drive disabled with no torque, the record whole and saved.
-    A silent drive applies nothing it receives (the emulator's silence is a hung drive, whose own watchdog is off):
-    there, what the host sent last is checked, controlword disable voltage with zero torque."""
+    A drive behind a dead link hears nothing the host sends: it is its own watchdog (no SYNC for SYNC_TIMEOUT) that
+    takes its torque off, and that is checked the same way (before: the emulator's silence was a hung drive whose
+    watchdog was off, left applying its last torque)."""
     assert record.ended.startswith(ended), record.ended
-    if emulator.faults.silent:
-        assert struct.unpack("<Hh", emulator._rpdo_data) == (0x00, 0)
-    else:
-        assert emulator.applied == 0.0 and emulator.state is not State.ENABLED
+    assert emulator.applied == 0.0 and emulator.state is not State.ENABLED
     n = len(record.t)
     np.testing.assert_allclose(record.t, np.arange(n) * PERIOD, rtol=0, atol=1e-12)  # no period missing
     assert np.isfinite(record.x).all() and np.isfinite(record.torque).all()

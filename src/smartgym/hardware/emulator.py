@@ -24,8 +24,10 @@ Set_Input_Torque for ``watchdog_timeout`` disarms the axis with WATCHDOG_TIMER_E
 ``axis.config.enable_watchdog``); an Estop disarms it with ESTOP_REQUESTED; Clear_Errors clears the error.
 
 **Faults** (:meth:`inject`, now or at a plant time by ``schedule``): ``"fault"`` a drive fault (CiA 402: fault
-reaction then fault, error code 5000h; ODrive: an axis error); ``"silence"`` the drive stops sending anything (a
-dead bus or node); ``"heartbeat"`` only its heartbeat stops; ``"torque_limit"`` the drive limits its torque to
+reaction then fault, error code 5000h; ODrive: an axis error); ``"silence"`` the drive's link is dead both ways
+(a cut cable, a dead transceiver): it sends nothing and hears nothing, so its own watchdog (no SYNC for
+``sync_timeout``; ODrive: no Set_Input_Torque for ``watchdog_timeout``) stops it, as it stops a real drive;
+``"heartbeat"`` only its heartbeat stops; ``"torque_limit"`` the drive limits its torque to
 ``value`` (CiA 402 per-mille; ODrive N m at the motor); ``"encoder_jump"`` the position jumps by ``value`` (counts;
 ODrive turns); ``"late"`` the answer to the next SYNC (CiA 402) or the next encoder estimates (ODrive) is sent
 ``value`` s late. ``python -m smartgym.hardware.emulator`` runs one in its own process, where SIGUSR1 injects a fault.
@@ -209,7 +211,8 @@ class CiA402Emulator:
         return found
 
     def _on_rpdo(self, can_id, data, timestamp):
-        self._rpdo_data = bytes(data)
+        if not self.faults.silent:  # a dead link hears nothing
+            self._rpdo_data = bytes(data)
 
     def _on_sync(self, can_id, data, timestamp):
         with self.lock:
@@ -278,8 +281,8 @@ class CiA402Emulator:
                 now = time.monotonic()
                 late = now - self._last_sync > self.sync_timeout
                 lost = now - self._last_host > self._host_timeout  # the consumer heartbeat (1016h) expired
-                if (late or lost) and self.state in (State.ENABLED, State.QUICK_STOP) and not self.faults.silent:
-                    self._fault()  # host lost: the drive stops by its own watchdog
+                if (late or lost) and self.state in (State.ENABLED, State.QUICK_STOP):
+                    self._fault()  # host lost (or the link dead): the drive stops by its own watchdog
                     self.applied = 0.0
 
     def close(self) -> None:
@@ -362,7 +365,7 @@ class ODriveEmulator:
             except ValueError:
                 continue
             with self.lock:
-                if msg.is_remote_frame:
+                if msg.is_remote_frame or self.faults.silent:  # a dead link hears nothing
                     continue
                 if cmd == odc.Cmd.SET_AXIS_STATE:
                     if value == odc.AxisState.CLOSED_LOOP_CONTROL and not self.axis_error:
