@@ -69,7 +69,9 @@ def timeseries(record: SessionRecord, runtime) -> dict:
     The energies are the simulation's, computed from what was measured: ``stored_energy`` is the machine's (its
     model's kinetic energy, Part I eq. 7's storage, at the measured x, xdot) plus the controller's; the user's
     ``supplied_energy`` and the motor's work are the trapezoid integrals of F xdot and T xdot over the samples (as
-    shared/tools/check_output.py recomputes them); ``dissipated_energy`` is the controller's own book. Without a
+    shared/tools/check_output.py recomputes them); ``dissipated_energy`` is the controller's own book plus the
+    machine model's dissipation at the measured velocity (the elbow's viscosity, eq. 3 of Allen et al., as the
+    simulation's ledger books it; none on a crank). Without a
     force channel the user's force is unknown: ``user_force`` is then the 0 the controller was given, and
     :func:`build_result` says in the summary that passivity was not measured."""
     machine = runtime.plan.loop.machine
@@ -86,7 +88,8 @@ def timeseries(record: SessionRecord, runtime) -> dict:
         "v_desired": record.v_desired,
         "stored_energy": stored,
         "supplied_energy": _trapezoid(t, force * record.xdot),
-        "dissipated_energy": record.dissipated,
+        "dissipated_energy": record.dissipated
+        + _trapezoid(t, np.array([machine.dissipated_power(v) for v in record.xdot])),
         "motor_work": _trapezoid(t, record.torque * record.xdot),
         "safety_state": record.safety_state,
     }

@@ -61,3 +61,8 @@ class ElbowMachine:
 
     def stored_energy(self, q: float, qd: float) -> float:
         return float(k.elbow_stored_energy(self.pack(), q, qd))
+
+    def dissipated_power(self, qd: float) -> float:
+        """The model's viscous dissipation ``(b_v + b_d) qd^2`` (W, eq. 3), which the simulation's ledger books
+        (:func:`~smartgym.machines.elbow_kernels.elbow_dissipation`); a session books it from the measured qd."""
+        return float(k.elbow_dissipation(self.pack(), qd))

@@ -55,6 +55,11 @@ class RotaryMachine:
     def kinetic_energy(self, x: float, xd: float) -> float:
         return float(k.machine_kinetic_energy(self.pack(), angle(x), xd))
 
+    def dissipated_power(self, xd: float) -> float:
+        """The model's own dissipation (W): none, the crank's model being frictionless (Part I eq. 1); what a
+        controller dissipates is its own book."""
+        return 0.0
+
 
 @dataclass(frozen=True)
 class ConstantInertiaMachine(RotaryMachine):
