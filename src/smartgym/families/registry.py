@@ -33,13 +33,11 @@ runs only families that do not).
 
 from __future__ import annotations
 
-import dataclasses
-import importlib
-import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from smartgym._registry import Registry, load_object
 from smartgym.users.registry import CRANK, kinds_acting_on
 
 #: the built-in families, in the order of the scenario reference: one line per family
@@ -94,112 +92,30 @@ class Family:
         return dict(self.load("schema"))
 
 
-def load_object(spec: str) -> Any:
-    """``"package.module:attribute"`` -> the attribute (``"package.module"`` -> the module)."""
-    module, _, attr = spec.partition(":")
-    obj = importlib.import_module(module)
-    for name in attr.split(".") if attr else ():
-        obj = getattr(obj, name)
-    return obj
-
-
-class _Registry:
-    """The families by name and by kind; filled with the built-ins on first use, then the plug-ins."""
-
-    def __init__(self) -> None:
-        self._families: dict[str, Family] = {}
-        self._by_kind: dict[str, Family] = {}
-        self._loaded = False
-        self._plugin_errors: list[str] = []
-
-    def _ensure(self) -> None:
-        if self._loaded:
-            return
-        self._loaded = True
-        for module in BUILTIN:
-            self.register(importlib.import_module(module).FAMILY)
-        self._load_plugins()
-
-    def _load_plugins(self) -> None:
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            try:
-                obj = ep.load()
-                family = obj if isinstance(obj, Family) else obj.FAMILY
-                if not isinstance(family, Family):
-                    raise TypeError(f"{ep.value} is not a smartgym.families.Family")
-                dist = getattr(getattr(ep, "dist", None), "name", None) or ep.value
-                self.register(dataclasses.replace(family, source=dist))
-            except Exception as exc:  # a broken plug-in never breaks the others
-                message = f"plug-in family {ep.name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}"
-                self._plugin_errors.append(message)
-                warnings.warn(message, RuntimeWarning, stacklevel=2)
-
-    def register(self, family: Family) -> None:
-        if not isinstance(family, Family):
-            raise TypeError(f"register() takes a smartgym.families.Family, not {type(family).__name__}")
-        taken = [k for k in family.kinds if k in self._by_kind and self._by_kind[k].name != family.name]
-        if taken:
-            owner = self._by_kind[taken[0]]
-            raise ValueError(f"family {family.name!r}: controller kind {taken[0]!r} is already {owner.name!r}'s")
-        old = self._families.get(family.name)
-        if old is not None:
-            for k in old.kinds:
-                self._by_kind.pop(k, None)
-        self._families[family.name] = family
-        for k in family.kinds:
-            self._by_kind[k] = family
-        from smartgym.scenarios import schema
-
-        schema.forget_controller_kinds()  # the scenario schema re-reads the kinds
-
-    def unregister(self, name: str) -> None:
-        family = self._families.pop(name)
-        for k in family.kinds:
-            self._by_kind.pop(k, None)
-        from smartgym.scenarios import schema
-
-        schema.forget_controller_kinds()
-
-    def families(self) -> Iterator[Family]:
-        self._ensure()
-        return iter(list(self._families.values()))
-
-    def of_kind(self, kind: str) -> Family:
-        self._ensure()
-        try:
-            return self._by_kind[kind]
-        except KeyError:
-            raise KeyError(kind) from None
-
-    def kinds(self) -> list[str]:
-        self._ensure()
-        return list(self._by_kind)
-
-    def plugin_errors(self) -> list[str]:
-        self._ensure()
-        return list(self._plugin_errors)
-
-
-_REGISTRY = _Registry()
+_REGISTRY: Registry[Family] = Registry(
+    Family,
+    what="family",
+    kind_label="controller kind",
+    group=ENTRY_POINT_GROUP,
+    builtin=BUILTIN,
+    attribute="FAMILY",
+    forget="forget_controller_kinds",
+)
 
 
 def register(family: Family) -> None:
     """Add (or replace, by name) a family; its kinds become valid ``controller.kind`` values."""
-    _REGISTRY._ensure()
-    _REGISTRY.register(family)
+    _REGISTRY.add(family)
 
 
 def unregister(name: str) -> None:
     """Remove the family ``name`` (``KeyError`` if none): e.g. a test's own family, when the test ends."""
-    _REGISTRY._ensure()
-    _REGISTRY.unregister(name)
+    _REGISTRY.remove(name)
 
 
 def families() -> Iterator[Family]:
     """Every registered family, the built-ins first, in :data:`BUILTIN` order."""
-    return _REGISTRY.families()
+    return iter(_REGISTRY.specs())
 
 
 def family_of(kind: str) -> Family:

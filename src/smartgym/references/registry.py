@@ -21,11 +21,11 @@ lookup; one that fails to load is reported by :func:`plugin_errors` and as a war
 
 from __future__ import annotations
 
-import dataclasses
-import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+from smartgym._registry import LiveKinds, Registry, load_object
 
 #: the built-in reference kinds, in the order of the scenario reference: one line per kind
 BUILTIN: tuple[str, ...] = (
@@ -63,108 +63,50 @@ class ReferenceModel:
     source: str = "smartgym"
 
     def kind_schema(self):
-        from smartgym.families.registry import load_object
-
         obj = load_object(self.schema)
         return obj[self.kind] if isinstance(obj, Mapping) else obj
 
     def build(self, what: str, d: dict) -> Any:
         """What it provides as ``what``, built from the validated [reference] table ``d``."""
-        from smartgym.families.registry import load_object
-
         spec = self.provides[what]
         return None if spec is None else load_object(spec)(d)
 
 
-class _Registry:
-    def __init__(self) -> None:
-        self._by_kind: dict[str, ReferenceModel] = {}
-        self._loaded = False
-        self._plugin_errors: list[str] = []
-
-    def _ensure(self) -> None:
-        if self._loaded:
-            return
-        self._loaded = True
-        from smartgym.families.registry import load_object
-
-        for spec in BUILTIN:
-            self.register(load_object(spec))
-        self._load_plugins()
-
-    def _load_plugins(self) -> None:
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            try:
-                obj = ep.load()
-                model = obj if isinstance(obj, ReferenceModel) else obj.REFERENCE_MODEL
-                if not isinstance(model, ReferenceModel):
-                    raise TypeError(f"{ep.value} is not a smartgym.references.registry.ReferenceModel")
-                dist = getattr(getattr(ep, "dist", None), "name", None) or ep.value
-                self.register(dataclasses.replace(model, source=dist))
-            except Exception as exc:  # a broken plug-in never breaks the others
-                message = f"plug-in reference {ep.name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}"
-                self._plugin_errors.append(message)
-                warnings.warn(message, RuntimeWarning, stacklevel=2)
-
-    def register(self, model: ReferenceModel) -> None:
-        if not isinstance(model, ReferenceModel):
-            raise TypeError(
-                f"register() takes a smartgym.references.registry.ReferenceModel, not {type(model).__name__}"
-            )
-        unknown = [p for p in model.provides if p not in PROVIDES]
-        if unknown or not model.provides:
-            raise ValueError(
-                f"reference {model.kind!r}: provides must name some of {PROVIDES}, got {tuple(model.provides)}"
-            )
-        self._by_kind[model.kind] = model
-        _forget_schema()
-
-    def unregister(self, kind: str) -> None:
-        self._by_kind.pop(kind)
-        _forget_schema()
-
-    def models(self) -> list[ReferenceModel]:
-        self._ensure()
-        return list(self._by_kind.values())
-
-    def of_kind(self, kind: str) -> ReferenceModel:
-        self._ensure()
-        try:
-            return self._by_kind[kind]
-        except KeyError:
-            raise KeyError(kind) from None
-
-    def plugin_errors(self) -> list[str]:
-        self._ensure()
-        return list(self._plugin_errors)
+def _check(model: ReferenceModel) -> None:
+    unknown = [p for p in model.provides if p not in PROVIDES]
+    if unknown or not model.provides:
+        raise ValueError(
+            f"reference {model.kind!r}: provides must name some of {PROVIDES}, got {tuple(model.provides)}"
+        )
 
 
-def _forget_schema() -> None:
-    from smartgym.scenarios import schema
-
-    schema.forget_reference_kinds()
-
-
-_REGISTRY = _Registry()
+_REGISTRY: Registry[ReferenceModel] = Registry(
+    ReferenceModel,
+    what="reference",
+    kind_label="reference kind",
+    group=ENTRY_POINT_GROUP,
+    builtin=BUILTIN,
+    attribute="REFERENCE_MODEL",
+    name=lambda m: m.kind,
+    kinds=lambda m: (m.kind,),
+    check=_check,
+    forget="forget_reference_kinds",
+)
 
 
 def register(model: ReferenceModel) -> None:
     """Add (or replace) a reference kind: it becomes a valid ``reference.kind``."""
-    _REGISTRY._ensure()
-    _REGISTRY.register(model)
+    _REGISTRY.add(model)
 
 
 def unregister(kind: str) -> None:
     """Remove the reference kind ``kind`` (``KeyError`` if none)."""
-    _REGISTRY._ensure()
-    _REGISTRY.unregister(kind)
+    _REGISTRY.remove(kind)
 
 
 def models() -> Iterator[ReferenceModel]:
     """Every registered reference kind, the built-ins first, in :data:`BUILTIN` order."""
-    return iter(_REGISTRY.models())
+    return iter(_REGISTRY.specs())
 
 
 def reference_of(kind: str) -> ReferenceModel:
@@ -174,7 +116,7 @@ def reference_of(kind: str) -> ReferenceModel:
 
 def reference_kinds() -> list[str]:
     """Every valid ``reference.kind``."""
-    return [m.kind for m in _REGISTRY.models()]
+    return _REGISTRY.kinds()
 
 
 def plugin_errors() -> list[str]:
@@ -192,38 +134,17 @@ def build_reference(d: dict, what: str) -> Any:
     return reference_of(d.get("kind", "optimal")).build(what, d)
 
 
-class KindsProviding(Sequence):
+def _kinds_providing(what: tuple[str, ...]) -> tuple[str, ...]:
+    out: list[str] = []
+    for w in what:
+        out += [m.kind for m in _REGISTRY.specs() if w in m.provides and m.kind not in out]
+    return tuple(out)
+
+
+def kinds_providing(*what: str) -> LiveKinds:
     """The ``reference.kind`` values that provide any of ``what`` (in that order, then the registry's), read from the
     registry at each use: a family's ``accepts["reference.kind"]`` that follows the kinds registered."""
-
-    def __init__(self, *what: str) -> None:
-        unknown = [w for w in what if w not in PROVIDES]
-        if unknown:
-            raise ValueError(f"a reference provides one of {PROVIDES}, not {unknown[0]!r}")
-        self.what = what
-
-    def _kinds(self) -> tuple[str, ...]:
-        out: list[str] = []
-        for w in self.what:
-            out += [m.kind for m in _REGISTRY.models() if w in m.provides and m.kind not in out]
-        return tuple(out)
-
-    def __getitem__(self, i):
-        return self._kinds()[i]
-
-    def __len__(self) -> int:
-        return len(self._kinds())
-
-    def __contains__(self, kind: object) -> bool:
-        return kind in self._kinds()
-
-    def __iter__(self):
-        return iter(self._kinds())
-
-    def __repr__(self) -> str:
-        return f"KindsProviding{self.what!r}: {self._kinds()!r}"
-
-
-def kinds_providing(*what: str) -> KindsProviding:
-    """The reference kinds that provide any of ``what``, kept current with the registry (:class:`KindsProviding`)."""
-    return KindsProviding(*what)
+    unknown = [w for w in what if w not in PROVIDES]
+    if unknown:
+        raise ValueError(f"a reference provides one of {PROVIDES}, not {unknown[0]!r}")
+    return LiveKinds(lambda: _kinds_providing(what), f"kinds_providing{what!r}")

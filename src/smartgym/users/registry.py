@@ -31,12 +31,11 @@ user's own compiled path, not that dispatch.
 
 from __future__ import annotations
 
-import dataclasses
-import importlib
-import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
+
+from smartgym._registry import LiveKinds, Registry, load_object
 
 #: the built-in user models, in the order of the scenario reference: one line per model
 BUILTIN: tuple[str, ...] = (
@@ -77,115 +76,42 @@ class UserModel:
         spec = getattr(self, part)
         if spec is None:
             return None
-        from smartgym.families.registry import load_object
-
         return load_object(spec)
 
     def kind_schemas(self) -> dict:
         return dict(self.load("schema"))
 
 
-class _Registry:
-    """The user models by name and by kind; filled with the built-ins on first use, then the plug-ins."""
-
-    def __init__(self) -> None:
-        self._models: dict[str, UserModel] = {}
-        self._by_kind: dict[str, UserModel] = {}
-        self._loaded = False
-        self._plugin_errors: list[str] = []
-
-    def _ensure(self) -> None:
-        if self._loaded:
-            return
-        self._loaded = True
-        for module in BUILTIN:
-            self.register(importlib.import_module(module).USER_MODEL)
-        self._load_plugins()
-
-    def _load_plugins(self) -> None:
-        from importlib.metadata import entry_points
-
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            try:
-                obj = ep.load()
-                model = obj if isinstance(obj, UserModel) else obj.USER_MODEL
-                if not isinstance(model, UserModel):
-                    raise TypeError(f"{ep.value} is not a smartgym.users.registry.UserModel")
-                dist = getattr(getattr(ep, "dist", None), "name", None) or ep.value
-                self.register(dataclasses.replace(model, source=dist))
-            except Exception as exc:  # a broken plug-in never breaks the others
-                message = f"plug-in user model {ep.name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}"
-                self._plugin_errors.append(message)
-                warnings.warn(message, RuntimeWarning, stacklevel=2)
-
-    def register(self, model: UserModel) -> None:
-        if not isinstance(model, UserModel):
-            raise TypeError(f"register() takes a smartgym.users.registry.UserModel, not {type(model).__name__}")
-        if model.acts_on not in ACTS_ON:
-            raise ValueError(f"user model {model.name!r}: acts_on must be one of {ACTS_ON}, not {model.acts_on!r}")
-        taken = [k for k in model.kinds if k in self._by_kind and self._by_kind[k].name != model.name]
-        if taken:
-            owner = self._by_kind[taken[0]]
-            raise ValueError(f"user model {model.name!r}: user kind {taken[0]!r} is already {owner.name!r}'s")
-        old = self._models.get(model.name)
-        if old is not None:
-            for k in old.kinds:
-                self._by_kind.pop(k, None)
-        self._models[model.name] = model
-        for k in model.kinds:
-            self._by_kind[k] = model
-        _forget_schema()
-
-    def unregister(self, name: str) -> None:
-        model = self._models.pop(name)
-        for k in model.kinds:
-            self._by_kind.pop(k, None)
-        _forget_schema()
-
-    def models(self) -> list[UserModel]:
-        self._ensure()
-        return list(self._models.values())
-
-    def of_kind(self, kind: str) -> UserModel:
-        self._ensure()
-        try:
-            return self._by_kind[kind]
-        except KeyError:
-            raise KeyError(kind) from None
-
-    def kinds(self) -> list[str]:
-        self._ensure()
-        return list(self._by_kind)
-
-    def plugin_errors(self) -> list[str]:
-        self._ensure()
-        return list(self._plugin_errors)
+def _check(model: UserModel) -> None:
+    if model.acts_on not in ACTS_ON:
+        raise ValueError(f"user model {model.name!r}: acts_on must be one of {ACTS_ON}, not {model.acts_on!r}")
 
 
-def _forget_schema() -> None:
-    from smartgym.scenarios import schema
-
-    schema.forget_user_kinds()  # the scenario schema re-reads the kinds
-
-
-_REGISTRY = _Registry()
+_REGISTRY: Registry[UserModel] = Registry(
+    UserModel,
+    what="user model",
+    kind_label="user kind",
+    group=ENTRY_POINT_GROUP,
+    builtin=BUILTIN,
+    attribute="USER_MODEL",
+    check=_check,
+    forget="forget_user_kinds",
+)
 
 
 def register(model: UserModel) -> None:
     """Add (or replace, by name) a user model; its kinds become valid ``user.kind`` values."""
-    _REGISTRY._ensure()
-    _REGISTRY.register(model)
+    _REGISTRY.add(model)
 
 
 def unregister(name: str) -> None:
     """Remove the user model ``name`` (``KeyError`` if none): e.g. a test's own model, when the test ends."""
-    _REGISTRY._ensure()
-    _REGISTRY.unregister(name)
+    _REGISTRY.remove(name)
 
 
 def models() -> Iterator[UserModel]:
     """Every registered user model, the built-ins first, in :data:`BUILTIN` order."""
-    return iter(_REGISTRY.models())
+    return iter(_REGISTRY.specs())
 
 
 def model_of(kind: str) -> UserModel:
@@ -203,34 +129,11 @@ def plugin_errors() -> list[str]:
     return _REGISTRY.plugin_errors()
 
 
-class KindsActingOn(Sequence):
+def kinds_acting_on(what: str) -> LiveKinds:
     """The ``user.kind`` values of the models that act on ``what`` (:data:`CRANK` or :data:`STIMULATION`), read
     from the registry at each use: a family's ``accepts["user.kind"]`` that follows the models registered."""
-
-    def __init__(self, what: str) -> None:
-        if what not in ACTS_ON:
-            raise ValueError(f"acts_on must be one of {ACTS_ON}, not {what!r}")
-        self.what = what
-
-    def _kinds(self) -> tuple[str, ...]:
-        return tuple(k for m in _REGISTRY.models() if m.acts_on == self.what for k in m.kinds)
-
-    def __getitem__(self, i):
-        return self._kinds()[i]
-
-    def __len__(self) -> int:
-        return len(self._kinds())
-
-    def __contains__(self, kind: object) -> bool:
-        return kind in self._kinds()
-
-    def __iter__(self):
-        return iter(self._kinds())
-
-    def __repr__(self) -> str:
-        return f"KindsActingOn({self.what!r}): {self._kinds()!r}"
-
-
-def kinds_acting_on(what: str) -> KindsActingOn:
-    """The user kinds that act on ``what``, kept current with the registry (:class:`KindsActingOn`)."""
-    return KindsActingOn(what)
+    if what not in ACTS_ON:
+        raise ValueError(f"acts_on must be one of {ACTS_ON}, not {what!r}")
+    return LiveKinds(
+        lambda: tuple(k for m in _REGISTRY.specs() if m.acts_on == what for k in m.kinds), f"kinds_acting_on({what!r})"
+    )
