@@ -142,23 +142,8 @@ def test_a_baseline_lives_in_its_folder_and_one_registry_line(name):
 def test_no_module_outside_a_family_chooses_by_its_kind():
     """No comparison with a family's kind (``kind == "rise"``, ``kind in ("pvfc", ...)``) in any module outside
     that family's folder: the registry is the only place a kind leads to its family (issue 13, item 2)."""
-    import ast
-
+    from kind_scan import kind_comparisons
     from smartgym.families import families
 
     root = Path(smartgym.__file__).parent
-    offenders = []
-    for family in families():
-        folder = root / "families" / family.name
-        for path in root.rglob("*.py"):
-            if folder in path.parents:
-                continue
-            for node in ast.walk(ast.parse(path.read_text())):
-                if not isinstance(node, ast.Compare):
-                    continue
-                for c in [node.left, *node.comparators]:
-                    items = c.elts if isinstance(c, ast.Tuple | ast.List | ast.Set) else [c]
-                    hits = [i.value for i in items if isinstance(i, ast.Constant) and i.value in family.kinds]
-                    if hits:
-                        offenders.append(f"{path.relative_to(root)}:{node.lineno} compares with {hits[0]!r}")
-    assert offenders == []
+    assert kind_comparisons(root, [(root / "families" / f.name, f.kinds) for f in families()]) == []

@@ -167,24 +167,12 @@ def test_entry_point_references_load_and_a_broken_one_breaks_nothing(tmp_path):
 def test_no_module_outside_the_references_chooses_by_a_reference_kind():
     """No comparison with a reference kind (``kind == "extremum_search"``, ``kind == "optimal"``) outside
     src/smartgym/references/: a family asks what a kind provides (tests/test_baselines.py's rule for families)."""
-    import ast
     from pathlib import Path
 
+    from kind_scan import kind_comparisons
+
     root = Path(smartgym.__file__).parent
-    kinds = {m.kind for m in registry.models()}
-    offenders = []
-    for path in root.rglob("*.py"):
-        if root / "references" in path.parents:
-            continue
-        for node in ast.walk(ast.parse(path.read_text())):
-            if not isinstance(node, ast.Compare):
-                continue
-            for c in [node.left, *node.comparators]:
-                items = c.elts if isinstance(c, ast.Tuple | ast.List | ast.Set) else [c]
-                hits = [i.value for i in items if isinstance(i, ast.Constant) and i.value in kinds]
-                if hits:
-                    offenders.append(f"{path.relative_to(root)}:{node.lineno} compares with {hits[0]!r}")
-    assert offenders == []
+    assert kind_comparisons(root, [(root / "references", [m.kind for m in registry.models()])]) == []
 
 
 def test_the_readme_example_registers_a_field_pvfc_takes():

@@ -5,7 +5,6 @@ nothing; nothing outside a model's folder chooses by its kind."""
 
 from __future__ import annotations
 
-import ast
 import json
 import os
 import subprocess
@@ -16,6 +15,7 @@ from pathlib import Path
 import pytest
 
 import smartgym
+from kind_scan import kind_comparisons
 from smartgym.scenarios import ScenarioError, parse_scenario
 from smartgym.scenarios.schema import POSITIVE, Field, Kind
 from smartgym.users import registry
@@ -141,21 +141,7 @@ def test_no_module_outside_a_user_models_folder_chooses_by_its_kind():
     """No comparison with a user kind (``kind == "damper"``, ``kind in ("hill", "exponential")``) in any module
     outside that model's folder (tests/test_baselines.py's rule for the families, for the users)."""
     root = Path(smartgym.__file__).parent
-    offenders = []
-    for model in registry.models():
-        folder = root / "users" / model.name
-        for path in root.rglob("*.py"):
-            if folder in path.parents:
-                continue
-            for node in ast.walk(ast.parse(path.read_text())):
-                if not isinstance(node, ast.Compare):
-                    continue
-                for c in [node.left, *node.comparators]:
-                    items = c.elts if isinstance(c, ast.Tuple | ast.List | ast.Set) else [c]
-                    hits = [i.value for i in items if isinstance(i, ast.Constant) and i.value in model.kinds]
-                    if hits:
-                        offenders.append(f"{path.relative_to(root)}:{node.lineno} compares with {hits[0]!r}")
-    assert offenders == []
+    assert kind_comparisons(root, [(root / "users" / m.name, m.kinds) for m in registry.models()]) == []
 
 
 def test_entry_point_user_models_load_and_a_broken_one_breaks_nothing(tmp_path):
