@@ -13,11 +13,22 @@ import pytest
 from click.testing import CliRunner
 
 import smartgym
+from plugin_users import (
+    FAMILIES,
+    PART1_HILL,
+    ROOT,
+    SPEED_LIMIT_PYTHON,
+    assert_same_motion,
+    builtin_scenario_on,
+    closed_loop_matches_simulate,
+    final_speed_at_constant_inertia,
+    run,
+    scenario,
+    write_plugin,
+)
 from smartgym.cli import cli
 from smartgym.plugins import check_user
-from test_user_plugins import FAMILIES, PART1_HILL
 
-ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "hill_user_python.py"
 EXAMPLE_SCENARIO = ROOT / "examples" / "hill_user_python.toml"
 
@@ -45,18 +56,7 @@ DYNAMIC_DAMPING = FAMILIES["dynamic_damping"][0]
 
 
 def part1_user(tmp_path: Path) -> dict:
-    (tmp_path / "part1_user.py").write_text(PART1_USER)
-    return {"kind": "plugin", "file": str(tmp_path / "part1_user.py"), "class": "Part1User"}
-
-
-def scenario(user: dict, controller: dict, *, duration=1.0, mode="continuous", machine=None, **extra) -> dict:
-    machine = machine or {"kind": "rotary", "inertia": {"cos": [0.5, 0.08], "sin": [0.03]}, "xdot0": 1.0}
-    return {"name": "u", "simulation": {"duration": duration, "control_rate": 1000.0, "mode": mode},
-            "machine": machine, "user": user, "controller": controller, **extra}  # fmt: skip
-
-
-def run(data: dict):
-    return smartgym.simulate(smartgym.parse_scenario(data))
+    return write_plugin(tmp_path, PART1_USER)
 
 
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
@@ -70,9 +70,7 @@ def test_a_python_user_equal_to_the_builtin_hill_user_runs_as_it_does(tmp_path, 
     a = run(scenario(part1_user(tmp_path), controller, mode=mode, **extra)).timeseries
     b = run(scenario(PART1_HILL, controller, mode=mode, **extra)).timeseries
     assert list(a.columns) == list(b.columns)
-    for col in ("x", "xdot", "user_force", "motor_torque", "supplied_energy", "motor_work"):
-        scale = max(1.0, float(np.max(np.abs(b[col]))))
-        assert np.max(np.abs(a[col].to_numpy() - b[col].to_numpy())) <= 1e-9 * scale, col
+    assert_same_motion(a, b)
 
 
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
@@ -112,28 +110,13 @@ def test_a_python_user_under_a_python_plugin_controller(tmp_path):
     kernels) with a and b constant (a1 = a2 = b1 = 0: F = 20 - 4 v): the brake's equilibrium a - b v = k_d (v -
     v_max), v = (20 + 8 * 3)/(4 + 8) = 11/3 rad/s (examples/speed_limit.py's docstring)."""
     user = part1_user(tmp_path) | {"params": {"a1": 0.0, "a2": 0.0, "b1": 0.0}}
-    controller = {"kind": "plugin", "file": str(ROOT / "examples" / "speed_limit_python.py"),
-                  "class": "SpeedLimitPython"}  # fmt: skip
-    r = run(scenario(user, controller, duration=10.0, mode="sampled",
-                     machine={"kind": "constant_inertia", "inertia": 1.0}))  # fmt: skip
-    assert r.timeseries["xdot"].iloc[-1] == pytest.approx(11.0 / 3.0, abs=1e-6)
+    assert final_speed_at_constant_inertia(user, SPEED_LIMIT_PYTHON, "sampled") == pytest.approx(11.0 / 3.0, abs=1e-6)
 
 
 def test_runtime_and_virtual_machine_run_a_python_user(tmp_path):
     """Runtime + VirtualMachine closed in Python on the Python user reproduce simulate() in the sampled mode, to
     the bit (both run the same compiled period and the same generated crank_advance)."""
-    data = scenario(part1_user(tmp_path), DYNAMIC_DAMPING, mode="sampled", duration=0.5)
-    sc = smartgym.parse_scenario(data)
-    rt, vm = smartgym.Runtime.from_scenario(sc), smartgym.VirtualMachine.from_scenario(sc)
-    t, x, xd, f = vm.reset()
-    rt.reset()
-    xs = []
-    for _ in range(500):
-        torque = rt.step(t, x, xd, f)
-        t, x, xd, f = vm.advance(torque)
-        xs.append(xd)
-    ref = smartgym.simulate(sc).timeseries["xdot"].to_numpy()
-    assert np.array_equal(np.array(xs), ref[1:])
+    closed_loop_matches_simulate(scenario(part1_user(tmp_path), DYNAMIC_DAMPING, mode="sampled", duration=0.5))
 
 
 # -- refusals -----------------------------------------------------------------------------------------------
@@ -236,13 +219,5 @@ def test_part_two_and_rise_run_on_a_python_user(tmp_path, name):
     """The built-in scenario's controller (Part II's self-optimizing family, its continuous loop split; RISE with
     its extremum search) rebuilt on the eq. 4 PythonUser runs as on the built-in Hill user of the same surface,
     to round-off."""
-    sc = smartgym.load_scenario(smartgym.builtin_path(name), ["simulation.duration=0.5"])
-    data = json.loads(json.dumps(sc.data))
-    data["user"] = {**PART1_HILL}
-    builtin = run(data)
-    data["user"] = part1_user(tmp_path)
-    plugin = run(data)
-    for col in ("xdot", "user_force", "motor_torque"):
-        b = builtin.timeseries[col].to_numpy()
-        scale = max(1.0, float(np.max(np.abs(b))))
-        assert np.max(np.abs(plugin.timeseries[col].to_numpy() - b)) <= 1e-9 * scale, col
+    builtin, plugin = builtin_scenario_on(name, part1_user(tmp_path))
+    assert_same_motion(plugin.timeseries, builtin.timeseries, ("xdot", "user_force", "motor_torque"))

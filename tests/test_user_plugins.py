@@ -13,10 +13,22 @@ import pytest
 from click.testing import CliRunner
 
 import smartgym
+from plugin_users import (
+    FAMILIES,
+    PART1_HILL,
+    ROOT,
+    SPEED_LIMIT_PYTHON,
+    assert_same_motion,
+    builtin_scenario_on,
+    closed_loop_matches_simulate,
+    final_speed_at_constant_inertia,
+    run,
+    scenario,
+    write_plugin,
+)
 from smartgym.cli import cli
 from smartgym.plugins import check_user
 
-ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "hill_user.py"
 EXAMPLE_SCENARIO = ROOT / "examples" / "hill_user.toml"
 
@@ -43,22 +55,10 @@ class Part1User(CompiledUser):
     def rates(cls, params):
         return {"damping": abs(params["b0"]) + abs(params["b1"])}
 """
-PART1_HILL = {"kind": "hill", "a": {"cos": [20.0, 4.0], "sin": [2.0]}, "b": {"cos": [4.0, 0.5]}}
 
 
 def part1_user(tmp_path: Path) -> dict:
-    (tmp_path / "part1_user.py").write_text(PART1_USER)
-    return {"kind": "plugin", "file": str(tmp_path / "part1_user.py"), "class": "Part1User"}
-
-
-def scenario(user: dict, controller: dict, *, duration=1.0, mode="continuous", machine=None, **extra) -> dict:
-    machine = machine or {"kind": "rotary", "inertia": {"cos": [0.5, 0.08], "sin": [0.03]}, "xdot0": 1.0}
-    return {"name": "u", "simulation": {"duration": duration, "control_rate": 1000.0, "mode": mode},
-            "machine": machine, "user": user, "controller": controller, **extra}  # fmt: skip
-
-
-def run(data: dict):
-    return smartgym.simulate(smartgym.parse_scenario(data))
+    return write_plugin(tmp_path, PART1_USER)
 
 
 # -- the example ----------------------------------------------------------------------------------------------
@@ -96,17 +96,6 @@ def test_the_example_scenario_runs_and_check_user_passes_it():
 
 
 # -- the loops of every crank family on a plug-in user -------------------------------------------------------
-FAMILIES = {
-    "dynamic_damping": ({"kind": "dynamic_damping", "flywheel_inertia": 1.0, "gamma": 1.0, "hill": PART1_HILL}, {}),
-    "pvfc": ({"kind": "pvfc", "flywheel_inertia": 1.0, "hill": PART1_HILL}, {}),
-    "isokinetic": (
-        {"kind": "isokinetic", "kp": 20.0, "ki": 100.0, "torque_max": 25.0},
-        {"reference": {"kind": "constant", "value": 2.0}},
-    ),
-    "isotonic": ({"kind": "isotonic", "torque": 6.0}, {}),
-}
-
-
 @pytest.mark.parametrize("mode", ["continuous", "sampled"])
 @pytest.mark.parametrize("family", sorted(FAMILIES))
 def test_a_plugin_user_equal_to_a_builtin_one_runs_as_it_does(tmp_path, family, mode):
@@ -117,11 +106,8 @@ def test_a_plugin_user_equal_to_a_builtin_one_runs_as_it_does(tmp_path, family, 
     controller, extra = FAMILIES[family]
     plugin = run(scenario(part1_user(tmp_path), controller, mode=mode, **extra))
     builtin = run(scenario(PART1_HILL, controller, mode=mode, **extra))
-    a, b = plugin.timeseries, builtin.timeseries
-    assert list(a.columns) == list(b.columns)
-    for col in ("x", "xdot", "user_force", "motor_torque", "supplied_energy", "motor_work"):
-        scale = max(1.0, float(np.max(np.abs(b[col]))))
-        assert np.max(np.abs(a[col].to_numpy() - b[col].to_numpy())) <= 1e-9 * scale, col
+    assert list(plugin.timeseries.columns) == list(builtin.timeseries.columns)
+    assert_same_motion(plugin.timeseries, builtin.timeseries)
 
 
 @pytest.mark.parametrize(
@@ -138,16 +124,8 @@ def test_a_plugin_user_equal_to_a_builtin_one_runs_as_it_does(tmp_path, family, 
 def test_part_two_and_rise_run_on_a_plugin_user(tmp_path, name, why):
     """The built-in scenario's controller, rebuilt on the plug-in Part I user, runs as on the built-in Hill user of
     the same surface, to round-off."""
-    sc = smartgym.load_scenario(smartgym.builtin_path(name), ["simulation.duration=0.5"])
-    data = json.loads(json.dumps(sc.data))
-    data["user"] = {**PART1_HILL}
-    builtin = run(data)
-    data["user"] = part1_user(tmp_path)
-    plugin = run(data)
-    for col in ("xdot", "user_force", "motor_torque"):
-        b = builtin.timeseries[col].to_numpy()
-        scale = max(1.0, float(np.max(np.abs(b))))
-        assert np.max(np.abs(plugin.timeseries[col].to_numpy() - b)) <= 1e-9 * scale, f"{why}: {col}"
+    builtin, plugin = builtin_scenario_on(name, part1_user(tmp_path))
+    assert_same_motion(plugin.timeseries, builtin.timeseries, ("xdot", "user_force", "motor_torque"), why)
 
 
 def test_a_plugin_user_under_a_plugin_controller(tmp_path):
@@ -156,37 +134,22 @@ def test_a_plugin_user_under_a_plugin_controller(tmp_path):
     user = part1_user(tmp_path) | {"params": {"a1": 0.0, "a2": 0.0, "b1": 0.0}}
     controller = {"kind": "plugin", "file": str(ROOT / "examples" / "speed_limit.py"), "class": "SpeedLimit"}
     for mode in ("continuous", "sampled"):
-        r = run(scenario(user, controller, duration=10.0, mode=mode,
-                         machine={"kind": "constant_inertia", "inertia": 1.0}))  # fmt: skip
-        assert r.timeseries["xdot"].iloc[-1] == pytest.approx(11.0 / 3.0, abs=1e-6), mode
+        assert final_speed_at_constant_inertia(user, controller, mode) == pytest.approx(11.0 / 3.0, abs=1e-6), mode
 
 
 def test_a_plugin_user_under_a_python_plugin_controller(tmp_path):
     """The Python twin of the speed limiter (examples/speed_limit_python.py, sampled mode: its loop closed in Python
     on the user's generated kernels) against the same plug-in user: the same v = (20 + 8 * 3)/(4 + 8) = 11/3."""
     user = part1_user(tmp_path) | {"params": {"a1": 0.0, "a2": 0.0, "b1": 0.0}}
-    controller = {"kind": "plugin", "file": str(ROOT / "examples" / "speed_limit_python.py"),
-                  "class": "SpeedLimitPython"}  # fmt: skip
-    r = run(scenario(user, controller, duration=10.0, mode="sampled",
-                     machine={"kind": "constant_inertia", "inertia": 1.0}))  # fmt: skip
-    assert r.timeseries["xdot"].iloc[-1] == pytest.approx(11.0 / 3.0, abs=1e-6)
+    assert final_speed_at_constant_inertia(user, SPEED_LIMIT_PYTHON, "sampled") == pytest.approx(11.0 / 3.0, abs=1e-6)
 
 
 def test_the_virtual_machine_runs_a_plugin_user(tmp_path):
     """Runtime + VirtualMachine closed in Python on the plug-in user reproduce simulate() in the sampled mode, to
     the bit (both run the same compiled period and the same generated crank_advance)."""
-    data = scenario(part1_user(tmp_path), {"kind": "isotonic", "torque": 6.0}, mode="sampled", duration=0.5)
-    sc = smartgym.parse_scenario(data)
-    rt, vm = smartgym.Runtime.from_scenario(sc), smartgym.VirtualMachine.from_scenario(sc)
-    t, x, xd, f = vm.reset()
-    rt.reset()
-    xs = []
-    for _ in range(500):
-        torque = rt.step(t, x, xd, f)
-        t, x, xd, f = vm.advance(torque)
-        xs.append(xd)
-    ref = smartgym.simulate(sc).timeseries["xdot"].to_numpy()
-    assert np.array_equal(np.array(xs), ref[1:])
+    closed_loop_matches_simulate(
+        scenario(part1_user(tmp_path), {"kind": "isotonic", "torque": 6.0}, mode="sampled", duration=0.5)
+    )
 
 
 # -- refusals -----------------------------------------------------------------------------------------------
