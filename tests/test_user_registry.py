@@ -5,6 +5,7 @@ nothing; nothing outside a model's folder chooses by its kind."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -90,6 +91,29 @@ def test_a_registered_models_rates_are_checked(pusher):
     with pytest.raises(ScenarioError) as err:
         smartgym.simulate(parse_scenario(_data({"kind": "pusher", "push": A, "give": 2000.0})))
     assert err.value.key == "user.give", str(err.value)
+
+
+#: what the loops hook below returns, in place of a module of generated loops
+GENERATED = object()
+
+
+def loops(recipe, user, family_name):
+    return GENERATED
+
+
+def test_a_models_loops_hook_decides_whether_its_family_loops_are_generated():
+    """Whether a family's loops are generated on a user is its model's to say (UserModel.loops), not its class's:
+    the pusher (a built-in AffineHillUser, so not a plug-in user's class) registered with a ``loops`` hook gets the
+    hook's loops, with the isotonic family's recipe; without the hook, the family's own (None)."""
+    from smartgym.build import build
+
+    for hook, expected in ((f"{__name__}:loops", GENERATED), (None, None)):
+        registry.register(dataclasses.replace(PUSHER, loops=hook))
+        try:
+            plan = build(parse_scenario(_data({"kind": "pusher", "push": 20.0, "give": 2.0})))
+        finally:
+            registry.unregister("pusher")
+        assert plan.loop.loops is expected, hook
 
 
 def test_unregistered_the_kind_is_refused_again(pusher):

@@ -194,7 +194,8 @@ def build(scenario: Scenario) -> Plan:
     record_every = _record_every(sim)
     _check_budget(scenario, controller, user, len(BASE_COLUMNS) + len(controller.output_columns), record_every)
     _check_plant_step(scenario, machine, user)
-    check_user = _user_model(scenario.data["user"]).load("check")
+    user_model = _user_model(scenario.data["user"])
+    check_user = user_model.load("check")
     if check_user is not None:
         check_user(scenario, user)
     check = family.load("assumptions")
@@ -215,7 +216,7 @@ def build(scenario: Scenario) -> Plan:
     m = scenario.data["machine"]
     safety, faults = _safety(scenario, machine, float(sim["control_rate"]))
     return Plan(
-        ClosedLoop(machine, user, controller, _user_loops(family, controller, user)),
+        ClosedLoop(machine, user, controller, _user_loops(family, controller, user, user_model)),
         objective,
         float(sim["duration"]),
         sim["mode"],
@@ -233,17 +234,18 @@ def build(scenario: Scenario) -> Plan:
     )
 
 
-def _user_loops(family, controller, user: User):
-    """The loops of the controller's family on a plug-in user (None for a built-in user: the family's own), built
-    from the design's :class:`~smartgym.controllers.base.LoopRecipe`. A Python plug-in controller closes its loop
-    in Python on the user's kernels (:func:`smartgym.users.plugin.loader.user_kernels`): no loops."""
+def _user_loops(family, controller, user: User, model):
+    """The loops of the controller's family generated on the user by its model's ``loops`` hook (a plug-in user's:
+    :class:`~smartgym.users.registry.UserModel`), from the design's :class:`~smartgym.controllers.base.LoopRecipe`;
+    None for a model without one: the family's own loops. A Python plug-in controller closes its loop in Python on
+    the user's kernels (:func:`smartgym.users.plugin.loader.user_kernels`): no loops."""
     from smartgym.plugins import PluginError
-    from smartgym.users.plugin.loader import PluginUser, family_loops
 
-    if not isinstance(user, PluginUser) or getattr(controller, "run", None) is not None:
+    loops = model.load("loops")
+    if loops is None or getattr(controller, "run", None) is not None:
         return None
     try:
-        return family_loops(controller.loop_recipe, user, family.name)
+        return loops(controller.loop_recipe, user, family.name)
     except PluginError as err:
         raise ScenarioError("controller.kind" if err.field == "kind" else "user.class", str(err)) from None
 

@@ -17,7 +17,10 @@ A model's parts (each a ``"module:attribute"`` string):
   the user's own dynamics (a damping over the least inertia, the angular frequency of a force varying in time),
   which the plant's integration step must resolve (smartgym.build's step rule, ``MAX_RATE_STEP``);
 - ``check`` (optional): ``check(scenario, user)``, what the run needs of the model beyond its table (a
-  recording's coverage of the run), raising :class:`~smartgym.scenarios.ScenarioError` with the key at fault.
+  recording's coverage of the run), raising :class:`~smartgym.scenarios.ScenarioError` with the key at fault;
+- ``loops`` (optional): ``loops(recipe, user, family_name) -> module``, the engine's loops of a family generated
+  on this user from the family's :class:`~smartgym.controllers.base.LoopRecipe`, for a model whose force the
+  built-in dispatch does not know (the plug-in user's); None: the family's own loops run it.
 
 ``acts_on`` says what the user acts on: :data:`CRANK`, a force on the machine's crank (a function of the motion
 and of time: the crank families take it), or :data:`STIMULATION`, a muscle whose torque answers a stimulation
@@ -66,6 +69,7 @@ class UserModel:
     build: str
     rates: str | None = None
     check: str | None = None
+    loops: str | None = None
     acts_on: str = CRANK
     doc: str = ""
     #: who provides it: "smartgym" for the built-ins, the distribution of an entry point's plug-in

@@ -10,6 +10,7 @@ USER_MODEL = UserModel(
     schema="smartgym.users.plugin.scenario:SCHEMA",
     build="smartgym.users.plugin.scenario:build",
     rates="smartgym.users.plugin.scenario:rates",
+    loops="smartgym.users.plugin.loader:family_loops",
     acts_on=CRANK,
     doc="A user model of one's own: a compiled force kernel force(p, t, x, xd), or a Python force(self, t, x, xd).",
 )
