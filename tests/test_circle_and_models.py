@@ -90,6 +90,37 @@ def test_optimal_field_exponential_is_rho_over_a(rho):
     assert J.optimal_velocity_numeric(user, 1.0) == pytest.approx(rho / 0.1, rel=1e-6)
 
 
+class _Surface:
+    """A force-velocity relation of no user class of the package: the protocol ModifiedPower reads
+    (smartgym.objectives.ForceVelocity), here the affine surface F = 20 - 4 v (Part I eq. 4, a and b constant)."""
+
+    def hill(self, x, v):
+        return 20.0 - 4.0 * np.asarray(v, float) + 0.0 * np.asarray(x, float)
+
+
+class _SurfaceWithOptimum(_Surface):
+    """The same surface, giving its optimum in closed form as a Hill user does (eq. 6) and refusing the search."""
+
+    def modified_power_optimum(self, rho):
+        from smartgym.references import ConstantField
+
+        return ConstantField(rho / (rho + 1.0) * 20.0 / 4.0)
+
+    def hill(self, x, v):
+        raise AssertionError("searched numerically although the user gives V* in closed form")
+
+
+@pytest.mark.parametrize("rho", [0.5, 1.0, 2.0])
+def test_optimal_field_asks_the_users_force_velocity_relation_not_its_class(rho):
+    """V* of any user with a force-velocity relation: searched numerically on hill(x, v) when the user gives no
+    closed form, taken from the user when it does; both eq. 6's rho/(rho+1) a/b = rho/(rho+1) 5 rad/s."""
+    J = ModifiedPower(rho)
+    x = np.linspace(0, 2 * np.pi, 5)
+    expected = rho / (rho + 1) * 5.0
+    np.testing.assert_allclose(J.optimal_field(_Surface(), grid=8)(x), expected, rtol=1e-6)
+    np.testing.assert_allclose(J.optimal_field(_SurfaceWithOptimum())(x), expected, rtol=1e-15)
+
+
 def test_effort_factors():
     """Step: 1 before `at`, `factor` after. Decay: floor + (1 - floor) exp(-rate (t - start))."""
     a, b = P.constant(20.0), P.constant(4.0)

@@ -12,7 +12,6 @@ from smartgym.build import Plan, build
 from smartgym.engine import run
 from smartgym.results import Result
 from smartgym.scenarios import Scenario, load_scenario
-from smartgym.users import HillUser
 
 GRID = 256
 
@@ -69,12 +68,13 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
 
 
 def fields(plan: Plan) -> dict[str, np.ndarray]:
-    """Static curves for the figures: V_d, the user's true V* and Hill surface (when it has one)."""
+    """Static curves for the figures: V_d, the user's true V* and Hill surface (when it has one: ``is_hill``, the
+    :class:`~smartgym.users.User` protocol's flag)."""
     x = np.linspace(0.0, 2 * math.pi, GRID, endpoint=False)
     field = getattr(plan.loop.controller, "field", None)  # Part II has no fixed field
     out = {"x_grid": x} | ({"v_desired": field(x)} if field is not None else {})
     user = plan.loop.user
-    if isinstance(user, HillUser):
+    if getattr(user, "is_hill", False):
         truth = user.without_effort()
         v_star = plan.objective.optimal_field(truth)(x)
         out["v_star"] = v_star

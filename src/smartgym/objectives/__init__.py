@@ -1,5 +1,5 @@
 """Exercise objectives: the modified power criterion of Li & Horowitz Part I eq. 5."""
 
-from smartgym.objectives.modified_power import ModifiedPower
+from smartgym.objectives.modified_power import ForceVelocity, ModifiedPower
 
-__all__ = ["ModifiedPower"]
+__all__ = ["ForceVelocity", "ModifiedPower"]

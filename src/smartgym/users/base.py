@@ -36,6 +36,8 @@ def pack_with_effort(code: int, effort, body: np.ndarray) -> np.ndarray:
 class User:
     """Protocol of a user: ``pack()`` for the kernels, ``force(t, x, xd)`` for inspection."""
 
+    #: whether the user is on a Hill surface: then it has ``hill(x, v)`` (the force-velocity relation the objective
+    #: reads, :class:`smartgym.objectives.ForceVelocity`) and ``without_effort()``, the surface a controller may assume
     is_hill = False
 
     def pack(self) -> np.ndarray:  # pragma: no cover - abstract

@@ -61,12 +61,11 @@ SCHEMA = {
 def assumed_hill(scenario: Scenario, user):
     """The Hill surface the controller is designed for: [controller.hill], else the user's own."""
     from smartgym.build import build_hill
-    from smartgym.users import HillUser
 
     spec = scenario.get("controller.hill")
     if spec is not None:
         return build_hill(spec)
-    if isinstance(user, HillUser):
+    if getattr(user, "is_hill", False):  # the User protocol's flag: a surface hill(x, v) and without_effort()
         return user.without_effort()
     raise ScenarioError(
         "controller.hill",

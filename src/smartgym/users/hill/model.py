@@ -32,6 +32,11 @@ class HillUser(User):
     def without_effort(self) -> HillUser:  # pragma: no cover - overridden
         raise NotImplementedError
 
+    def modified_power_optimum(self, rho: float):
+        """V*(x), the maximizer of J_rho = F v^rho on this surface, in closed form as a velocity field; None where
+        there is none (:class:`smartgym.objectives.ModifiedPower` then searches ``hill`` numerically)."""
+        return None
+
 
 @dataclass(frozen=True)
 class AffineHillUser(HillUser):
@@ -46,6 +51,12 @@ class AffineHillUser(HillUser):
 
     def without_effort(self) -> AffineHillUser:
         return AffineHillUser(self.a, self.b)
+
+    def modified_power_optimum(self, rho: float):
+        """Part I eq. 6: d/dv [(a - b v) v^rho] = 0 at V*(x) = rho/(rho+1) a(x)/b(x)."""
+        from smartgym.references import RatioField
+
+        return RatioField(rho / (rho + 1.0), self.a, self.b)
 
 
 @dataclass(frozen=True)
@@ -63,3 +74,9 @@ class ExponentialHillUser(HillUser):
 
     def without_effort(self) -> ExponentialHillUser:
         return ExponentialHillUser(self.a, self.b)
+
+    def modified_power_optimum(self, rho: float):
+        """d/dv [b e^{-a v} v^rho] = b e^{-a v} v^(rho-1) (rho - a v) = 0 at V* = rho/a, the same at every angle."""
+        from smartgym.references import ConstantField
+
+        return ConstantField(rho / self.a)
