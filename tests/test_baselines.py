@@ -110,7 +110,8 @@ def test_baselines_never_give_energy_whatever_the_user_does(kind, amplitude, see
     [
         ({"kind": "isokinetic"}, None, "reference.kind"),
         ({"kind": "isokinetic"}, {"kind": "constant", "value": -1.0}, "reference.value"),
-        ({"kind": "isokinetic", "kp": 1e4}, {"kind": "constant", "value": 4.0}, "simulation.substeps"),
+        # the gain set too large is named (its remedy offers the substeps too: test_a_huge_kp_is_refused_...)
+        ({"kind": "isokinetic", "kp": 1e4}, {"kind": "constant", "value": 4.0}, "controller.kp"),
         ({"kind": "isotonic"}, None, "controller.torque"),
         ({"kind": "isotonic", "torque": 12.0, "v_eps": 1e-4}, None, "controller.v_eps"),
         # a rate no step resolves (T_0 / v_eps overflows): the gain is named, not a ZeroDivisionError
@@ -122,6 +123,41 @@ def test_bad_baseline_scenarios_name_the_key(controller, reference, key):
     with pytest.raises(ScenarioError) as err:
         smartgym.simulate(scenario(controller, reference))
     assert err.value.key == key, str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("kp", "mode", "remedy"),
+    [
+        (1e6, "continuous", "give kp <= 500 N m s/rad, or a higher simulation.control_rate"),
+        (1e6, "sampled", "give kp <= 500 N m s/rad, or a higher simulation.control_rate"),
+        (1e4, "continuous", "give kp <= 500 N m s/rad, or simulation.substeps >= 20, or a higher"),
+    ],
+)
+def test_a_huge_kp_is_refused_in_one_line_with_the_limit_and_a_kp_that_is_accepted(tmp_path, kp, mode, remedy):
+    """``smartgym run`` on an isokinetic loop whose K_p/M_min exceeds what the 1 ms step resolves: exit 2, one line
+    naming controller.kp, its rate in 1/s and the limit MAX_RATE_STEP / step = 0.5 / 1e-3 = 500 1/s, and a kp the
+    rule accepts, K_p <= 500 1/s x M_min = 500 N m s/rad on J = 1 kg m^2 (for kp = 1e4 in the continuous mode, also
+    the substeps that would resolve it: ceil(1e4 / 500) = 20). That kp, given, is accepted (exit 0)."""
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    def run(kp):
+        path = tmp_path / f"iso-{kp:g}.toml"
+        path.write_text(
+            f"name = 'iso'\n[simulation]\nduration = 0.01\nmode = '{mode}'\n[machine]\nkind = 'constant_inertia'\n"
+            f"inertia = {J}\n[user]\nkind = 'hill'\na = {A}\nb = {B}\n[reference]\nkind = 'constant'\n"
+            f"value = 2.0\n[controller]\nkind = 'isokinetic'\nkp = {kp:g}\nki = 100.0\n"
+        )
+        return CliRunner().invoke(cli, ["validate", str(path)])
+
+    result = run(kp)
+    lines = result.stderr.strip().splitlines()
+    assert result.exit_code == 2 and len(lines) == 1, result.output
+    assert lines[0].startswith(f"error: controller.kp: {kp:.4g} N m s/rad makes the velocity loop's rate K_p/M_min = "
+                               f"{kp:.4g} 1/s (M_min = 1 kg m^2), above the 500 1/s limit of the 0.001 s step"), lines[0]  # fmt: skip
+    assert remedy in lines[0], lines[0]
+    assert run(500.0).exit_code == 0
 
 
 @pytest.mark.parametrize("name", ["isokinetic", "isotonic"])

@@ -42,25 +42,41 @@ def build(scenario: Scenario, parts):
     return IsokineticController(velocity, float(c["kp"]), float(c["ki"]), float(c.get("torque_max", math.inf)))
 
 
+#: the most substeps a refusal offers as the remedy of a too-fast loop, beside a lower kp: beyond, the run would cost
+#: that many times the integration work of the default, for a gain no dynamometer has
+SUBSTEPS_OFFERED = 1000
+
+
 def assumptions(scenario: Scenario, parts, controller) -> tuple:
     """The velocity loop's fastest rate, about ``K_p / M_min`` (the proportional action on the least inertia),
-    must be resolved by the step as every rate of the plant is (:data:`smartgym.build.MAX_RATE_STEP`)."""
+    must be resolved by the step as every rate of the plant is (:data:`smartgym.build.MAX_RATE_STEP`). A kp
+    beyond is refused naming controller.kp, its loop's rate and the step's limit in numbers, and the largest kp
+    the step resolves (with, in the continuous mode, the substeps that would resolve this kp, when they are few)."""
     from smartgym.build import MAX_RATE_STEP, _least_inertia, check_controller_rate
 
     least = _least_inertia(parts.machine)
-
-    def fix(continuous, step, need):
-        key, hint = (
-            ("simulation.substeps", f"use substeps >= {need}")
-            if continuous
-            else ("controller.kp", f"give kp <= {MAX_RATE_STEP / step * least:.4g}")
+    sim = scenario.data["simulation"]
+    continuous = sim["mode"] == "continuous"
+    step = 1.0 / (float(sim["control_rate"]) * (int(sim["substeps"]) if continuous else 1))
+    fastest, limit = controller.kp / least, MAX_RATE_STEP / step
+    if not fastest <= limit:
+        need = fastest / limit * int(sim["substeps"]) if continuous else math.inf
+        substeps = f", or simulation.substeps >= {math.ceil(need)}" if need <= SUBSTEPS_OFFERED else ""
+        raise ScenarioError(
+            "controller.kp",
+            f"{controller.kp:.4g} N m s/rad makes the velocity loop's rate K_p/M_min = {fastest:.4g} 1/s "
+            f"(M_min = {least:.4g} kg m^2), above the {limit:.4g} 1/s limit of the {step:.3g} s step "
+            f"(rate x step <= {MAX_RATE_STEP})",
+            f"give kp <= {limit * least:.4g} N m s/rad{substeps}, or a higher simulation.control_rate",
         )
-        return key, hint + ", or a higher control_rate"
+
+    def fix(continuous, step, need):  # not reached: refused above
+        return "controller.kp", f"give kp <= {MAX_RATE_STEP / step * least:.4g} N m s/rad"
 
     return (
         check_controller_rate(
             scenario,
-            controller.kp / least,
+            fastest,
             "the velocity loop's rate K_p/M_min",
             "velocity loop rate K_p/M_min resolved by the step",
             fix,
