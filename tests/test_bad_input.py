@@ -210,7 +210,9 @@ CASES = [
     ("components-too-many", "crank-part2", {"user.effort.components": 10**12}, "user.effort.components"),
     ("random-components-too-many", "crank-part1", {"user": {"kind": "random", "amplitude": 1.0, "bandwidth": 1.0, "components": 2**62}, "controller.hill": {"a": 20.0, "b": 4.0}}, "user.components"),
     ("stack-too-large", "elbow-icl", {"controller.stack_size": 10**11}, "controller.stack_size"),
-    ("noise-in-continuous-mode", "crank-part1", {"simulation.torque_noise": 0.1}, "simulation.torque_noise"),
+    ("noise-in-continuous-mode", "crank-part2", {"simulation.torque_noise": 0.1}, "simulation.torque_noise"),
+    # PVFC and dynamic damping read no force, and no [safety] supervisor is there to: the noise would change nothing
+    ("noise-nobody-reads", "crank-part1", {"simulation.torque_noise": 0.1, "simulation.mode": "sampled"}, "simulation.torque_noise"),
     # Part II: Assumption 1's bounds and Theorem 1's velocity band
     ("b-min-equals-b-max", "crank-part2", {"controller.bounds.b_min": 4.4}, "controller.bounds.b_max"),
     ("b-min-above-b-max", "crank-part2", {"controller.bounds.b_min": 5.0}, "controller.bounds.b_max"),

@@ -125,7 +125,8 @@ def test_pure_python_path_equals_the_compiled_one_for_every_family(name, overrid
     ("name", "overrides", "every"),
     [
         ("crank-part2", ["simulation.duration=30"], 20),  # the supervisor's events split the chunks
-        ("crank-part1", ["simulation.duration=10", 'simulation.mode="sampled"', "simulation.torque_noise=0.1"], 10),
+        # the noise is read by crank-safety's supervisor (force_range), not by the dynamic damping law
+        ("crank-safety", ["simulation.duration=10", "simulation.torque_noise=0.1"], 10),
         ("elbow-icl", ["simulation.duration=30"], 10),  # the switching events, the elbow's own loops
     ],
 )

@@ -277,3 +277,53 @@ def test_an_odrive_slower_than_the_session_is_refused_at_configuration():
         assert emulator.applied == 0.0 and emulator.axis_state == 1  # idle
     finally:
         emulator.close()
+
+
+def _with_drive(tmp_path, scenario: str, force_sensor: str) -> Path:
+    path = tmp_path / f"{scenario}-{force_sensor}.toml"
+    path.write_text(Path(smartgym.builtin_path(scenario)).read_text() + '\n[drive]\nprotocol = "cia402"\nnode_id = 9\n'
+                    "counts_per_revolution = 4096\ngear_ratio = 10.0\nrated_torque = 200.0\nheartbeat_period = 0.05\n"
+                    f'force_sensor = "{force_sensor}"\n')  # fmt: skip
+    return path
+
+
+def test_smartgym_session_refuses_a_controller_that_reads_the_force_without_the_channel(tmp_path):
+    """RISE (kapadia-sec6) reads the user's torque; on a [drive] with force_sensor = "absent" it would be given
+    0 N m at every period: one line naming drive.force_sensor and the controllers that would run, exit 2, nothing
+    written, before the bus is opened (no node answers on this channel, and none is asked)."""
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    out = tmp_path / "record"
+    result = CliRunner().invoke(cli, ["session", str(_with_drive(tmp_path, "kapadia-sec6", "absent")), "--bus", "virtual",
+                                      "--channel", "hw-session-nobody", "--duration", "1", "--out", str(out),
+                                      "--no-realtime"])  # fmt: skip
+    assert result.exit_code == 2, (result.output, result.exception)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: drive.force_sensor: is 'absent', but controller.kind = "
+                                                   "'rise' reads the user's measured force"), lines  # fmt: skip
+    assert "'pvfc', 'dynamic_damping'" in lines[0] and "force_sensor = 'tpdo'" in lines[0], lines[0]
+    assert not out.exists()
+
+
+def test_smartgym_session_runs_pvfc_without_the_force_channel(tmp_path):
+    """crank-part1's dynamic damping (Part I eq. 35) reads no force (measures_force False): on the emulator, with
+    force_sensor = "absent", ``smartgym session`` runs its duration, exit 0, and writes its record."""
+    from click.testing import CliRunner
+
+    from smartgym.cli import cli
+
+    path = _with_drive(tmp_path, "crank-part1", "absent")
+    overrides = ["simulation.control_rate=100.0"]
+    channel = f"hw-session-{next(_channels)}"
+    emulator = CiA402Emulator(open_bus("virtual", channel), smartgym.VirtualMachine.from_scenario(path, overrides),
+                              SETTINGS, sync_timeout=0.5)  # fmt: skip
+    out = tmp_path / "record"
+    try:
+        result = CliRunner().invoke(cli, ["session", str(path), "--bus", "virtual", "--channel", channel, "--rate",
+                                          "100", "--duration", "0.5", "--out", str(out), "--no-realtime"])  # fmt: skip
+    finally:
+        emulator.close()
+    assert result.exit_code == 0, (result.output, result.exception)
+    assert (out / "timeseries.parquet").is_file()

@@ -44,7 +44,8 @@ BASE = ("x", "xdot", "user_force", "motor_torque", "v_desired", *LEDGER, "safety
 #: updates), the ICL's phase switches (events) and stacks, and crank-safety's frozen sensor, brake, reset and start.
 CASES = {
     "dynamic_damping": ("crank-part1", ["simulation.duration=1.0", "simulation.substeps=2"]),
-    "pvfc_noisy": ("crank-part1", ["simulation.duration=1.0", "controller.kind=pvfc", "simulation.torque_noise=0.5"]),
+    # PVFC's law reads no force: the noisy measurement goes to the supervisor's force_range check ([safety])
+    "pvfc_noisy": ("crank-safety", ["simulation.duration=1.0", "controller.kind=pvfc", "simulation.torque_noise=0.5"]),
     "self_optimizing": (
         "crank-part2",
         [
@@ -258,7 +259,7 @@ def test_bad_inputs_are_one_line_errors():
         rt.step(0.0, 0.0, 1.0, 19.5)
     with pytest.raises(ValueError, match="^step: t = nan s"):
         rt.step(math.nan, 0.0, 1.0, 19.5)
-    noisy = Runtime.from_scenario("crank-part1", ["simulation.duration=0.01", "simulation.torque_noise=0.1"])
+    noisy = Runtime.from_scenario("crank-safety", ["simulation.duration=0.01", "simulation.torque_noise=0.1"])
     noisy.step(0.0, 0.0, 1.0, 19.5)
     with pytest.raises(ValueError, match="outside the scenario's 0.01 s"):
         noisy.step(0.011, 0.0, 1.0, 19.5)

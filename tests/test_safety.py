@@ -140,6 +140,23 @@ def test_reset_goes_to_ready_and_only_a_start_restarts():
     assert np.all(state[t >= 3.0] == 0.0) and np.any(torque[t > 3.0] != 0.0)
 
 
+def test_torque_noise_is_read_by_the_supervisor_where_the_law_reads_none():
+    """PVFC and dynamic damping read no force (families/velocity_field: measures_force False), so on crank-part1 a
+    torque noise would change nothing and is refused; behind crank-safety's supervisor the noisy measurement is
+    checked against force_range = 60 N m: a noise of sigma = 1000 N m puts the first sample outside it with
+    probability P(|20 + N(0, 1000)| > 60) = 0.95, and over the 0.05 s (50 samples) the supervisor faults on it
+    (cause "user torque outside the sensor's range"); without the noise, a user of at most 26 N m never does."""
+    with pytest.raises(ScenarioError, match=r"^simulation.torque_noise: nothing reads the measured user torque"):
+        smartgym.build.build(load_scenario(builtin_path("crank-part1"), ["simulation.mode='sampled'",
+                                                                         "simulation.torque_noise=0.1"]))  # fmt: skip
+    short = ["simulation.duration=0.05"]
+    quiet = smartgym.simulate(load_scenario(builtin_path("crank-safety"), short))
+    assert quiet.summary["safety"]["events"] == []
+    noisy = smartgym.simulate(load_scenario(builtin_path("crank-safety"), [*short, "simulation.torque_noise=1000"]))
+    causes = [e["cause"] for e in noisy.summary["safety"]["events"]]
+    assert causes[:1] == ["user torque outside the sensor's range"], causes
+
+
 def test_a_start_without_a_reset_does_nothing():
     """The safe state is left only through a reset: a start alone is ignored (and not logged)."""
     fault = dict(kind="nan", signal="velocity", start=START, duration=0.005)

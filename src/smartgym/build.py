@@ -201,11 +201,17 @@ def build(scenario: Scenario) -> Plan:
     check = family.load("assumptions")
     assumptions = tuple(check(scenario, parts, controller)) if check is not None else ()
     noise = float(sim.get("torque_noise", 0.0))
-    if noise and not family.measures_force:
+    # the measurement is read by the law (a family that measures the force) or by the supervisor (a [safety] table
+    # in the sampled mode checks every sample's force against safety.force_range, engine.safety.supervise) on a
+    # crank (an elbow's muscle torque is not measured: engine.elbow_loop senses 0); a noise neither reads would
+    # change nothing of the run
+    supervised = scenario.data.get("safety") is not None and machine.plant == "crank"
+    if noise and not family.measures_force and not supervised:
         raise ScenarioError(
             "simulation.torque_noise",
-            f"the {family.name} controller measures no user torque",
-            "remove simulation.torque_noise",
+            f"nothing reads the measured user torque: the {family.name} controller's law does not, nor a supervisor "
+            "(on a crank, a [safety] table's checks it against safety.force_range)",
+            "remove simulation.torque_noise" + (", or add a [safety] table" if machine.plant == "crank" else ""),
         )
     if noise and sim["mode"] != "sampled":
         raise ScenarioError(

@@ -192,6 +192,28 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
     return record
 
 
+def _check_force_channel(scenario, settings) -> None:
+    """A controller whose law reads the user's measured force (its family's ``measures_force``) needs the drive's
+    force channel: without one (``force_sensor = "absent"``) it would be given 0 N m at every period and run, on a
+    real person, as if nobody pushed. Refused before the bus is opened, naming the controllers that would run."""
+    from smartgym.families import families, family_of
+    from smartgym.scenarios import ScenarioError
+
+    family = family_of(scenario.get("controller.kind"))
+    if settings.force_sensor != "absent" or not family.measures_force:
+        return
+    machine = scenario.get("machine.kind")
+    free = [k for f in families() if not f.measures_force and machine in f.accepts.get("machine.kind", (machine,))
+            for k in f.kinds]  # fmt: skip
+    raise ScenarioError(
+        f"{settings.key}.force_sensor",
+        f"is 'absent', but controller.kind = {scenario.get('controller.kind')!r} reads the user's measured force "
+        "(it would be given 0 N m)",
+        "give force_sensor = 'tpdo' (a CiA 402 drive with the force TPDO), or a controller.kind that reads none: "
+        + ", ".join(map(repr, free)),
+    )
+
+
 def session(scenario, *, bus: str, channel: str | None = None, protocol: str | None = None, node: int | None = None,
             rate: float | None = None, duration: float = 60.0, out=None, realtime: bool = True, overrides=(),
             timeout: float = 1.0, echo=print) -> SessionRecord:  # fmt: skip
@@ -224,6 +246,7 @@ def session(scenario, *, bus: str, channel: str | None = None, protocol: str | N
     rate = float(sc.data["simulation"]["control_rate"])
     if out is not None and Path(out).exists():
         raise ScenarioError("--out", f"{out} exists", "give a new folder (a session never overwrites a record)")
+    _check_force_channel(sc, settings)
     runtime = Runtime.from_scenario(sc)
     drive = open_drive(open_bus(bus, channel), settings, timeout=timeout)
     echo(f"session: {sc.name} on {settings.protocol} node {settings.node_id}, {rate:g} Hz for {duration:g} s")

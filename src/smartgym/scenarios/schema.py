@@ -622,7 +622,9 @@ SIMULATION = Table(
             "torque_noise",
             NONNEGATIVE,
             "N m",
-            "Standard deviation of the Gaussian error of each user-torque measurement (sampled mode only).",
+            "Standard deviation of the Gaussian error of each user-torque measurement (sampled mode only; read by a "
+            "controller that measures the force, and by the [safety] supervisor's force_range check: refused when "
+            "neither is there).",
             0.0,
         ),
     )

@@ -26,6 +26,9 @@ FAMILY = Family(
         "reference.kind": kinds_providing(SELF, VELOCITY_FIELD),
     },  # fmt: skip
     why={"reference.kind": "a velocity field controller tracks a velocity field (Part I Sec. II-C)"},
+    # PVFC (eq. 19) and dynamic damping (eq. 35) are functions of the state and the field only: the law never reads
+    # the measured user force (kernels.velocity_field_control), so a machine without a force sensor runs them
+    measures_force=False,
     # the compile notice's label and seconds per loop (smartgym._compiling), measured 2026-12-17 on 2 cores shared
     # with other jobs, load average 2-3 (benchmarks/README.md, "First demo"): 10.5 s (continuous) and 32 s
     # (sampled, with the supervisor)
