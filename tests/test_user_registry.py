@@ -5,7 +5,7 @@ nothing; nothing outside a model's folder chooses by its kind."""
 
 from __future__ import annotations
 
-import ast
+import dataclasses
 import json
 import os
 import subprocess
@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 import smartgym
+from kind_scan import kind_comparisons
 from smartgym.scenarios import ScenarioError, parse_scenario
 from smartgym.scenarios.schema import POSITIVE, Field, Kind
 from smartgym.users import registry
@@ -92,6 +93,29 @@ def test_a_registered_models_rates_are_checked(pusher):
     assert err.value.key == "user.give", str(err.value)
 
 
+#: what the loops hook below returns, in place of a module of generated loops
+GENERATED = object()
+
+
+def loops(recipe, user, family_name):
+    return GENERATED
+
+
+def test_a_models_loops_hook_decides_whether_its_family_loops_are_generated():
+    """Whether a family's loops are generated on a user is its model's to say (UserModel.loops), not its class's:
+    the pusher (a built-in AffineHillUser, so not a plug-in user's class) registered with a ``loops`` hook gets the
+    hook's loops, with the isotonic family's recipe; without the hook, the family's own (None)."""
+    from smartgym.build import build
+
+    for hook, expected in ((f"{__name__}:loops", GENERATED), (None, None)):
+        registry.register(dataclasses.replace(PUSHER, loops=hook))
+        try:
+            plan = build(parse_scenario(_data({"kind": "pusher", "push": 20.0, "give": 2.0})))
+        finally:
+            registry.unregister("pusher")
+        assert plan.loop.loops is expected, hook
+
+
 def test_unregistered_the_kind_is_refused_again(pusher):
     registry.unregister("pusher")
     try:
@@ -141,21 +165,7 @@ def test_no_module_outside_a_user_models_folder_chooses_by_its_kind():
     """No comparison with a user kind (``kind == "damper"``, ``kind in ("hill", "exponential")``) in any module
     outside that model's folder (tests/test_baselines.py's rule for the families, for the users)."""
     root = Path(smartgym.__file__).parent
-    offenders = []
-    for model in registry.models():
-        folder = root / "users" / model.name
-        for path in root.rglob("*.py"):
-            if folder in path.parents:
-                continue
-            for node in ast.walk(ast.parse(path.read_text())):
-                if not isinstance(node, ast.Compare):
-                    continue
-                for c in [node.left, *node.comparators]:
-                    items = c.elts if isinstance(c, ast.Tuple | ast.List | ast.Set) else [c]
-                    hits = [i.value for i in items if isinstance(i, ast.Constant) and i.value in model.kinds]
-                    if hits:
-                        offenders.append(f"{path.relative_to(root)}:{node.lineno} compares with {hits[0]!r}")
-    assert offenders == []
+    assert kind_comparisons(root, [(root / "users" / m.name, m.kinds) for m in registry.models()]) == []
 
 
 def test_entry_point_user_models_load_and_a_broken_one_breaks_nothing(tmp_path):
