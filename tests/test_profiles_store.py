@@ -105,7 +105,7 @@ def test_sessions_and_surfaces_round_trip(tmp_path):
 
 def test_a_session_of_an_unknown_user_is_refused_and_writes_nothing(tmp_path):
     with Store(tmp_path / "p.sqlite") as store:
-        with pytest.raises(UnknownUser, match="--user"):
+        with pytest.raises(UnknownUser, match="no user"):
             store.add_session("nobody", SESSION)
         assert store.conn.execute("SELECT COUNT(*) FROM sessions").fetchone()[0] == 0
 

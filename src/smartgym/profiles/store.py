@@ -181,7 +181,7 @@ class Store:
         """The user ``user_id`` (:class:`UnknownUser` if none)."""
         row = self.conn.execute("SELECT id, name, notes, created FROM users WHERE id = ?", (user_id,)).fetchone()
         if row is None:
-            raise UnknownUser(f"ID: no user {user_id!r} in {self.path}; 'smartgym user list' shows the users")
+            raise UnknownUser(f"no user {user_id!r} in {self.path}; 'smartgym user list' shows the users")
         return dict(zip(("id", "name", "notes", "created"), row, strict=True))
 
     def users(self) -> list[dict]:
@@ -235,7 +235,7 @@ class Store:
         )
         with self._write():
             if not self.has_user(user_id):
-                raise UnknownUser(f"--user: no user {user_id!r} in {self.path}; 'smartgym user list' shows the users")
+                raise UnknownUser(f"no user {user_id!r} in {self.path}; 'smartgym user list' shows the users")
             cur = self.conn.execute(
                 "INSERT INTO sessions (user_id, scenario, scenario_toml, scenario_sha256, machine, controller, "
                 "started, duration_s, summary_json, folder, simulated) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
