@@ -1,5 +1,5 @@
 """The ``smartgym`` command line: ``demo``, ``run``, ``reproduce``, ``list``, ``validate``, ``drive-sim``,
-``session``, ``replay``, ``identify``.
+``session``, ``replay``, ``identify``, ``user`` (the profile store: docs/profiles.md).
 
 Bad input (a scenario error, an unknown name, an unreadable file, an output folder that is not ours) is
 one line on stderr, ``error: <field>: <what is wrong>; <what would be valid>``, exit status 2, and no
@@ -385,11 +385,14 @@ def _summary_lines(summary: Mapping[str, Any]) -> list[str]:
     return lines
 
 
-def _run_and_save(scenario: Scenario, out: Path) -> None:
-    """Simulate, save, and print the summary. Nothing is written unless the whole run succeeds."""
+def _run_and_save(scenario: Scenario, out: Path, recorder: _Recorder | None = None) -> None:
+    """Simulate, save, and print the summary. Nothing is written unless the whole run succeeds; with a
+    ``recorder``, the saved run is then recorded in the profile store (a failed run records nothing)."""
     _check_out(out)
     with ProgressBar(f"simulating {scenario.name}") as bar, _compile_notice(bar):
         result = smartgym.simulate(scenario, progress=bar)
+    if recorder is not None:
+        result.summary["user"] = recorder.user_id  # the pseudonymous id, never the name
     try:
         with _status(f"writing {_shown(out)}"):
             folder = result.save(out)
@@ -407,6 +410,48 @@ def _run_and_save(scenario: Scenario, out: Path) -> None:
     for line in _summary_lines(result.summary):
         click.echo(f"  {line}")
     click.echo(f"report: {_shown(folder / 'report.html')}")
+    if recorder is not None:
+        recorder.record(result, folder, simulated=True)
+
+
+# -- the profile store ---------------------------------------------------------------------------------
+def _open_store(db: Path | None) -> Any:
+    """The profile store (``--db``, else ``$SMARTGYM_DB``, else the XDG data directory's); a file we cannot use
+    is one ``error: --db: ...`` line."""
+    from smartgym.profiles import Store, StoreError, resolve_path
+
+    try:
+        return Store(resolve_path(db))
+    except StoreError as exc:
+        raise InputError(f"--db: {exc}") from None
+
+
+class _Recorder:
+    """Records a run or a session in the profile store as ``user_id``'s: the user is checked at construction,
+    before any run starts (an unknown id is one ``error: --user: ...`` line), the session recorded once the output
+    folder is written."""
+
+    def __init__(self, user_id: str, db: Path | None):
+        self.user_id, self.db = user_id, db
+        from smartgym.profiles.store import now_utc
+
+        with _open_store(db) as store:
+            if not store.has_user(user_id):
+                raise InputError(f"--user: no user {user_id!r} in {store.path}; 'smartgym user list' shows the users")
+        self.started = now_utc()
+
+    def record(self, result: Any, folder: Path, simulated: bool) -> None:
+        from smartgym.profiles import StoreError
+        from smartgym.profiles.contribution import contribution
+
+        session, surface = contribution(result, folder, self.started, simulated)
+        try:
+            with _open_store(self.db) as store:
+                sid = store.add_session(self.user_id, session, surface)
+        except StoreError as exc:
+            raise InputError(f"--user: the output is in {_shown(folder)} but was not recorded: {exc}") from None
+        identified = "; with its identified surface" if surface is not None else ""
+        click.echo(f"recorded as session {sid} of user {self.user_id} in {_shown(store.path)}{identified}")
 
 
 def _reproductions() -> Mapping[str, Any]:
@@ -452,6 +497,8 @@ def _is_refusal(exc: BaseException) -> bool:
 # -- commands ----------------------------------------------------------------------------------------
 SET_HELP = "Override a scenario value, e.g. --set simulation.duration=30 (repeatable)."
 OUT_HELP = "Output folder."
+USER_HELP = "Record the run in the profile store as this user's (a pseudonymous id from 'smartgym user add')."
+DB_HELP = "The profile store's file.  [default: $SMARTGYM_DB, else $XDG_DATA_HOME/smartgym/profiles.sqlite]"
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -472,11 +519,14 @@ def demo(out: Path) -> None:
 @click.argument("scenario")
 @click.option("--out", type=click.Path(path_type=Path), help=f"{OUT_HELP}  [default: {OUT_ROOT}/<name>]")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--user", "user_id", default=None, metavar="ID", help=USER_HELP)
+@click.option("--db", type=click.Path(path_type=Path), default=None, help=DB_HELP)
 @_bad_input
-def run(scenario: str, out: Path | None, overrides: tuple[str, ...]) -> None:
+def run(scenario: str, out: Path | None, overrides: tuple[str, ...], user_id: str | None, db: Path | None) -> None:
     """Simulate SCENARIO (a TOML file or a built-in's name) and write its output folder."""
     loaded = _load(scenario, overrides)
-    _run_and_save(loaded, out if out is not None else OUT_ROOT / _safe_name(loaded.name))
+    recorder = _Recorder(user_id, db) if user_id is not None else None
+    _run_and_save(loaded, out if out is not None else OUT_ROOT / _safe_name(loaded.name), recorder)
 
 
 @cli.command()
@@ -629,8 +679,10 @@ class SessionStopped(InputError):
 @click.option("--out", type=click.Path(path_type=Path), required=True, help="A new folder for the record.")
 @click.option("--realtime/--no-realtime", default=True, show_default=True, help="Ask SCHED_FIFO and mlockall.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help=SET_HELP)
+@click.option("--user", "user_id", default=None, metavar="ID", help=USER_HELP)
+@click.option("--db", type=click.Path(path_type=Path), default=None, help=DB_HELP)
 @_bad_input
-def session(scenario, protocol, bus, channel, node, rate, duration, out, realtime, overrides) -> None:
+def session(scenario, protocol, bus, channel, node, rate, duration, out, realtime, overrides, user_id, db) -> None:
     """Run SCENARIO's controller on its motor drive at a fixed rate (docs/hardware.md): the drive brought up from
     the [drive] table, enabled on this explicit request, disabled at the end whatever happens; the record (time
     series and timing) written to --out. Needs the [hw] extra."""
@@ -640,9 +692,12 @@ def session(scenario, protocol, bus, channel, node, rate, duration, out, realtim
         from smartgym.hardware.session import session as run
     except ModuleNotFoundError as exc:
         raise InputError(f"session: needs the [hw] extra ({exc.name} is missing): pip install 'smartgym[hw]'") from None
+    recorder = _Recorder(user_id, db) if user_id is not None else None  # before the drive is brought up
+    saved: list = []
     try:
         record = run(scenario, bus=bus, channel=channel, protocol=protocol, node=node, rate=rate, duration=duration,
-                     out=out, realtime=realtime, overrides=overrides, echo=click.echo)  # fmt: skip
+                     out=out, realtime=realtime, overrides=overrides, echo=click.echo, user=user_id,
+                     saved=lambda result, folder: saved.append((result, folder)))  # fmt: skip
     except (BusError, DriveError) as exc:
         raise InputError(str(exc)) from None
     except ValueError as exc:  # a record that cannot be saved (too short, non-finite): the drive is already disabled
@@ -657,6 +712,8 @@ def session(scenario, protocol, bus, channel, node, rate, duration, out, realtim
         + ", ".join(f"{k} {v}" for k, v in record.realtime.items())
     )
     click.echo(f"report: {_shown(out / 'report.html')}")
+    if recorder is not None and saved:
+        recorder.record(*saved[0], simulated=False)
     if record.ended == "interrupted":
         raise Interrupted(f"the drive is disabled and the record saved in {_shown(out)}")
     if record.ended != "duration":
@@ -724,6 +781,118 @@ def identify(log: Path, harmonics: int, level: float, out: Path | None) -> None:
         click.echo(line)
     if out is not None:
         click.echo(f"wrote {_shown(out)}")
+
+
+@cli.group(cls=_Group)
+def user() -> None:
+    """The people on the machine: pseudonymous ids, their sessions, export and erasure (docs/profiles.md)."""
+
+
+_db_option = click.option("--db", type=click.Path(path_type=Path), default=None, help=DB_HELP)
+
+
+def _known(store: Any, user_id: str) -> dict:
+    from smartgym.profiles import UnknownUser
+
+    try:
+        return store.user(user_id)
+    except UnknownUser as exc:
+        raise InputError(f"ID: {exc}") from None
+
+
+def _table(rows: list[tuple[str, ...]]) -> list[str]:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+
+
+@user.command(name="add")
+@click.argument("name")
+@click.option("--notes", default="", help="Free text kept with the user (shown by 'user show', exported).")
+@_db_option
+@_bad_input
+def user_add(name: str, notes: str, db: Path | None) -> None:
+    """Add a user; prints their new pseudonymous id alone (random: nothing of NAME is in it)."""
+    if not name.strip():
+        raise InputError("NAME: is empty; give the person's display name")
+    with _open_store(db) as store:
+        click.echo(store.add_user(name, notes))
+
+
+@user.command(name="list")
+@_db_option
+@_bad_input
+def user_list(db: Path | None) -> None:
+    """The users: id, name, number of sessions, the start of the last one (UTC)."""
+    with _open_store(db) as store:
+        users = store.users()
+    if not users:
+        click.echo("no users; add one with 'smartgym user add NAME'")
+        return
+    rows = [("id", "name", "sessions", "last session")]
+    rows += [(u["id"], u["name"], str(u["sessions"]), u["last_session"] or "-") for u in users]
+    for line in _table(rows):
+        click.echo(line)
+
+
+def _headline(summary: Mapping[str, Any], n: int = 3) -> str:
+    items = [i for i in summary.get("headline") or [] if isinstance(i, Mapping)][:n]
+    return "; ".join(
+        f"{i.get('label', '?')}: {_fmt(i.get('value'))}{' ' + i['unit'] if i.get('unit') else ''}" for i in items
+    )
+
+
+@user.command(name="show")
+@click.argument("user_id", metavar="ID")
+@_db_option
+@_bad_input
+def user_show(user_id: str, db: Path | None) -> None:
+    """The user and their sessions: start (UTC), scenario, duration, a few headline numbers."""
+    with _open_store(db) as store:
+        u = _known(store, user_id)
+        sessions = store.sessions(user_id)
+    click.echo(f"id: {u['id']}\nname: {u['name']}\ncreated: {u['created']}")
+    if u["notes"]:
+        click.echo(f"notes: {u['notes']}")
+    click.echo(f"sessions: {len(sessions)}")
+    if sessions:
+        rows = [("#", "start", "scenario", "duration", "kind", "headline")]
+        rows += [(str(s["id"]), s["started"], s["scenario"], f"{s['duration_s']:.1f} s",
+                  "simulated" if s["simulated"] else "machine", _headline(s["summary"])) for s in sessions]  # fmt: skip
+        for line in _table(rows):
+            click.echo(f"  {line}")
+
+
+@user.command(name="export")
+@click.argument("user_id", metavar="ID")
+@_db_option
+@_bad_input
+def user_export(user_id: str, db: Path | None) -> None:
+    """Everything the store holds about the user, as JSON on stdout (a person's right of access)."""
+    import json
+
+    with _open_store(db) as store:
+        _known(store, user_id)
+        data = store.export(user_id)
+    click.echo(json.dumps(data, indent=2, ensure_ascii=False, allow_nan=False))
+
+
+@user.command(name="remove")
+@click.argument("user_id", metavar="ID")
+@click.option("--yes", is_flag=True, help="Confirm: the user and every row of theirs are erased for good.")
+@_db_option
+@_bad_input
+def user_remove(user_id: str, yes: bool, db: Path | None) -> None:
+    """Erase the user and everything of theirs in the store (a person's right to erasure); needs --yes. Their
+    output folders are not the store's: remove them yourself (they carry the id, not the name)."""
+    with _open_store(db) as store:
+        _known(store, user_id)
+        if not yes:
+            n = len(store.sessions(user_id))
+            raise InputError(
+                f"--yes: removing user {user_id} erases them and their {n} session(s) for good; add --yes to do it"
+            )
+        counts = store.remove_user(user_id)
+    click.echo(f"removed user {user_id}: " + ", ".join(f"{v} {k}" for k, v in counts.items()) + " row(s)")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -65,7 +65,9 @@ def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None 
         # no passivity layer: its level is no number, and a column of NaN is no result (the engine's record keeps
         # the slot, NaN, so that every loop writes the same row)
         df = df.drop(columns="tank_energy")
-    return Result(scenario, df, summary, fields(plan))
+    from smartgym.engine.closed_loop import N_PLANT
+
+    return Result(scenario, df, summary, fields(plan), final_state=np.array(traj.final_state[N_PLANT:]))
 
 
 def fields(plan: Plan) -> dict[str, np.ndarray]:

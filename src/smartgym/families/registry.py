@@ -17,6 +17,9 @@ A family's parts (each a ``"module:attribute"`` string):
   assumes, checked (refusing the scenario where the family refuses);
 - ``summarize``: ``summarize(scenario, plan, df, trajectory) -> dict``, the run's summary.json (it may add
   categorical columns to ``df``);
+- ``profile`` (optional): ``profile(result) -> dict | None``, what a run contributes to the profile store
+  (:mod:`smartgym.profiles`) beyond its summary: the Hill surface it identified, as ``{"basis_kind",
+  "basis_size", "theta", "p", "identified_t_s"}`` (arrays of float64; ``p`` may be None); None, or no hook: nothing;
 - ``figures``: the modules that register its figures (:func:`smartgym.results.figures.figure`), imported
   before a report is drawn;
 - ``reproductions``: ``"module:attribute"`` of each :class:`~smartgym.reproductions.Reproduction` it has.
@@ -73,6 +76,7 @@ class Family:
     build: str
     summarize: str
     assumptions: str | None = None
+    profile: str | None = None
     figures: tuple[str, ...] = ()
     reproductions: tuple[str, ...] = ()
     accepts: Mapping[str, tuple[str, ...]] = field(default_factory=dict)

@@ -194,12 +194,14 @@ def run_session(runtime, drive, *, rate: float, duration: float, enable_timeout:
 
 def session(scenario, *, bus: str, channel: str | None = None, protocol: str | None = None, node: int | None = None,
             rate: float | None = None, duration: float = 60.0, out=None, realtime: bool = True, overrides=(),
-            timeout: float = 1.0, echo=print) -> SessionRecord:  # fmt: skip
+            timeout: float = 1.0, echo=print, user: str | None = None, saved=None) -> SessionRecord:  # fmt: skip
     """``smartgym session``: the scenario's controller on its ``[drive]`` (``protocol``, ``node`` override the
     table's), at ``rate`` Hz (default: the scenario's control rate) for ``duration`` s; the record written to
     ``out``. Bad input (the scenario, its [drive] table, the bus, the output folder, a node that does not answer or
     refuses to enable) raises a one-line error naming its key (ScenarioError, BusError, DriveError, ValueError),
-    with nothing written and no torque sent."""
+    with nothing written and no torque sent. ``user``: the pseudonymous id summary.json carries (``user``);
+    ``saved(result, folder)`` is called once the folder is written (the CLI records the session in the profile
+    store then)."""
     from dataclasses import replace
     from pathlib import Path
 
@@ -232,5 +234,10 @@ def session(scenario, *, bus: str, channel: str | None = None, protocol: str | N
         summary = {"name": sc.name, "drive": {k: getattr(settings, k) for k in ("protocol", "node_id")},
                    "bus": bus, "channel": channel}  # fmt: skip
         summary["requested_duration"] = duration
-        save_record(record, out, summary, runtime, sc)
+        if user is not None:
+            summary["user"] = user
+        kept: list = []
+        folder = save_record(record, out, summary, runtime, sc, keep=kept)
+        if saved is not None:
+            saved(kept[0], folder)
     return record

@@ -59,12 +59,16 @@ class Result:
             ``{"label", "value", "unit"}`` leads the report's "at a glance" block.
         fields: static curves on grids: ``x_grid``, ``v_desired``, ``v_star`` (1-D on ``x_grid``),
             ``hill_x``, ``hill_v`` (1-D) and ``hill_F`` of shape ``(len(hill_v), len(hill_x))``.
+        final_state: the controller's continuous state at the end of the run (its layout the family's: the
+            controller's ``state_names()``), or None; what a family's ``profile`` hook reads what it identified
+            from (the self-optimizing controller's theta_hat and P). Not saved in the output folder.
     """
 
     scenario: Any
     timeseries: pd.DataFrame
     summary: dict
     fields: dict[str, np.ndarray] = field(default_factory=dict)
+    final_state: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def name(self) -> str:

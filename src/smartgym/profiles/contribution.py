@@ -1,0 +1,34 @@
+"""What a run or a session contributes to the profile store: the session's row (scenario, machine, start,
+duration, summary, folder) and, through its family's ``profile`` hook (:mod:`smartgym.families.registry`), what
+its controller identified. Nothing here chooses by a controller's kind."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+
+def contribution(result, folder: str | Path, started: str, simulated: bool) -> tuple[dict, dict | None]:
+    """``(session, surface)`` for :meth:`smartgym.profiles.Store.add_session`, from a saved ``result``."""
+    import json
+
+    from smartgym.families.registry import family_of
+    from smartgym.results.result import jsonable
+
+    data = result.scenario.data
+    kind = data["controller"]["kind"]
+    t = result.timeseries["t"]
+    summary: Any = json.loads(json.dumps(jsonable(result.summary), allow_nan=False))
+    session = {
+        "scenario": result.name,
+        "scenario_toml": result.scenario.to_toml(),
+        "machine": data["machine"]["kind"],
+        "controller": kind,
+        "started": started,
+        "duration_s": float(t.iloc[-1] - t.iloc[0]) if len(t) else 0.0,
+        "summary": summary,
+        "folder": str(Path(folder).absolute()),
+        "simulated": simulated,
+    }
+    hook = family_of(kind).load("profile")
+    return session, (hook(result) if hook is not None else None)
