@@ -144,6 +144,7 @@ class Store:
             ) from None
 
     def close(self) -> None:
+        """Close the connection (every write is already committed)."""
         self.conn.close()
 
     def __enter__(self) -> Store:
@@ -175,6 +176,7 @@ class Store:
                 continue
 
     def has_user(self, user_id: str) -> bool:
+        """Whether the store holds a user of that id."""
         return self.conn.execute("SELECT 1 FROM users WHERE id = ?", (user_id,)).fetchone() is not None
 
     def user(self, user_id: str) -> dict:
