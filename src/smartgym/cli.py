@@ -892,7 +892,8 @@ def user_remove(user_id: str, yes: bool, db: Path | None) -> None:
                 f"--yes: removing user {user_id} erases them and their {n} session(s) for good; add --yes to do it"
             )
         counts = store.remove_user(user_id)
-    click.echo(f"removed user {user_id}: " + ", ".join(f"{v} {k}" for k, v in counts.items()) + " row(s)")
+    rows = ", ".join(f"{k} {v}" for k, v in counts.items())
+    click.echo(f"removed user {user_id} and every row of theirs ({rows})")
 
 
 def main(argv: list[str] | None = None) -> None:
