@@ -76,7 +76,6 @@ class Family:
     build: str
     summarize: str
     assumptions: str | None = None
-    profile: str | None = None
     figures: tuple[str, ...] = ()
     reproductions: tuple[str, ...] = ()
     accepts: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
@@ -86,6 +85,8 @@ class Family:
     doc: str = ""
     #: who provides it: "smartgym" for the built-ins, the distribution of an entry point's plug-in
     source: str = "smartgym"
+    #: last, so that no positional construction of a Family shifts (see the module's docstring)
+    profile: str | None = None
 
     def load(self, part: str) -> Any:
         """The object a part names (``"module:attribute"``), imported now."""
