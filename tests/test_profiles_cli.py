@@ -197,3 +197,23 @@ def test_session_user_records_a_machine_session(db, tmp_path):
     with Store(db) as store:
         (s,) = store.sessions(uid)
         assert s["simulated"] is False and s["folder"] == str(out.absolute())
+
+
+def test_a_user_removed_during_the_run_is_one_line_naming_the_kept_folder(db, tmp_path, monkeypatch):
+    """The user exists when the run starts and is erased before it ends: the output stays, the line says where,
+    and nothing is recorded under a user who is gone."""
+    uid = _add(db)
+    simulate = smartgym.simulate
+
+    def and_remove(*args, **kwargs):
+        with Store(db) as store:
+            store.remove_user(uid)
+        return simulate(*args, **kwargs)
+
+    monkeypatch.setattr(smartgym, "simulate", and_remove)
+    out = tmp_path / "run"
+    result = CliRunner().invoke(cli, ["run", "crank-part1", *SHORT, "--user", uid, "--db", str(db), "--out", str(out)])
+    _input_error(result, "--user:", "was not recorded", "no user")
+    assert (out / "summary.json").is_file()
+    with Store(db) as store:
+        assert store.conn.execute("SELECT COUNT(*) FROM sessions").fetchone()[0] == 0

@@ -441,14 +441,14 @@ class _Recorder:
         self.started = now_utc()
 
     def record(self, result: Any, folder: Path, simulated: bool) -> None:
-        from smartgym.profiles import StoreError
+        from smartgym.profiles import Store, StoreError, resolve_path
         from smartgym.profiles.contribution import contribution
 
         session, surface = contribution(result, folder, self.started, simulated)
         try:
-            with _open_store(self.db) as store:
+            with Store(resolve_path(self.db)) as store:
                 sid = store.add_session(self.user_id, session, surface)
-        except StoreError as exc:
+        except StoreError as exc:  # the store changed during the run (removed user, file replaced)
             raise InputError(f"--user: the output is in {_shown(folder)} but was not recorded: {exc}") from None
         identified = "; with its identified surface" if surface is not None else ""
         click.echo(f"recorded as session {sid} of user {self.user_id} in {_shown(store.path)}{identified}")
