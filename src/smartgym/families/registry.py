@@ -17,6 +17,9 @@ A family's parts (each a ``"module:attribute"`` string):
   assumes, checked (refusing the scenario where the family refuses);
 - ``summarize``: ``summarize(scenario, plan, df, trajectory) -> dict``, the run's summary.json (it may add
   categorical columns to ``df``);
+- ``profile`` (optional): ``profile(result) -> dict | None``, what a run contributes to the profile store
+  (:mod:`smartgym.profiles`) beyond its summary: the Hill surface it identified, as ``{"basis_kind",
+  "basis_size", "theta", "p", "identified_t_s"}`` (arrays of float64; ``p`` may be None); None, or no hook: nothing;
 - ``figures``: the modules that register its figures (:func:`smartgym.results.figures.figure`), imported
   before a report is drawn;
 - ``reproductions``: ``"module:attribute"`` of each :class:`~smartgym.reproductions.Reproduction` it has.
@@ -80,6 +83,8 @@ class Family:
     doc: str = ""
     #: who provides it: "smartgym" for the built-ins, the distribution of an entry point's plug-in
     source: str = "smartgym"
+    #: last, so that no positional construction of a Family shifts (see the module's docstring)
+    profile: str | None = None
 
     def load(self, part: str) -> Any:
         """The object a part names (``"module:attribute"``), imported now."""
