@@ -82,6 +82,18 @@ else:
             kws = {k: types.unliteral(v) for k, v in kws.items()}
             return super().get_call_template(args, kws)
 
+        def compile(self, sig):
+            """numba's, after the background compiler has finished this overload if it owns it
+            (:mod:`smartgym._ahead`): numba then loads it from the cache instead of compiling it a second time."""
+            from smartgym import _ahead
+
+            background = _ahead.current()
+            if background is not None:
+                from numba.core import sigutils
+
+                background.wait_for(self, tuple(sigutils.normalize_signature(sig)[0]))
+            return super().compile(sig)
+
     def kernel(func=None, *, inline: bool = False, cache: bool = True, reassociate: bool = False):
         """Compiled path: numba, cached on disk, without reference counting.
 

@@ -65,6 +65,9 @@ class Controller:
     scratch_size = 0
     #: how its loops are built (:class:`LoopRecipe`), to build them again on a plug-in user; None: it cannot run one
     loop_recipe: LoopRecipe | None = None
+    #: kernels whose first compilation may run in parallel, per mode: groups of ``"module:kernel(signature)"``, the
+    #: first compiled before the loop, the others in a background process (:mod:`smartgym._ahead`); none by default
+    compile_ahead: dict[str, tuple[tuple[str, ...], ...]] = {}
 
     def initial_discrete_state(self) -> np.ndarray:
         return np.zeros(1)

@@ -100,6 +100,10 @@ class Supervisor:
         return 1.0 - math.exp(-e / self.threshold)
 
 
+#: the kernel modules named in SelfOptimizingController.compile_ahead
+K, CB = k.__name__, "smartgym.circle.basis_kernels"
+
+
 @dataclass(frozen=True)
 class SelfOptimizingController(Controller):
     """The self-optimizing controller of Part II. Build with :meth:`design` (checks Theorem 1's band)."""
@@ -132,6 +136,41 @@ class SelfOptimizingController(Controller):
     continuous_loop = staticmethod(k.self_optimizing_continuous)
     sampled_loop = staticmethod(k.self_optimizing_sampled)
     period = staticmethod(k.self_optimizing_period)
+    #: the continuous loop's first compilation (90 s of one core) on two cores (smartgym._ahead). Its critical path
+    #: is the NNLS, which the projection calls, which the law's right-hand side calls, which the loop calls (the
+    #: restore of the update calls the NNLS too). In the background: the NNLS, the projection's two entry points,
+    #: then the kernels the summary and the figures call after the run. Here, meanwhile: the step's other callees,
+    #: the update's gap and the right-hand side's small callees, then the restore and the update (once the NNLS is
+    #: in the cache), then the right-hand side (once the projection is), then the loop. The signatures are the
+    #: loop's (tests/test_ahead.py checks them against a run's)
+    compile_ahead = {
+        "continuous": (
+            (
+                f"{K}:self_optimizing_advance(f8[::1], f8[::1], i8, f8[::1], f8)",
+                "smartgym.engine.closed_loop:_record(f8[::1, :], i8, f8, f8[::1], f8, f8, f8[::1], f8[::1], f8[::1])",
+                "smartgym.users.kernels:user_time_part(f8[::1], f8)",
+                f"{K}:optimality_gap(f8[::1], f8[::1], f8[::1], i8, f8[::1], i8)",
+                "smartgym.users.hill.kernels:hill_force(f8[::1], i8, UniTuple(f8, 3), f8)",
+                f"{K}:reference_field(f8[::1], f8[::1], f8, UniTuple(f8, 3), f8[::1], i8, f8, f8, f8, f8)",
+                f"{K}:stage_information(f8[::1], f8[::1], f8[::1], i8, i8, i8, i8, i8, f8, f8, f8[::1], i8, i8, f8)",
+                "smartgym.machines.kernels:saturate_torque(f8[::1], f8)",
+                f"{CB}:restore_bounds(f8[::1], i8, f8[::1], i8, f8, f8, f8[::1], i8, i8)",
+                f"{K}:self_optimizing_update(f8[::1], f8[::1], f8, f8[::1], i8, f8[::1], f8, f8)",
+                f"{K}:self_optimizing_stage_rhs(i8, f8, f8, f8, f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], "
+                "f8[::1], f8[::1], b1)",
+            ),
+            (
+                f"{CB}:_facet_nnls(f8[::1], i8, f8[::1], i8, f8[::1], i8, b1, f8, i8)",
+                f"{CB}:project_update(f8[::1], i8, f8[::1], i8, f8[::1], i8, f8, f8, f8[::1], i8, i8)",
+                f"{CB}:project_update_staged(f8[::1], i8, f8[::1], i8, f8[::1], i8, f8, f8, f8[::1], i8, i8, i8, i8)",
+                f"{K}:commanded_gain(f8[::1], f8[::1], i8, f8, f8)",
+                f"{K}:cache_commanded_grid(f8[::1], f8[::1])",
+                f"{CB}:basis_combination_many(f8[::1], i8, f8[::1], f8[::1], i8, f8[::1], f8[::1])",
+                "smartgym.references.kernels:reference_eval_many(f8[::1], i8, f8, f8[::1], f8[:, ::1])",
+                "smartgym.users.hill.kernels:hill_force_many(f8[::1], i8, f8[::1], f8[::1], f8[::1])",
+            ),
+        )
+    }
 
     # -- design ------------------------------------------------------------------------------------
     @classmethod
