@@ -59,7 +59,10 @@ def parse(entry: str) -> tuple[Any, tuple]:
     spec, paren, sig = entry.partition("(")
     module, _, name = spec.strip().partition(":")
     dispatcher = getattr(importlib.import_module(module), name)
-    args, _ = sigutils.normalize_signature(paren + sig)
+    text = (paren + sig).strip()[1:-1].strip().rstrip(",")
+    if not text:
+        return dispatcher, ()
+    args, _ = sigutils.normalize_signature(f"({text},)")  # a tuple, also of one type
     return dispatcher, tuple(args)
 
 
@@ -165,9 +168,17 @@ def start_for(loop: Any, args: Sequence[Any], groups: Sequence[Sequence[str]]) -
         return None
     from numba import typeof
 
-    if cached(loop, tuple(typeof(a) for a in args)):
+    sig = tuple(typeof(a) for a in args)
+    if cached(loop, sig):
         return None
-    return start(groups)
+    from numba.core import event
+
+    # One compilation of the loop to the user (the compile notice, smartgym._compiling, which listens for the loop's
+    # numba:compile events): from the first kernel compiled here to the loop's own end.
+    with event.trigger_event("numba:compile", data={"dispatcher": loop, "args": sig, "return_type": None}):
+        background = start(groups)
+        loop.compile(sig)
+    return background
 
 
 def compile_entries(entries: Iterable[str], report=None) -> None:
