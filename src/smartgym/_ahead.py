@@ -86,7 +86,10 @@ class Background:
         self.done: set[str] = set()
         self.finished = False
         self.cond = threading.Condition()
-        env = dict(os.environ, **{SWITCH: "0"})
+        # this process's import path, so that the other finds the same smartgym and the kernels' modules however
+        # this one found them (an editable install, a source tree, a test's folder)
+        path = os.pathsep.join(p for p in sys.path if p)
+        env = dict(os.environ, **{SWITCH: "0", "PYTHONPATH": path})
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "smartgym._ahead", *entries],
             stdin=subprocess.PIPE,
