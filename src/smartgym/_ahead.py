@@ -134,6 +134,7 @@ _current: Background | None = None
 
 
 def current() -> Background | None:
+    """The background process of this run, if one was started and not stopped."""
     return _current
 
 
@@ -212,6 +213,7 @@ def _die_with_parent() -> None:
 
 
 def main(argv: list[str]) -> None:
+    """The background process: compile each ``"module:kernel(signature)"`` of ``argv``, a line on stdout after each."""
     _die_with_parent()
     import smartgym._jit  # noqa: F401  (the cache folder, as in the parent)
 

@@ -189,12 +189,12 @@ def run(
     step = loops.continuous_loop if mode == "continuous" else loops.sampled_loop
     io = make_io(n_steps, dt, torque_noise_samples(torque_noise, seed, n_steps), safety, faults)
     sampled = mode == "sampled"
-    if loop.loops is None and ctrl.compile_ahead.get(mode):
+    ahead = (getattr(ctrl, "compile_ahead", None) or {}).get(mode) if loop.loops is None else None
+    if ahead and not PURE_PYTHON:
         from smartgym import _ahead
 
         # the loop's first compilation on both cores (a no-op when the loop is in the cache already)
-        _ahead.start_for(step, (0, 0, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work, io, False),
-                         ctrl.compile_ahead[mode])  # fmt: skip
+        _ahead.start_for(step, (0, 0, 0.0, dt, int(substeps), y, rec, mp, up, cp, q, out, work, io, False), ahead)
 
     def measured() -> tuple[float, float]:
         # what the controller may see of the plant: the supervised sample in the sampled mode (the loop has
