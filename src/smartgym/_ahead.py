@@ -105,6 +105,7 @@ class Background:
             with self.cond:
                 self.done.add(line.rstrip("\n"))
                 self.cond.notify_all()
+        self.proc.wait()  # its stdout closes when it ends: reaped now, not left a zombie until this process ends
         with self.cond:
             self.finished = True
             self.cond.notify_all()
