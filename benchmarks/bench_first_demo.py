@@ -7,7 +7,8 @@ tree's). Then the same command again on the cache the first run filled. Each run
 --out DIR`` in a subprocess, its stderr not a terminal, so it prints the compile notice and a progress line
 every 10%; each line is timestamped here, which shows how long the run is silent and what the compilation
 took ("compiled in N s"). The load average is printed before and after: on a shared machine the wall time
-scales with it; the CPU time (user + system, of the demo's process) much less, so it is the column to compare
+scales with it; the CPU time (user + system, of the demo's process and of the background process that compiles
+part of its kernels, :mod:`smartgym._ahead`, which the demo reaps) much less, so it is the column to compare
 between trees.
 
 ``--baseline SRC`` runs the first demo of another source tree too (e.g. ``/work/main/src``), in the same run.
