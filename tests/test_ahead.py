@@ -140,11 +140,19 @@ def test_the_background_process_dies_with_its_parent(probe: Path, sig: int):
 
 
 def test_switched_off_starts_nothing(monkeypatch):
-    """``SMARTGYM_COMPILE_AHEAD=0`` (documented in the README) turns it off: no process, nothing compiled."""
+    """``SMARTGYM_COMPILE_AHEAD=0`` (documented in the README) and ``NUMBA_DISABLE_JIT`` turn it off: no process,
+    nothing compiled (the entries name no kernel: parsing them would raise)."""
+    from numba.core import config
+
     from smartgym import _ahead
 
+    groups = [["smartgym.engine.closed_loop:no_such_kernel(f8)"], ["x:y(f8)"]]
     monkeypatch.setenv(_ahead.SWITCH, "0")
-    assert _ahead.start([["smartgym.engine.closed_loop:no_such_kernel(f8)"], ["x:y(f8)"]]) is None
+    assert _ahead.start(groups) is None
+    monkeypatch.delenv(_ahead.SWITCH)
+    monkeypatch.setattr(config, "DISABLE_JIT", True)
+    assert _ahead.start(groups) is None
+    assert _ahead.current() is None
 
 
 def _ahead_processes(cache_home: Path) -> list[int]:
