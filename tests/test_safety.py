@@ -638,3 +638,109 @@ def test_the_flywheel_never_holds_more_than_it_was_given_when_safety_clips(famil
     assert np.mean(np.abs(torque) >= 30.0 * (1 - 1e-12)) > 0.05  # the limit binds
     excess = ts["stored_energy"] - ts["stored_energy"].iloc[0] - ts["supplied_energy"]
     assert float(excess.max()) <= 1e-6, float(excess.max())
+
+
+#: cuts between the law and the plant that the law is not told of (only [safety]'s torque limit is): (the [safety]
+#: keys added, the faults), each first binding about 0.5-1 s into _stronger_than_the_limit's 2 s
+UNKNOWN_CUTS = {
+    # 0.1 N m per period at 2 kHz: the law's command jumps by more
+    "rate_limit": ({"torque_rate_limit": 200.0}, []),
+    # a NaN velocity at t = 1 s: the supervisor trips to its safe state (zero torque) for the rest of the run
+    "trip_to_zero_torque": ({}, [dict(kind="nan", signal="velocity", start=1.0, duration=0.001)]),
+    # the actuator delivers at most 10 N m from 0.5 to 1.5 s
+    "torque_saturation": ({}, [dict(kind="torque_saturation", signal="torque", start=0.5, duration=1.0, size=10.0)]),
+}
+
+
+def _binds(cut: str, ts) -> bool:
+    """The cut did act: torque steps of exactly the rate limit, the safe state, or torques held at the fault's cap."""
+    torque = ts["motor_torque"].to_numpy()
+    if cut == "rate_limit":
+        return np.mean(np.isclose(np.abs(np.diff(torque)), 0.1, rtol=1e-9, atol=0.0)) > 0.05
+    if cut == "trip_to_zero_torque":
+        after = ts["t"].to_numpy() > 1.0
+        return bool(np.all(ts["safety_state"].to_numpy()[after] == 1.0) and np.all(torque[after] == 0.0))
+    window = (ts["t"].to_numpy() > 0.5) & (ts["t"].to_numpy() < 1.5)
+    return np.mean(np.abs(torque[window]) == 10.0) > 0.1
+
+
+@pytest.mark.parametrize("cut", list(UNKNOWN_CUTS))
+@pytest.mark.parametrize("family", ["part1", "part2"])
+def test_the_flywheel_never_holds_more_than_it_was_given_under_cuts_it_does_not_know(family, cut):
+    """test_the_flywheel_never_holds_more_than_it_was_given_when_safety_clips's bound (Part I eq. 24 with the damping
+    of eq. 34: stored_energy <= kappa_a(0) + int F xd) under a cut the law is not told of, sampled. Eq. 35's balance
+    ``T xd + M2 v2 v2dot = -v_a^T B v_a`` holds with the torque applied only if the flywheel is driven by it: the
+    family's per-period ``applied`` kernel books the period's balance with the applied torque
+    (velocity_field.kernels.flywheel_applied), so the machine and the flywheel together gain at most what the user
+    gave, less B's dissipation. Driven by the command it computed, the flywheel booked -T xd of torques never
+    applied (measured before: up to 1.8 J (Part I) and 32 J (Part II) above the bound under the rate limit, 1.2 kJ
+    and 0.29 kJ after the trip, 1.3 kJ and 51 J under the saturation). 1e-6 J of slack for round-off, as there."""
+    safety, faults = UNKNOWN_CUTS[cut]
+    d = _stronger_than_the_limit(family, "sampled")
+    d["safety"].update(safety)
+    d["faults"] = copy.deepcopy(faults)
+    ts = smartgym.simulate(parse_scenario(d)).timeseries
+    assert _binds(cut, ts)
+    excess = ts["stored_energy"] - ts["stored_energy"].iloc[0] - ts["supplied_energy"]
+    assert float(excess.max()) <= 1e-6, float(excess.max())
+
+
+@settings(max_examples=int(os.environ.get("SMARTGYM_WINDUP_EXAMPLES", "25")), deadline=None)
+@given(
+    amplitude=st.floats(35.0, 80.0),
+    seed=st.integers(0, 2**16),
+    rate=st.floats(20.0, 5000.0),
+    gamma=st.floats(1.0, 20.0),
+)
+@example(amplitude=42.0, seed=0, rate=200.0, gamma=20.0)
+def test_drawn_users_and_rate_limits_never_wind_the_flywheel_up(amplitude, seed, rate, gamma):
+    """The bound of the test above for Part I's dynamic damping (crank-part1's machine and assumed user), sampled,
+    against random users stronger than [safety]'s 30 N m limit and rate limits (N m/s) the law is not told of: the
+    flywheel never holds more than it was given. The example is the case above, which broke it by 1.8 J before the
+    applied torque was booked."""
+    d = _stronger_than_the_limit("part1", "sampled")
+    d["controller"]["gamma"] = gamma
+    d["user"].update(amplitude=amplitude, seed=seed)
+    d["safety"]["torque_rate_limit"] = rate
+    ts = smartgym.simulate(parse_scenario(d)).timeseries
+    excess = ts["stored_energy"] - ts["stored_energy"].iloc[0] - ts["supplied_energy"]
+    target(float(excess.max()))
+    assert float(excess.max()) <= 1e-6, float(excess.max())
+
+
+def test_a_non_finite_stored_energy_trips_the_supervisor(tmp_path):
+    """A law whose stored energy is no longer finite is broken, whatever torque it still asks for (the wind-up of a
+    virtual store ends that way: v2^2 overflows long before the torque ~ gamma R12 v2 does). The supervisor trips to
+    its safe state on it (cause "non-finite controller output", as for a non-finite torque), and the actuator gets
+    zero torque from that period on; before, the finite command went on to the plant. Stepped through the Runtime
+    (a run's record of an infinite stored energy stops simulate() with a DivergenceError: no NaN is saved)."""
+    from smartgym.engine.safety import events
+    from smartgym.runtime import Runtime, VirtualMachine
+
+    law = tmp_path / "broken_store.py"
+    law.write_text(
+        "import math\nfrom smartgym.plugins import CompiledController, kernel\n\n\n@kernel\n"
+        "def law(p, t, x, xd, force, y, o, dy, out):\n"
+        "    out[0] = -1.0\n    out[1] = 0.0\n    out[2] = xd\n    out[3] = math.inf if t >= 0.05 else 0.0\n\n\n"
+        "class BrokenStore(CompiledController):\n    law = law\n"
+    )
+    d = {
+        "name": "broken-store",
+        "simulation": {"duration": 0.1, "control_rate": 1000.0, "mode": "sampled"},
+        "machine": {"kind": "constant_inertia", "inertia": 1.0, "xdot0": 1.0},
+        "user": {"kind": "hill", "a": 5.0, "b": 2.0},
+        "controller": {"kind": "plugin", "file": str(law), "class": "BrokenStore"},
+        "safety": {"torque_limit": 40.0, "velocity_limit": 100.0, "force_range": 50.0},
+    }
+    scenario = parse_scenario(d)
+    rt, vm = Runtime.from_scenario(scenario), VirtualMachine.from_scenario(scenario)
+    t, x, xd, f = vm.reset()
+    torques = {}
+    for _ in range(100):
+        torques[round(t, 9)] = tau = rt.step(t, x, xd, f)
+        t, x, xd, f = vm.advance(tau)
+    assert torques[0.049] == -1.0  # running, the law's command
+    assert all(v == 0.0 for k, v in torques.items() if k >= 0.05)
+    assert rt.safety_state == 1.0
+    assert [e["cause"] for e in events(rt.io)] == ["non-finite controller output"]
+    assert events(rt.io)[0]["time"] == pytest.approx(0.05, abs=1e-12)

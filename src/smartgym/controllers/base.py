@@ -17,6 +17,9 @@ class LoopRecipe:
     - ``law`` and ``update``: the engine's law and per-period update (:mod:`smartgym.engine.closed_loop`); the
       continuous loop is :func:`~smartgym.engine.closed_loop.continuous_steps` on ``closed_loop_rhs(law, ...)``
       and the sampled one :func:`~smartgym.engine.closed_loop.sampled_steps` on the law;
+    - ``applied``: the sampled loop's per-period kernel on the torque applied (a virtual energy store's
+      correction, :mod:`smartgym.engine.closed_loop`); None for a family without one (the engine's
+      :func:`~smartgym.engine.period.no_applied`);
     - for a family whose continuous loop is :func:`~smartgym.engine.closed_loop.split_steps` (a linear part in
       closed form): ``stage_law`` (for :func:`smartgym.engine.plant.closed_loop_stage_rhs`), ``advance`` and
       ``n_rk`` (a kernel ``n_rk(cp) -> int``, the length of the part RK4 integrates)."""
@@ -24,6 +27,7 @@ class LoopRecipe:
     module: str
     law: str
     update: str
+    applied: str | None = None
     stage_law: str | None = None
     advance: str | None = None
     n_rk: str | None = None

@@ -35,6 +35,14 @@ process for Part II). The family's kernels:
   sample in a history stack) on the measured position x and velocity xd at t: the supervised measurement in
   the sampled mode, the state itself in the continuous mode (perfect sensors). An update reads the plant
   only through x and xd, never from ``y[:N_PLANT]``, which is the simulated truth.
+- ``applied(cp, q, y, o, out, command, torque, xd, dt)``: the sampled mode's, once per control period, right
+  after the actuator: the law's torque ``command`` at the sample (``out[0]``), the ``torque`` the actuator applies
+  over the period (after the supervisor, the passivity tank, the actuator's faults and saturation), the
+  supervised velocity xd the law's step held, and dt; the controller's state ``y[o:]`` is already stepped over
+  that period. A law with a virtual energy store books there the energy the machine really exchanged (the
+  PVFC family's flywheel: :func:`smartgym.families.velocity_field.kernels.flywheel_applied`);
+  :func:`smartgym.engine.period.no_applied` for the others. The continuous mode has no such hook (its cuts:
+  :mod:`smartgym.engine.plant`'s port).
 
 The sampled loop is built from the pieces of one control period in :mod:`smartgym.engine.period` (the sample, the
 discrete update, the law and the actuator), which each family also compiles on their own as a third kernel,
@@ -333,7 +341,7 @@ def plant_rhs_with(user, t, y, dy, mp, up, torque):
 
 
 @kernel(inline=True)
-def sampled_steps(law, update, user, plant, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
+def sampled_steps(law, update, applied, user, plant, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """Sampled-data loop: sense, supervise, compute, hold the torque, step the controller, integrate the plant,
     then sense the next sample and make the period's discrete update on what was measured.
 
@@ -353,7 +361,7 @@ def sampled_steps(law, update, user, plant, k0, k1, t0, dt, nsub, y, rec, mp, up
         _measure(user, t0 + k0 * dt, dt, y, up, io)
     for k in range(k0, k1):
         t = t0 + k * dt
-        force, torque = crank_act(law, True, t, dt, y, mp, cp, q, out, work, io)
+        force, torque = crank_act(law, applied, True, t, dt, y, mp, cp, q, out, work, io)
         _record(rec, k, t, y, force, torque, out, mp, io)
         y[4] += out[2] * dt
         hold_torque_steps(plant, t, h, nsub, y, mp, up, torque, work)
@@ -363,7 +371,7 @@ def sampled_steps(law, update, user, plant, k0, k1, t0, dt, nsub, y, rec, mp, up
     if final:
         # the last sample: the law on it, no update
         t = t0 + k1 * dt
-        force, torque = crank_act(law, False, t, dt, y, mp, cp, q, out, work, io)
+        force, torque = crank_act(law, applied, False, t, dt, y, mp, cp, q, out, work, io)
         _record(rec, k1, t, y, force, torque, out, mp, io)
 
 

@@ -11,7 +11,10 @@ state and sends a torque that the actuator holds over the period. The pieces bel
 - :func:`crank_act` / :func:`elbow_act`: the law on the supervised sample, its state advanced by one RK4 step with
   the inputs held (:func:`controller_rk4_step`), and the supervisor, the actuator's faults and its saturation on
   the command: the torque the actuator applies; :func:`crank_act_on_outputs` the same on outputs of a law run
-  outside (a Python plug-in, whose loop is closed in Python: :mod:`smartgym.families.plugin.python_loop`).
+  outside (a Python plug-in, whose loop is closed in Python: :mod:`smartgym.families.plugin.python_loop`);
+- the family's ``applied(cp, q, y, o, out, command, torque, xd, dt)`` (a crank's), right after the actuator: the
+  torque the law asked for and the torque applied over the period just stepped, so that a law with a virtual
+  energy store books what the machine really exchanged (:func:`no_applied` for a family without one).
 
 :func:`smartgym.engine.closed_loop.sampled_steps` and :func:`smartgym.engine.elbow_loop.elbow_sampled_steps` are
 built from them (the plant's integration between two samples is theirs), and so are :func:`crank_period` and
@@ -66,6 +69,12 @@ REFUSED_INPUT = 1.0
 BAD_TORQUE = 2.0
 
 
+@kernel
+def no_applied(cp, q, y, o, out, command, torque, xd, dt):
+    """The per-period ``applied`` kernel of a family with no virtual energy store (RISE, isokinetic, isotonic,
+    plug-ins): a torque cut between the law and the plant changes nothing the law keeps."""
+
+
 @kernel(inline=True)
 def controller_rk4_step(law, cp, q, t, dt, ang, xd, f_meas, y, out, work):
     """One RK4 step of the controller's state ``y[N_PLANT:]`` with its measured inputs held; ``out``
@@ -104,10 +113,12 @@ def measure(t, dt, x, xd, force, fresh, io):
 
 
 @kernel(inline=True)
-def crank_act(law, step, t, dt, y, mp, cp, q, out, work, io):
+def crank_act(law, applied, step, t, dt, y, mp, cp, q, out, work, io):
     """The law on the sample taken by :func:`measure` (its state stepped when ``step``; the batch loop's last
-    sample only records), the supervisor's torque through the actuator's faults and its saturation. Returns (the
-    true user force kept with the sample, the applied torque)."""
+    sample only records), the supervisor's torque through the actuator's faults and its saturation, then, for a
+    stepped state, the family's ``applied`` on the law's torque and the torque applied (the supervisor's rate
+    limit, its safe state, the passivity tank, an actuator fault: cuts the law does not know). Returns (the true
+    user force kept with the sample, the applied torque)."""
     xs, xds, fs, force = take_sample(io)
     ang = angle(xs)
     if step:
@@ -116,6 +127,8 @@ def crank_act(law, step, t, dt, y, mp, cp, q, out, work, io):
         law(cp, q, t, ang, xds, fs, y, work[0], N_PLANT, out, True)
     torque = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, out[0], out[3])))
     book_applied(io, xs, torque)
+    if step:
+        applied(cp, q, y, N_PLANT, out, out[0], torque, xds, dt)
     return force, torque
 
 
@@ -161,15 +174,17 @@ def _given_command(law_command, phase, acc):
 
 
 @kernel(inline=True)
-def crank_act_given(law, phase, t, dt, y, mp, cp, q, out, work, io, acc):
+def crank_act_given(law, applied, phase, t, dt, y, mp, cp, q, out, work, io, acc):
     """:func:`crank_act` with the command of :func:`_given_command`: the law runs and steps its state, then the
     supervisor, the passivity layer, the actuator's faults and its saturation act on the given command, as on a
-    law's. Returns the applied torque."""
+    law's. The family's ``applied`` gets the law's own torque (which its state was stepped with) and the torque
+    applied: a virtual store books the given torque's work, not its law's. Returns the applied torque."""
     xs, xds, fs, _force = take_sample(io)
     controller_rk4_step(law, cp, q, t, dt, angle(xs), xds, fs, y, out, work)
     command = _given_command(out[0], phase, acc)
     torque = saturate_torque(mp, actuator(io, t, actuate(io, t, dt, command, out[3])))
     book_applied(io, xs, torque)
+    applied(cp, q, y, N_PLANT, out, out[0], torque, xds, dt)
     return torque
 
 
@@ -194,11 +209,12 @@ def _unchecked_nonfinite(io, x, xd, f):
 
 
 @kernel(inline=True)
-def crank_period(law, update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
+def crank_period(law, update, applied, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
     """One control period of a crank's controller on the measurement (x, xd, f) at t, in the batch loop's order
-    (:func:`smartgym.engine.closed_loop.sampled_steps`): the parts of ``phase`` (:data:`MEASURE`, :data:`UPDATE`,
-    :data:`ACT`). Returns the applied torque (0 when the period does not act), and books the controller's
-    dissipation over the period it starts into ``acc`` (as the batch loop books it into the ledger).
+    (:func:`smartgym.engine.closed_loop.sampled_steps`, ``applied`` as there): the parts of ``phase``
+    (:data:`MEASURE`, :data:`UPDATE`, :data:`ACT`). Returns the applied torque (0 when the period does not act),
+    and books the controller's dissipation over the period it starts into ``acc`` (as the batch loop books it into
+    the ledger).
 
     Without a supervisor a non-finite measurement is refused before any state changes, and a non-finite torque is
     flagged: both return NaN with the reason in ``acc[A_REFUSED]`` (the caller raises). With one, the supervisor
@@ -214,9 +230,9 @@ def crank_period(law, update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, 
     if not phase & ACT:
         return 0.0
     if phase & GIVEN:
-        torque = crank_act_given(law, phase, t, dt, y, mp, cp, q, out, work, io, acc)
+        torque = crank_act_given(law, applied, phase, t, dt, y, mp, cp, q, out, work, io, acc)
     else:
-        _force, torque = crank_act(law, True, t, dt, y, mp, cp, q, out, work, io)
+        _force, torque = crank_act(law, applied, True, t, dt, y, mp, cp, q, out, work, io)
     acc[A_DISSIPATED] += out[2] * dt
     if torque != torque:
         acc[A_REFUSED] = BAD_TORQUE

@@ -20,9 +20,9 @@ One control period, at sample k (:func:`sense`, :func:`supervise`, :func:`actuat
    longer than the watchdog's timeout. A lost sample within the timeout is ridden through on the last one.
 3. **Supervisor, on the command** (stop category 0 of IEC 60204-1 on a fault: the safe torque is applied at
    once, no rate limit): in the run state the controller's torque, rate-limited and clipped to the torque
-   limit (a controller output that is not finite is a fault too); in the safe state zero torque, or a brake
-   ``-brake_gain qd`` on the last plausible velocity (zero
-   torque when there is none), which only dissipates; in the ready state (after a reset) zero torque until an
+   limit (a controller's torque or stored energy that is not finite is a fault too); in the safe state zero
+   torque, or a brake ``-brake_gain qd`` on the last plausible velocity (zero torque when there is none), which
+   only dissipates; in the ready state (after a reset) zero torque until an
    explicit start. A reset never restarts motion by itself.
 4. **Passivity layer** (``passivity = "tank"``): an energy tank at the motor port, ``E(t) = E_ctrl(0) - int T
    qd dt``, booked each period with the torque actually applied and the measured displacement (exact for a
@@ -408,7 +408,8 @@ def running(io):
 def actuate(io, t, dt, command, stored):
     """The torque the supervisor sends for the controller's ``command`` (module docstring): the state's torque,
     the rate and torque limits, then the passivity layer. ``stored`` is the controller's stored energy at this
-    sample (the tank's initial energy, at the first sample).
+    sample (the tank's initial energy, at the first sample); a command or a stored energy that is not finite trips
+    the supervisor to the safe state (:data:`BAD_COMMAND`).
 
     A period whose measurement is not trusted (:func:`supervise`: the first sample, a lost, frozen or
     implausible one) sends zero torque at once, in every state: nothing acts on what was not checked. The rate
@@ -416,7 +417,9 @@ def actuate(io, t, dt, command, stored):
     st = int(io[O_STATE])
     if io[ENABLED] == 0.0:
         return command
-    if not math.isfinite(command):
+    if not (math.isfinite(command) and math.isfinite(stored)):
+        # a stored energy that is not finite is a law already broken (a virtual store wound up past overflow),
+        # whatever torque it still asks for
         _fault(io, t, BAD_COMMAND)
     mode = io[st + S_MODE]
     trusted = io[st + S_TRUSTED] == 1.0

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import _plant_rhs, continuous_steps, sampled_steps
-from smartgym.engine.period import crank_period
+from smartgym.engine.period import crank_period, no_applied
 from smartgym.engine.plant import closed_loop_rhs
 from smartgym.users.kernels import user_force
 
@@ -83,14 +83,13 @@ def isokinetic_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work
 @kernel
 def isokinetic_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(isokinetic_control, isokinetic_update, user_force, _plant_rhs, k0, k1, t0, dt, nsub, y, rec, mp,
-                  up, cp, q, out, work, io, final)  # fmt: skip
+    sampled_steps(isokinetic_control, isokinetic_update, no_applied, user_force, _plant_rhs,
+                  k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
 @kernel
 def isokinetic_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
     """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
     :class:`smartgym.runtime.Runtime`."""
-    return crank_period(
-        isokinetic_control, isokinetic_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
-    )
+    return crank_period(isokinetic_control, isokinetic_update, no_applied,
+                        phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)  # fmt: skip

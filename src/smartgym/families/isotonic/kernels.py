@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import _plant_rhs, continuous_steps, sampled_steps
-from smartgym.engine.period import crank_period
+from smartgym.engine.period import crank_period, no_applied
 from smartgym.engine.plant import closed_loop_rhs
 from smartgym.users.kernels import user_force
 
@@ -63,7 +63,7 @@ def isotonic_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, 
 @kernel
 def isotonic_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(isotonic_control, isotonic_update, user_force, _plant_rhs,
+    sampled_steps(isotonic_control, isotonic_update, no_applied, user_force, _plant_rhs,
                   k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
@@ -72,5 +72,5 @@ def isotonic_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, 
     """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
     :class:`smartgym.runtime.Runtime`."""
     return crank_period(
-        isotonic_control, isotonic_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
+        isotonic_control, isotonic_update, no_applied, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
     )

@@ -26,7 +26,7 @@ import numpy as np
 from smartgym.plugins import CompiledController, PluginError, PythonController
 
 #: bumped when the generated module changes, so that an old generated file is never reused
-GENERATOR_VERSION = 4
+GENERATOR_VERSION = 5
 #: the two levels of a plug-in: compiled kernels, or a plain Python class
 BASES = (CompiledController, PythonController)
 #: the engine's plant slots before a controller's states (smartgym.engine.plant.N_PLANT)
@@ -255,7 +255,7 @@ def _source(plugin: LoadedPlugin, law_name: str, upd_name: str | None) -> str:
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import _plant_rhs, continuous_steps, sampled_steps
-from smartgym.engine.period import crank_period
+from smartgym.engine.period import crank_period, no_applied
 from smartgym.engine.plant import closed_loop_rhs
 from smartgym.users.kernels import user_force
 from {plugin.module.__name__} import {law_name} as PLUGIN_LAW
@@ -283,13 +283,14 @@ def continuous_loop(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, 
 @kernel
 def sampled_loop(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     sampled_steps(
-        law, update, user_force, _plant_rhs, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final
+        law, update, no_applied, user_force, _plant_rhs, k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io,
+        final,
     )
 
 
 @kernel
 def period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc):
-    return crank_period(law, update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)
+    return crank_period(law, update, no_applied, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)
 '''
 
 

@@ -32,7 +32,7 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import _plant_rhs, continuous_steps, sampled_steps
-from smartgym.engine.period import crank_period
+from smartgym.engine.period import crank_period, no_applied
 from smartgym.engine.plant import closed_loop_rhs
 from smartgym.references.extremum_kernels import (
     BRENT_STATE_SIZE,
@@ -188,7 +188,7 @@ def rise_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, 
 @kernel
 def rise_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(rise_control, rise_update, user_force, _plant_rhs,
+    sampled_steps(rise_control, rise_update, no_applied, user_force, _plant_rhs,
                   k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
@@ -197,4 +197,6 @@ def rise_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)
     """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
     :class:`smartgym.runtime.Runtime`: the same law and update as the sampled loop, named here so that it is
     cached."""
-    return crank_period(rise_control, rise_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)
+    return crank_period(
+        rise_control, rise_update, no_applied, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
+    )

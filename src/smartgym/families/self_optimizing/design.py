@@ -125,6 +125,7 @@ class SelfOptimizingController(Controller):
         k.__name__,
         "self_optimizing_control",
         "self_optimizing_update",
+        applied="self_optimizing_applied",
         stage_law="self_optimizing_stage_control",
         advance="self_optimizing_advance",
         n_rk="self_optimizing_n_rk",

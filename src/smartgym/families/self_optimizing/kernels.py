@@ -74,7 +74,7 @@ from smartgym.circle.packed import periodic_eval
 from smartgym.engine.closed_loop import _plant_rhs, linear_rk4_weights, sampled_steps, split_steps
 from smartgym.engine.period import crank_period
 from smartgym.engine.plant import N_PLANT, closed_loop_rhs, closed_loop_stage_rhs
-from smartgym.families.velocity_field.kernels import damping_outputs, dynamic_damping
+from smartgym.families.velocity_field.kernels import damping_outputs, dynamic_damping, flywheel_applied
 from smartgym.machines.kernels import INERTIA_OFFSET, TORQUE_LIMIT
 from smartgym.users.kernels import time_sinusoids, user_force, user_force_given, user_time_part
 
@@ -677,6 +677,15 @@ def self_optimizing_update(cp, q, t, y, o, out, x, xd):
         q[Q_G1_RUN] = max(q[Q_G1_RUN], optimality_gap(cp, q, y, tho, out, grid_scratch_offset(cp, 2 * n_basis)))
 
 
+@kernel
+def self_optimizing_applied(cp, q, y, o, out, command, torque, xd, dt):
+    """The engine's per-period ``applied`` (:mod:`smartgym.engine.closed_loop`): the flywheel of Part I's dynamic
+    damping, which this law keeps (Part II eq. 16), books the torque applied
+    (:func:`smartgym.families.velocity_field.kernels.flywheel_applied`)."""
+    lim = cp[int(cp[MACH_O]) + TORQUE_LIMIT]  # the law's own limit (the anti-windup's)
+    flywheel_applied(y, o + S_V2, cp[M2_], lim, out, command, torque, xd, dt)
+
+
 # -- the engine's loops for this family (smartgym.engine.closed_loop): compiled with its kernels, cached --
 @kernel(inline=True)
 def self_optimizing_n_rk(cp):
@@ -717,7 +726,7 @@ def self_optimizing_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out,
 @kernel
 def self_optimizing_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(self_optimizing_control, self_optimizing_update, user_force, _plant_rhs,
+    sampled_steps(self_optimizing_control, self_optimizing_update, self_optimizing_applied, user_force, _plant_rhs,
                   k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
@@ -726,6 +735,5 @@ def self_optimizing_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, wor
     """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
     :class:`smartgym.runtime.Runtime`: the same law and update as the sampled loop, named here so that it is
     cached."""
-    return crank_period(
-        self_optimizing_control, self_optimizing_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
-    )
+    return crank_period(self_optimizing_control, self_optimizing_update, self_optimizing_applied,
+                        phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)  # fmt: skip

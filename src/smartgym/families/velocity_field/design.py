@@ -76,7 +76,7 @@ class VelocityFieldController(Controller):
     rhs = staticmethod(k.velocity_field_rhs)
     law = staticmethod(k.velocity_field_control)
     update = staticmethod(k.no_update)
-    loop_recipe = LoopRecipe(k.__name__, "velocity_field_control", "no_update")
+    loop_recipe = LoopRecipe(k.__name__, "velocity_field_control", "no_update", applied="velocity_field_applied")
     continuous_loop = staticmethod(k.velocity_field_continuous)
     sampled_loop = staticmethod(k.velocity_field_sampled)
     period = staticmethod(k.velocity_field_period)

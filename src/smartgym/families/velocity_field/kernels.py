@@ -95,6 +95,62 @@ def dynamic_damping(M, dM, V, Vx, Vt, Fd, xd, v2, M2, Ebar, inv2E, gamma, lim):
     return torque, dv2, V2, D11, D12, D22
 
 
+@kernel(inline=True)
+def flywheel_applied(y, i, M2, lim, out, command, torque, xd, dt):
+    """Book in the flywheel ``v2 = y[i]`` the energy the machine really exchanged over the period just stepped,
+    when the torque applied differs from the law's ``command`` or the law clipped its own at ``lim``
+    (:func:`dynamic_damping`); ``out`` holds the law's outputs at the sample (``out[2]`` its dissipated power,
+    ``out[3] = 1/2 M2 v2^2``, ``out[4] = v2``).
+
+    Eq. 35 keeps ``T xd + M2 v2 v2dot = -v_a^T B v_a`` (G and R are skew, D's symmetric part is B, eq. 34): its
+    second row times v2 is this balance, so the flywheel's dynamics *is* its energy's, ``d/dt (1/2 M2 v2^2) =
+    -v_a^T B v_a - T xd``, the power ``-T xd`` the machine gives up to the motor less what B dissipates. The
+    sampled law stepped its state over the period as if the actuator applied its own torque at the held velocity
+    xd; the actuator applied ``torque`` instead, held over the period (a cut the law does not know: the
+    supervisor's rate limit or safe state, the passivity tank, an actuator fault, a torque given by an agent).
+    The balance over the period, with that torque and xd held and the dissipation booked as the ledger books it
+    (``out[2] dt``, :func:`smartgym.engine.closed_loop.sampled_steps`), is then exact:
+
+        ``1/2 M2 v2'^2 = 1/2 M2 v2^2 - (out[2] + torque xd) dt``,  ``v2' = sign(v2) sqrt(2 E' / M2)``
+
+    (v2 = 0 takes the positive root, the side V_d2 > 0 of eq. 14 draws it to). This is the law's own anti-windup,
+    ``M2 v2 dv2 = -(T_a - T) xd dt`` (:func:`dynamic_damping`), in energy over the whole period: it needs no
+    division by v2, and it does not rest on the law's step being accurate. The increment form, the law's step plus
+    ``-(torque - command) xd dt``, is right only to first order in dt, and the law's step is not accurate where a
+    cut leaves the crank past the field: with xd held, eq. 21's coupling alone grows v2 as ``exp(gamma M V_d |xd|
+    t)``, a factor ``e^0.5`` per period at gamma = 20, 40 rad/s, 2 kHz (measured: a Part I flywheel under a trip
+    to zero torque still wound up to 1.6 kJ more than it was given with the increment, none with this).
+
+    ``E' < 0`` when what the period cost the flywheel exceeds what it held: the motor gave more than it held (a
+    rate limit still pushing after the law turned to braking, an agent's torque), or absorbed less than B
+    dissipates (a cut braking torque at a speed far from the field). The flywheel cannot hold negative energy,
+    so it is left empty (v2 = 0, the state nearest in energy); a shortfall the motor gave is energy the cut gave
+    the user, which no controller state held: eq. 7 then rests on the passivity tank (``[safety] passivity =
+    "tank"``), not on the flywheel.
+
+    The law's own clipping is booked here too. Its anti-windup must leave v2 ~ 0 out (it divides by v2), and at
+    v2 = 0 eq. 35 moves v2 by ``D12 xd / M2`` whatever the torque applied: from an empty flywheel, eq. 21's
+    coupling ``gamma R12 = gamma M xd M2 V_d2`` then put 2.5 J in it in one period, with the crank at 24 rad/s
+    against its field (measured: Part I after a 1 s torque_saturation fault at 10 N m, 26 J more than it was
+    given in all; none with the period booked here). With no cut and no clipping (torque == command, |command|
+    < lim) the state is not touched, bit for bit; a non-finite torque or state leaves a non-finite v2 (the
+    supervisor's and the engine's checks report it: nothing hides it)."""
+    if torque == command and abs(command) < lim:
+        return
+    e = out[3] - (out[2] + torque * xd) * dt
+    if e < 0.0:
+        y[i] = 0.0
+    else:
+        y[i] = math.copysign(math.sqrt(2.0 * e / M2), out[4])
+
+
+@kernel
+def velocity_field_applied(cp, q, y, o, out, command, torque, xd, dt):
+    """The engine's per-period ``applied`` (:mod:`smartgym.engine.closed_loop`): the flywheel books the torque
+    applied (:func:`flywheel_applied`)."""
+    flywheel_applied(y, o, cp[1], cp[int(cp[6]) + TORQUE_LIMIT], out, command, torque, xd, dt)
+
+
 @kernel
 def velocity_field_rhs(t, y, dy, mp, up, cp, q, out, full):
     """The continuous closed loop with this law (the engine's ``rhs``): user, law, plant and ledger."""
@@ -163,7 +219,7 @@ def velocity_field_continuous(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, 
 @kernel
 def velocity_field_sampled(k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final):
     """The sampled-data loop of this family (:func:`~smartgym.engine.closed_loop.sampled_steps`)."""
-    sampled_steps(velocity_field_control, no_update, user_force, _plant_rhs,
+    sampled_steps(velocity_field_control, no_update, velocity_field_applied, user_force, _plant_rhs,
                   k0, k1, t0, dt, nsub, y, rec, mp, up, cp, q, out, work, io, final)  # fmt: skip
 
 
@@ -172,6 +228,5 @@ def velocity_field_period(phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work
     """One control period of this family on a measurement (:func:`~smartgym.engine.period.crank_period`), for
     :class:`smartgym.runtime.Runtime`: the same law and update as the sampled loop, named here so that it is
     cached."""
-    return crank_period(
-        velocity_field_control, no_update, phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc
-    )
+    return crank_period(velocity_field_control, no_update, velocity_field_applied,
+                        phase, t, dt, x, xd, f, fresh, y, mp, cp, q, out, work, io, acc)  # fmt: skip

@@ -39,7 +39,7 @@ from smartgym.plugins import CompiledUser, PluginError, PythonUser
 from smartgym.users.base import User
 
 #: bumped when a generated module changes, so that an old generated file is never reused
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 BASES = (CompiledUser, PythonUser)
 PROTOCOL = "force(p, t, x, xd) -> N m"
 PYTHON_PROTOCOL = "force(self, t, x, xd) -> N m"
@@ -296,6 +296,8 @@ def family_loops(recipe, user: PluginUser, family: str):
     mod_name = f"smartgym_user_loops_{_key(umod, recipe)}"
     split = recipe.stage_law is not None
     imports = [f"{recipe.law} as FAMILY_LAW", f"{recipe.update} as FAMILY_UPDATE"]
+    if recipe.applied is not None:
+        imports.append(f"{recipe.applied} as FAMILY_APPLIED")
     if split:
         imports += [f"{recipe.stage_law} as FAMILY_STAGE_LAW", f"{recipe.advance} as FAMILY_ADVANCE",
                     f"{recipe.n_rk} as FAMILY_N_RK"]  # fmt: skip
@@ -320,6 +322,7 @@ def continuous_loop({args}):
 
 from smartgym._jit import kernel
 from smartgym.engine.closed_loop import continuous_steps, sampled_steps, split_steps
+{"" if recipe.applied is not None else "from smartgym.engine.period import no_applied as FAMILY_APPLIED"}
 from smartgym.engine.plant import closed_loop_rhs, closed_loop_stage_rhs
 from {recipe.module} import {", ".join(imports)}
 from {umod} import plant_rhs, time_sinusoids, user_force, user_force_given, user_time_part
@@ -334,7 +337,7 @@ def rhs(t, y, dy, mp, up, cp, q, out, full):
 
 @kernel
 def sampled_loop({args}):
-    sampled_steps(FAMILY_LAW, FAMILY_UPDATE, user_force, plant_rhs, {args})
+    sampled_steps(FAMILY_LAW, FAMILY_UPDATE, FAMILY_APPLIED, user_force, plant_rhs, {args})
 '''
     return generated_module(mod_name, text)
 
