@@ -71,6 +71,16 @@ CASES = {
         ["simulation.duration=2.0", "faults.0.start=0.5", "safety.reset_times=[1.0]", "safety.start_times=[1.2]"],
     ),
     "stale_from_t0": ("crank-safety", ["simulation.duration=0.5", "faults.0.start=0.0", "faults.0.duration=0.1"]),
+    # a rate limit the law is not told of: the flywheel's per-period booking of the applied torque (its family's
+    # ``applied`` kernel) runs in both paths
+    "rate_limited": (
+        "crank-part1",
+        ["simulation.duration=1.0", "safety.torque_limit=30.0", "safety.torque_rate_limit=100.0"],
+    ),
+    "self_optimizing_rate_limited": (
+        "crank-part2",
+        ["simulation.duration=1.0", "safety.torque_limit=30.0", "safety.torque_rate_limit=100.0"],
+    ),
     # the baselines and a plug-in: families from a folder and from outside the package step the same way
     "isokinetic": (str(EXAMPLES / "isokinetic.toml"), ["simulation.duration=1.0"]),
     "isotonic": (str(EXAMPLES / "isotonic.toml"), ["simulation.duration=1.0"]),
@@ -120,6 +130,9 @@ def exercised(case: str, rt: Runtime, traj) -> None:
         assert q[icl.Q_SWITCHES] >= 2 and q[icl.Q_NE] > 0 and q[icl.Q_NM] > 0, "phase switches and both stacks"
     elif case == "safety":
         assert causes[:3] == ["watchdog: no fresh measurement", "reset", "start"], causes
+    elif case.endswith("rate_limited"):
+        steps = np.abs(np.diff(traj.column("motor_torque")))
+        assert np.any(np.isclose(steps, 0.1, rtol=1e-9, atol=0.0)), "the rate limit must cut the command"
     elif case == "stale_from_t0":
         first = events(traj.io)[0]
         assert first["cause"] == "watchdog: no fresh measurement" and first["time"] == pytest.approx(0.006, abs=1e-12)
@@ -290,3 +303,26 @@ def test_readme_example_runs():
     section = text.split("## Stepping a controller", 1)[1]
     code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     exec(compile(code, "README.md", "exec"), {})
+
+
+def test_an_agent_giving_no_torque_leaves_a_pvfc_flywheel_its_energy():
+    """PVFC (Part I eq. 19, no damping B) keeps ``T xd + M2 v2 v2dot = 0`` (eq. 35 with B = 0: G and R are skew):
+    the flywheel gains exactly what the machine gives up through the motor. With Runtime.give(0.0), an agent's
+    torque in place of the law's, the motor applies nothing, so the flywheel's energy must stay what it was, to
+    round-off, while the law goes on asking for torque. Before, the flywheel booked -T xd of the law's command as
+    though it had been applied (the family's ``applied`` kernel now books the torque applied)."""
+    overrides = ["simulation.mode=sampled", "simulation.duration=2.0", "controller.kind=pvfc"]
+    rt = Runtime.from_scenario("crank-part1", overrides)
+    vm = VirtualMachine.from_scenario("crank-part1", overrides)
+    rt.give(0.0)
+    t, x, xd, f = vm.reset()
+    stored, asked = [], []
+    for _ in range(2000):
+        tau = rt.step(t, x, xd, f)
+        assert tau == 0.0
+        stored.append(rt.stored_energy)
+        asked.append(rt._out[0])  # the law's own command, which the given torque replaced
+        t, x, xd, f = vm.advance(tau)
+    stored = np.array(stored)
+    assert np.max(np.abs(asked)) > 1.0  # the law did ask for torque
+    assert np.max(np.abs(stored - stored[0])) <= 1e-11 * stored[0], np.max(np.abs(stored - stored[0]))

@@ -744,3 +744,25 @@ def test_a_non_finite_stored_energy_trips_the_supervisor(tmp_path):
     assert rt.safety_state == 1.0
     assert [e["cause"] for e in events(rt.io)] == ["non-finite controller output"]
     assert events(rt.io)[0]["time"] == pytest.approx(0.05, abs=1e-12)
+
+
+def test_part2s_observer_sees_the_torque_applied_under_a_cut_it_does_not_know():
+    """Part II eq. 11: the force observer's output is F_f = lambda/(s + lambda) F, the user's force filtered (eq. 12,
+    with the NOTES.md erratum, models the machine F = d/dt(M xd) - C xd^2 - T with T the motor's torque). Reference,
+    as test_self_optimizing.test_observer_output_is_the_filtered_user_force: the same filter on the simulated true
+    force, by an adaptive solver. Under a torque_saturation fault the law is not told of (10 N m for 1 s against a
+    42 N m user), an observer fed the law's command is off by the filtered cut (measured before: 16 N m); fed the
+    applied torque (the family's ``applied`` kernel) it keeps to the sampled observer's own error, which holds xd
+    over each period (measured: 0.06 N m with no cut). Tolerance 1% of the force's peak."""
+    from scipy.integrate import solve_ivp
+    from scipy.interpolate import CubicSpline
+
+    d = _stronger_than_the_limit("part2", "sampled")
+    d["faults"] = copy.deepcopy(UNKNOWN_CUTS["torque_saturation"][1])
+    ts = smartgym.simulate(parse_scenario(d)).timeseries
+    assert _binds("torque_saturation", ts)
+    t, F, Ff = ts["t"].to_numpy(), ts["user_force"].to_numpy(), ts["observed_force"].to_numpy()
+    lam = d["controller"]["adaptation"]["observer_rate"]
+    force = CubicSpline(t, F)
+    ref = solve_ivp(lambda s, f: lam * (force(s) - f), (0, t[-1]), [0.0], t_eval=t, rtol=1e-10, atol=1e-10).y[0]
+    assert np.max(np.abs(Ff - ref)) < 1e-2 * np.max(np.abs(F)), np.max(np.abs(Ff - ref))

@@ -679,11 +679,25 @@ def self_optimizing_update(cp, q, t, y, o, out, x, xd):
 
 @kernel
 def self_optimizing_applied(cp, q, y, o, out, command, torque, xd, dt):
-    """The engine's per-period ``applied`` (:mod:`smartgym.engine.closed_loop`): the flywheel of Part I's dynamic
-    damping, which this law keeps (Part II eq. 16), books the torque applied
-    (:func:`smartgym.families.velocity_field.kernels.flywheel_applied`)."""
+    """The engine's per-period ``applied`` (:mod:`smartgym.engine.closed_loop`), on the torque applied over the
+    period just stepped where it differs from the law's ``command`` (a cut the law is not told of):
+
+    - the flywheel of Part I's dynamic damping, which this law keeps (Part II eq. 16), books the energy the machine
+      really exchanged (:func:`smartgym.families.velocity_field.kernels.flywheel_applied`);
+    - the force observer (eq. 12, corrected: ``w' = -lambda w + lambda r``, ``r = T + C xd^2 + lambda M xd``) is a
+      model of the machine, ``F = d/dt(M xd) - C xd^2 - T``, in which T is the torque the motor applied: fed the
+      command, its estimate ``F_f = lambda M xd - w`` is off by the filtered cut, lambda/(s+lambda) (T - T_a)
+      (measured: 16 N m under a 10 N m torque_saturation against a 42 N m user, 0.06 N m with no cut). The law's
+      RK4 step of w is linear in its forcing: ``w_n+1 = a w_n + sum_j b_j lambda r_j`` with ``a = R(-lambda dt)``,
+      RK4's polynomial, and ``sum_j b_j = (1 - a) / lambda`` (a constant forcing's fixed point;
+      :func:`~smartgym.engine.closed_loop.linear_rk4_weights`). With the applied torque held in place of the
+      law's at its four stages, w takes ``(1 - a) (T_a - T)`` more, exact for stage torques equal to the first
+      one's, T = ``command`` (they differ by the law's change over one period: a term of order dt^2)."""
     lim = cp[int(cp[MACH_O]) + TORQUE_LIMIT]  # the law's own limit (the anti-windup's)
     flywheel_applied(y, o + S_V2, cp[M2_], lim, out, command, torque, xd, dt)
+    if torque != command:
+        a = linear_rk4_weights(cp[LAM_OBS], dt, 4)[0]
+        y[o + S_W] += (1.0 - a) * (torque - command)
 
 
 # -- the engine's loops for this family (smartgym.engine.closed_loop): compiled with its kernels, cached --
