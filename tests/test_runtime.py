@@ -75,11 +75,23 @@ CASES = {
     # ``applied`` kernel) runs in both paths
     "rate_limited": (
         "crank-part1",
-        ["simulation.duration=1.0", "safety.torque_limit=30.0", "safety.torque_rate_limit=100.0"],
+        [
+            "simulation.duration=1.0",
+            "safety.torque_limit=30.0",
+            "safety.torque_rate_limit=100.0",
+            "safety.velocity_limit=30.0",
+            "safety.force_range=100.0",
+        ],
     ),
     "self_optimizing_rate_limited": (
         "crank-part2",
-        ["simulation.duration=1.0", "safety.torque_limit=30.0", "safety.torque_rate_limit=100.0"],
+        [
+            "simulation.duration=1.0",
+            "safety.torque_limit=30.0",
+            "safety.torque_rate_limit=100.0",
+            "safety.velocity_limit=30.0",
+            "safety.force_range=100.0",
+        ],
     ),
     # the baselines and a plug-in: families from a folder and from outside the package step the same way
     "isokinetic": (str(EXAMPLES / "isokinetic.toml"), ["simulation.duration=1.0"]),

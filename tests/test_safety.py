@@ -474,17 +474,19 @@ def braking_pvfc(**safety) -> dict:
 
 def test_a_drawn_pvfc_breaks_eq7_sampled_or_clipped_without_the_layer():
     """The PVFC of braking_pvfc, which the loader accepts, is passive in continuous time (Part I Theorem 1: margin
-    > 0) but not sampled: without the layer it gives the braking user more than it held, by 0.35 J with a torque
-    limit of 1 kN m and 0.05 J with the drawn one (30 N m). Its anti-windup knows [safety]'s limit, so the law never
+    > 0) but not sampled: without the layer it gives the braking user more than it held, by 0.098 J with a torque
+    limit of 1 kN m and 0.012 J with the drawn one (30 N m). Its anti-windup knows [safety]'s limit, so the law never
     asks beyond it and nothing is clipped (before, it clipped at the machine's limit only, and the 30 N m run broke
-    eq. 7 by 9.7 J: the flywheel kept the energy of the torque it asked for). With the layer eq. 7 holds in both,
-    to the tolerance."""
+    eq. 7 by 9.7 J: the flywheel kept the energy of the torque it asked for). Until the flywheel booked the torque
+    applied (its family's ``applied`` kernel), the margins were 0.35 J and 0.05 J: the supervisor sends zero torque on
+    the run's first, untrusted sample, and the flywheel had booked the -218 N m the law asked for there at 2.5 rad/s,
+    0.27 J over the first 0.5 ms, as energy received. With the layer eq. 7 holds in both, to the tolerance."""
     d = braking_pvfc()
     c = copy.deepcopy(d)
     c["simulation"]["mode"] = "continuous"
     del c["safety"]
     assert eq7(smartgym.simulate(parse_scenario(c)))[0] > 0.0
-    for limit, broken in ((1e3, -0.1), (30.0, -0.01)):
+    for limit, broken in ((1e3, -0.05), (30.0, -0.01)):
         r = smartgym.simulate(parse_scenario(braking_pvfc(torque_limit=limit)))
         assert r.summary["safety"]["torque_clipped_samples"] == 0
         assert eq7(r)[0] < broken
