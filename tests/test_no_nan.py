@@ -293,3 +293,31 @@ def test_a_saved_time_series_holds_no_nan(safety, tmp_path):
     df = pd.read_parquet(tmp_path / "out" / "timeseries.parquet")
     assert not df.isna().any().any(), df.columns[df.isna().any()].tolist()
     assert ("tank_energy" in df.columns) == (safety is not None)
+
+
+def test_a_controller_whose_stored_energy_is_not_finite_is_stopped_and_the_run_says_so(tmp_path):
+    """A law whose stored energy becomes infinite while its torque stays finite (a virtual store wound up past
+    overflow): the supervisor trips to its safe state on it (engine.safety.actuate, cause "non-finite controller
+    output"), so the plant gets its safe torque, and the run stops at the record's infinite stored energy with one
+    line naming the stop, exit 3 and no output folder. Before, the supervisor let the finite command through and
+    the line blamed the integration step alone."""
+    (tmp_path / "broken_store.py").write_text(
+        "import math\nfrom smartgym.plugins import CompiledController, kernel\n\n\n@kernel\n"
+        "def law(p, t, x, xd, force, y, o, dy, out):\n"
+        "    out[0] = -1.0\n    out[1] = 0.0\n    out[2] = xd\n    out[3] = math.inf if t >= 0.05 else 0.0\n\n\n"
+        "class BrokenStore(CompiledController):\n    law = law\n"
+    )
+    d = {
+        "name": "broken-store",
+        "simulation": {"duration": 0.1, "control_rate": 1000.0, "mode": "sampled"},
+        "machine": {"kind": "constant_inertia", "inertia": 1.0, "xdot0": 1.0},
+        "user": {"kind": "hill", "a": 5.0, "b": 2.0},
+        "controller": {"kind": "plugin", "file": str(tmp_path / "broken_store.py"), "class": "BrokenStore"},
+        "safety": {"torque_limit": 40.0, "velocity_limit": 100.0, "force_range": 50.0},
+    }
+    stop = "the supervisor had stopped the controller at t = 0.05 s: non-finite controller output"
+    with pytest.raises(smartgym.DivergenceError, match=stop):  # compiles the plug-in: the CLI's line is then alone
+        smartgym.simulate(parse_scenario(d))
+    result, out = cli_run(tmp_path, d)
+    assert_one_line(result, 3, "error: simulation: the run diverged: stored_energy became inf at t = 0.05 s", out)
+    assert stop in result.stderr

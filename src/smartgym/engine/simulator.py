@@ -52,16 +52,37 @@ class DivergenceError(RuntimeError):
     recorded quantity that did (``"xdot"``, ``"motor_torque"``..., or a state entry), ``time`` (s) when it was
     first seen (within one recorded sample), ``value`` its value; the message is one line, ending with a fix."""
 
-    def __init__(self, variable: str, time: float, value: float, step: float):
+    def __init__(self, variable: str, time: float, value: float, step: float, note: str = ""):
         self.variable, self.time, self.value, self.step = variable, float(time), float(value), float(step)
+        self.note = note
         super().__init__(
-            f"the run diverged: {variable} became {value} at t = {time:.6g} s; the integration step of "
+            f"the run diverged: {variable} became {value} at t = {time:.6g} s{note}; the integration step of "
             f"{step:.3g} s may be too large for the machine, the user and the gains: try a smaller step "
             "(more simulation.substeps or a higher control_rate) or smaller gains"
         )
 
     def __reduce__(self):  # picklable across worker processes
-        return type(self), (self.variable, self.time, self.value, self.step)
+        return type(self), (self.variable, self.time, self.value, self.step, self.note)
+
+
+def supervisor_note(io: np.ndarray | None) -> str:
+    """What a :class:`DivergenceError` adds when the supervisor had stopped the controller for a non-finite output
+    (:data:`smartgym.engine.safety.BAD_COMMAND`: its torque or its stored energy), its safe torque applied from then
+    on: the plant was safe, the controller was not. Empty otherwise."""
+    from smartgym.engine.safety import BAD_COMMAND, CAUSES, ENABLED, events
+
+    if io is None or io[ENABLED] == 0.0:
+        return ""
+    stops = [e["time"] for e in events(io) if e["cause"] == CAUSES[BAD_COMMAND]]
+    if not stops:
+        return ""
+    return f" (the supervisor had stopped the controller at t = {stops[0]:.6g} s: {CAUSES[BAD_COMMAND]})"
+
+
+def noted(err: DivergenceError, io: np.ndarray | None) -> DivergenceError:
+    """``err`` with :func:`supervisor_note`'s note, when there is one."""
+    note = supervisor_note(io)
+    return DivergenceError(err.variable, err.time, err.value, err.step, note) if note else err
 
 
 #: the recorded columns that are finite in every sound run (the plant, the torques, the ledger): the first
@@ -229,7 +250,7 @@ def run(
             raise DivergenceError(f"a quantity ({type(exc).__name__}: {exc})", k * dt, math.inf, h) from None
         # nan is absorbing: a diverged loop ends its chunk on a non-finite state (a check per chunk, not per step)
         if not np.isfinite(y).all():
-            raise _diverged(y, written, columns, k * dt, k1 * dt, dt, h)
+            raise noted(_diverged(y, written, columns, k * dt, k1 * dt, dt, h), io)
         k = k1
         if k == k_event and k < n_steps:
             ctrl.on_event(k * dt, y, q, measured())
@@ -239,5 +260,5 @@ def run(
     hit = _first_non_finite(rec, columns)
     if hit is not None:
         i, name, value = hit
-        raise DivergenceError(name, i * every * dt, value, h)
+        raise DivergenceError(name, i * every * dt, value, h, supervisor_note(io))
     return Trajectory(columns, rec, y.copy(), q.copy(), io)

@@ -82,7 +82,13 @@ def run(design, plan, progress=None):
     :class:`~smartgym.scenarios.ScenarioError` naming it and the time; a non-finite run a
     :class:`~smartgym.engine.DivergenceError`."""
     from smartgym.engine.safety import make_io
-    from smartgym.engine.simulator import DivergenceError, Trajectory, _first_non_finite, torque_noise_samples
+    from smartgym.engine.simulator import (
+        DivergenceError,
+        Trajectory,
+        _first_non_finite,
+        supervisor_note,
+        torque_noise_samples,
+    )
     from smartgym.runtime import _entry_point
 
     dt = 1.0 / plan.control_rate
@@ -158,9 +164,9 @@ def run(design, plan, progress=None):
     hit = _first_non_finite(rec, columns)
     if hit is not None:
         i, name, value = hit
-        raise DivergenceError(name, i * dt, value, dt / nsub)
+        raise DivergenceError(name, i * dt, value, dt / nsub, supervisor_note(io))
     if not np.isfinite(y).all():
         j = int(np.argmax(~np.isfinite(y)))
-        raise DivergenceError(f"the controller's state z[{j - 5}]", n * dt, float(y[j]), dt / nsub)
+        raise DivergenceError(f"the controller's state z[{j - 5}]", n * dt, float(y[j]), dt / nsub, supervisor_note(io))
     data = rec if every == 1 else np.asfortranarray(rec[::every])
     return Trajectory(columns, data, y, np.zeros(1), io)
