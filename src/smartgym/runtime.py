@@ -189,17 +189,13 @@ class Runtime:
         self.reset()
 
     def _warm_events(self, plan) -> None:
-        """A dry run of the controller's start and first event on copies of its state, so that the kernels they call
-        are compiled (or loaded) now and not inside the loop: Part II's first transition at t = 10 s took 18 ms
-        with its kernels in the cache and 2 s without. A controller's state is explicit (y and q), so the copies
-        keep the runtime's own untouched."""
-        ctrl = self.controller
-        y, q = self._y0.copy(), self._q0.copy()
+        """A dry run of the controller's start and events on copies of its state
+        (:meth:`~smartgym.controllers.base.Controller.warm_events`), so that the kernels they call are compiled (or
+        loaded) now and not inside the loop: Part II's first transition at t = 10 s took 18 ms with its kernels in
+        the cache and 2 s without, its first transition into control 0.7 s. A controller's state is explicit (y and
+        q), so the copies keep the runtime's own untouched."""
         measured = (float(plan.x0), float(plan.xdot0))
-        ctrl.on_start(y, q, measured)
-        t_event = ctrl.next_event(q)
-        if math.isfinite(t_event):
-            ctrl.on_event(max(float(t_event), 0.0), y, q, measured)
+        self.controller.warm_events(self._y0.copy(), self._q0.copy(), measured)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario | str | Path, overrides=()) -> Runtime:

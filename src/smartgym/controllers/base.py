@@ -98,3 +98,13 @@ class Controller:
     def on_event(self, t: float, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
         """An event at t, with the ``measured`` (position, velocity) at t (as :meth:`on_start`); none by
         default."""
+
+    def warm_events(self, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
+        """A dry run of the start and the events on the copies ``y``, ``q`` of the initial state, so that what they
+        call is compiled (or loaded) before a fixed-rate loop starts (:class:`smartgym.runtime.Runtime`), not at
+        its first event. By default the start and the first event; a family whose events take several paths
+        exercises each."""
+        self.on_start(y, q, measured)
+        t_event = self.next_event(q)
+        if math.isfinite(t_event):
+            self.on_event(max(float(t_event), 0.0), y, q, measured)

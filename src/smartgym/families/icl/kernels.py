@@ -86,7 +86,9 @@ E_PMIN, E_SETTLED = 115, 116
 # set when the stack has changed and the period's matrices (E_EXP, E_PHI, E_FB) are not yet those of its G and c:
 # they are computed when the estimator next advances (period_matrices), which is the first use of them
 E_STALE = 117
-EST_SIZE = 118
+#: the stored entry with the largest (Y_i v)^2 (offer_to_stack's step 2), found with E_PMIN in the same pass
+E_RICHEST = 118
+EST_SIZE = 119
 RING_WIDTH = 6  # qd, q, Icos, Iq, IUe, IUm at a sample
 STACK_WIDTH = 6  # Y (5), U
 # scratch: a matrix, its eigenvectors and eigenvalues, a new estimate, the candidate entry, a saved entry, a
@@ -292,14 +294,23 @@ def refresh_estimator(cp, q, oe, ostack, n, gain, og):
 @kernel(inline=True)
 def _least_projection(q, oe, ostack, n):
     """The least ``(Y_i v)^2`` over the stack's n entries, v the eigenvector of lambda_min(G), into E_PMIN (for the
-    bound of :func:`best_swap`). Computed at the first offer after the stack changed, not in the period of the
-    change (the heaviest of a run): the same stack and v give the same bits, and a change undone or followed by
-    another before the next offer costs none."""
+    bound of :func:`best_swap`), and the entry with the largest into E_RICHEST (for step 2 of
+    :func:`offer_to_stack`): one pass for both. Computed with the period's matrices, at the estimator's first
+    advance after the stack changed (:func:`icl_update`), or when needed if that comes first; not in the period
+    of the change (the heaviest of a run), nor in the next offer's, which is a replacement's as often as not (29%
+    of elbow-icl's offers): the same stack and v give the same bits."""
     pmin = math.inf
+    best_p = -1.0
+    richest = -1
     for r in range(n):
         pr = _along_weakest(q, oe, ostack + r * STACK_WIDTH)
-        pmin = min(pmin, pr * pr)
+        p2 = pr * pr
+        pmin = min(pmin, p2)
+        if p2 > best_p:  # the first of equals, as step 2 of offer_to_stack took it from a pass of its own
+            best_p = p2
+            richest = r
     q[oe + E_PMIN] = pmin
+    q[oe + E_RICHEST] = richest
 
 
 @kernel
@@ -539,14 +550,9 @@ def offer_to_stack(cp, q, oe, ostack, count_slot, replaced_slot, reweighted_slot
         q[replaced_slot] += 1.0
     if q[oe + E_SETTLED] != 0.0 or q[oe + E_W] >= cp[LAM_THRESHOLD]:
         return changed  # step 2 found nothing on this very stack (it would not now), or is not needed
-    best = -1
-    best_p = -1.0
-    for r in range(n):
-        pr = _along_weakest(q, oe, ostack + r * STACK_WIDTH)
-        if pr * pr > best_p:
-            best_p = pr * pr
-            best = r
-    row = ostack + best * STACK_WIDTH
+    if q[oe + E_PMIN] < 0.0:  # the stack changed in step 1: one pass gives step 2's entry and best_swap's bound
+        _least_projection(q, oe, ostack, n)
+    row = ostack + int(q[oe + E_RICHEST]) * STACK_WIDTH
     for i in range(STACK_WIDTH):
         q[cand + i] = q[row + i]
     if _swap_in(cp, q, oe, ostack, n, gain, og):
@@ -587,10 +593,14 @@ def icl_update(cp, q, t, y, o, out, x, xd):
     if (not fes) or q[oe + E_W] >= lam:
         if q[oe + E_STALE] != 0.0:
             period_matrices(cp, q, oe, cp[K3], GAMMA_E)
+            if q[oe + E_PMIN] < 0.0 and q[Q_NE] >= cp[N_STACK]:  # a full stack's (best_swap's reader)
+                _least_projection(q, oe, int(cp[O_STACK_E]), int(q[Q_NE]))
         _advance_estimate(q, oe, int(cp[O_SCRATCH]), y, o + S_THE, o + S_AE)
     if fes or q[om + E_W] >= lam:
         if q[om + E_STALE] != 0.0:
             period_matrices(cp, q, om, cp[K4], GAMMA_M)
+            if q[om + E_PMIN] < 0.0 and q[Q_NM] >= cp[N_STACK]:  # a full stack's (best_swap's reader)
+                _least_projection(q, om, int(cp[O_STACK_M]), int(q[Q_NM]))
         _advance_estimate(q, om, int(cp[O_SCRATCH]), y, o + S_THM, o + S_AM)
     for i in range(P):
         y[o + S_AE + i] = 0.0

@@ -12,6 +12,7 @@ of the compiled loop. It never reads the simulated user.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -410,6 +411,25 @@ class SelfOptimizingController(Controller):
             v_mean = float(np.mean(self.optimal_field(q[k.Q_HEADER : k.Q_HEADER + n], q[k.Q_GAIN])(self._grid)))
             q[k.Q_DWELL] = TWO_PI * sup.dwell_turns / v_mean
             q[k.Q_NEXT] = t + q[k.Q_DWELL] + tsp
+
+    def warm_events(self, y: np.ndarray, q: np.ndarray, measured: tuple[float, float]) -> None:
+        """The transition of :meth:`on_event` from each mode, deciding each way, on copies (the base class's
+        reason): out of training the snapshot, its gain and grid, and into control the dwell's mean field; out of
+        control with narrowing, the narrowed bounds' test."""
+        from smartgym.engine.plant import N_PLANT
+
+        self.on_start(y, q, measured)
+        n, th = self.n_params, N_PLANT + k.state_offsets(self.n_params)[3]
+        # a snapshot as a transition out of training leaves one: the initial estimate at the design's gain
+        q[k.Q_HEADER : k.Q_HEADER + n] = q[k.Q_HEADER + n : k.Q_HEADER + 2 * n] = y[th : th + n]
+        q[k.Q_GAIN] = q[k.Q_GAIN_PREV] = self.rho / (self.rho + 1.0)
+        for prev in (k.TRAIN, k.CONTROL):
+            for threshold in (-math.inf, math.inf):  # training again, then control
+                qq, yy = q.copy(), y.copy()
+                qq[k.Q_MODE] = prev
+                qq[k.Q_K] = 1.0
+                sup = dataclasses.replace(self.supervisor, rule="deterministic", threshold=threshold)
+                dataclasses.replace(self, supervisor=sup).on_event(self.training.t_max, yy, qq, measured)
 
     def narrowing_widths(self, theta: np.ndarray) -> tuple[float, float]:
         """(delta_a, delta_b) of the bounds narrowed around the estimate theta (:class:`Bounds`), from its exact
