@@ -30,7 +30,7 @@ def jacobi_eigen(a, oa, n, w, ow, v, ov):
 def jacobi_eigen5(a, oa, w, ow, v, ov):
     """:func:`jacobi_eigen` for n = 5 (the ICL estimators' p), the size a constant of the compiled code: its
     rotations' loops are unrolled and run side by side, with the same operations in the same order, so the
-    same bits (measured: 2.2-2.5x faster on an ICL stack's G, interleaved in one run)."""
+    same bits (measured: 1.45-1.5x faster on a 5 x 5 Gram matrix of 500 rows, interleaved in one run, load 1)."""
     return _jacobi(a, oa, 5, w, ow, v, ov)
 
 
