@@ -76,7 +76,17 @@ def user_time_part(up, t):
     """The part of the user's force that depends on time alone: the effort factor of a Hill user, the
     torque of a random or recorded one (0 for a damper). It holds the sinusoids (16 for a fluctuating effort):
     a loop that evaluates the force several times at one instant (RK4's two middle stages, the last stage
-    and the next step's first) computes it once (:func:`user_force_given`)."""
+    and the next step's first) computes it once (:func:`user_force_given`). A call, for such a loop (the
+    continuous :func:`~smartgym.engine.closed_loop.split_steps`, which inlined it four times: its compilation
+    fell from 35 s to 8.5 s when it became one)."""
+    return _time_part(up, t)
+
+
+@kernel(inline=True)
+def _time_part(up, t):
+    """:func:`user_time_part`, inlined where the force is evaluated whole (:func:`user_force`): there a call per
+    evaluation cost the sampled plant's nine a period (its RK4 stages and the sample) 11% of crank-safety's run
+    (100 s at 1 kHz, best of 20: 0.0785 s as a call, 0.0728 s inlined, 0.0704 s at the end of issue 12)."""
     code = int(up[0])
     if code == AFFINE_HILL or code == EXPONENTIAL_HILL:
         return hill.time_part(up, t)
@@ -111,7 +121,7 @@ def user_force_given(up, e, ang, xd):
 @kernel(inline=True)
 def user_force(up, t, ang, xd):
     """The force (N m) the simulated user applies at time t, position ``ang = angle(x)``, velocity xd."""
-    return user_force_given(up, user_time_part(up, t), ang, xd)
+    return user_force_given(up, _time_part(up, t), ang, xd)
 
 
 @kernel(inline=True)
