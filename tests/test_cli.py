@@ -16,9 +16,9 @@ from click.testing import CliRunner
 
 import smartgym
 import smartgym.cli as cli_module
+from output_contract import check_output
 from smartgym.cli import DEFAULT_SCENARIO, ProgressBar, cli
 
-CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
 SHORT = ("--set", "simulation.duration=1")
 
 GOOD = """
@@ -156,9 +156,7 @@ def test_run_writes_a_valid_folder(runner, in_tmp):
         for ln in result.stderr.splitlines()
     )
     assert json.loads((out / "summary.json").read_text())["duration"] == 2.0
-    if CHECK_OUTPUT.is_file():
-        check = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(out)], capture_output=True, text=True)
-        assert check.returncode == 0, check.stdout + check.stderr
+    check_output(out)
     # a second run replaces a previous smartgym output folder
     again = runner.invoke(cli, ["run", DEFAULT_SCENARIO, *SHORT, "--out", str(out)])
     assert again.exit_code == 0, again.output

@@ -317,7 +317,7 @@ def test_output_contract_in_the_continuous_mode(tmp_path):
     """shared/tools/check_output.py on a continuous run with [safety]: the time series has safety_state and
     tank_energy, the summary a safety section with the layer's settings (its default threshold filled in) and
     tank_min; the saved scenario (defaults resolved) loads and builds again."""
-    from test_outputs import check_output
+    from output_contract import check_output
 
     folder = smartgym.simulate(scenario("kapadia-sec6", 5.0)).save(tmp_path / "tank")
     check_output(folder)

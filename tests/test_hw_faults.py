@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -28,6 +26,7 @@ import pytest
 pytest.importorskip("canopen")
 
 import smartgym
+from output_contract import check_output
 from smartgym.hardware.bus import open_bus
 from smartgym.hardware.cia402 import State
 from smartgym.hardware.drive import CiA402Drive
@@ -42,7 +41,6 @@ SILENCE_LIMIT = 5
 SYNC_TIMEOUT = 0.5  # s: the emulated drive's own watchdog
 SETTINGS = DriveSettings(node_id=9, counts_per_revolution=4096, gear_ratio=10.0, rated_torque=200.0,
                          heartbeat_period=0.05)  # fmt: skip
-CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
 _channels = itertools.count()
 
 
@@ -100,9 +98,7 @@ def _kept(record, emulator, runtime, tmp_path, ended):
     assert np.isfinite(record.x).all() and np.isfinite(record.torque).all()
     out = tmp_path / "record"
     save_record(record, out, {"drive": {"protocol": "cia402", "node_id": 9}}, runtime, runtime.scenario)
-    if CHECK_OUTPUT.is_file():
-        done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(out)], capture_output=True, text=True)
-        assert done.returncode == 0, done.stdout
+    check_output(out)
     return n
 
 
@@ -237,6 +233,4 @@ def test_ctrl_c_in_smartgym_session_is_exit_130_with_the_record_saved(tmp_path, 
     import pandas as pd
 
     assert len(pd.read_parquet(out / "timeseries.parquet")) == K
-    if CHECK_OUTPUT.is_file():
-        done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(out)], capture_output=True, text=True)
-        assert done.returncode == 0, done.stdout
+    check_output(out)

@@ -11,8 +11,6 @@ force measurement: none is sent.
 from __future__ import annotations
 
 import itertools
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +19,7 @@ import pytest
 pytest.importorskip("canopen")
 
 import smartgym
+from output_contract import check_output
 from smartgym.hardware.bus import open_bus
 from smartgym.hardware.cia402 import State
 from smartgym.hardware.drive import CiA402Drive, DriveError
@@ -201,16 +200,6 @@ def test_a_session_on_the_odrive_emulator_runs_its_duration_enabled():
     assert emulator.axis_state == 1  # idle
 
 
-CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
-
-
-def _check_output(folder):
-    if not CHECK_OUTPUT.is_file():
-        pytest.skip("shared/tools/check_output.py is not on this machine")
-    done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(folder)], capture_output=True, text=True)
-    assert done.returncode == 0, done.stdout + done.stderr
-
-
 @pytest.mark.parametrize(
     ("scenario", "force_sensor", "extra"),
     [
@@ -245,7 +234,7 @@ def test_a_sessions_folder_is_a_simulations(tmp_path, scenario, force_sensor, ex
     assert record.ended == "duration"
     out = tmp_path / "record"
     save_record(record, out, {"drive": {"protocol": "cia402", "node_id": 9}}, runtime, runtime.scenario)
-    _check_output(out)
+    check_output(out)
     assert (out / "report.html").is_file() and list((out / "figures").glob("*.png"))
     df = pd.read_parquet(out / "timeseries.parquet")
     assert {"period", "deadline_miss", "drive_state", "fresh"} <= set(df) and len(df) == 250

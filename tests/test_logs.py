@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -14,9 +11,9 @@ import pytest
 from click.testing import CliRunner
 
 import smartgym
+from output_contract import check_output
 from smartgym.cli import cli
 
-CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
 _channels = itertools.count()
 
 
@@ -65,9 +62,7 @@ def test_replaying_a_session_through_its_own_scenario_gives_back_its_torques(ses
     np.testing.assert_array_equal(df["recorded_torque"].to_numpy(), recorded)
     np.testing.assert_allclose(df["motor_torque"].to_numpy(), recorded, rtol=0, atol=1e-12)
     assert json.loads((out / "summary.json").read_text())["replay"]["torque_max_abs_difference"] <= 1e-12
-    if CHECK_OUTPUT.is_file():
-        done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(out)], capture_output=True, text=True)
-        assert done.returncode == 0, done.stdout
+    check_output(out)
 
 
 def test_replaying_a_rise_session_gives_back_its_torques_through_the_force_channel(tmp_path_factory, tmp_path):

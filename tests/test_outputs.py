@@ -3,24 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 import smartgym
+from output_contract import check_output
 from smartgym.reproductions import REPRODUCTIONS
-
-CHECK = Path(__file__).resolve().parents[2] / "shared" / "tools" / "check_output.py"
-
-
-def check_output(*folders: Path) -> None:
-    if not CHECK.is_file():
-        pytest.skip(f"{CHECK} is not on this machine")
-    out = subprocess.run([sys.executable, str(CHECK), *map(str, folders)], capture_output=True, text=True)
-    assert out.returncode == 0, out.stdout + out.stderr
-
 
 #: a 3 s run of the extremum search must still complete experiments for its summary to list them
 #: (a set-point filter this fast breaks eq. 21's sufficient condition: reported, not refused)

@@ -5,8 +5,6 @@ the command line's output folder."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -15,6 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 import smartgym
+from output_contract import check_output
 from smartgym.cli import cli
 from smartgym.scenarios import ScenarioError
 
@@ -22,7 +21,6 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "speed_limit_python.py"
 EXAMPLE_SCENARIO = ROOT / "examples" / "speed_limit_python.toml"
 COMPILED_SCENARIO = ROOT / "examples" / "speed_limit.toml"
-CHECK = Path("/work/shared/tools/check_output.py")
 
 
 def scenario(controller: dict, duration: float = 2.0, mode: str = "sampled", **extra) -> smartgym.Scenario:
@@ -203,16 +201,13 @@ def test_a_law_that_turns_non_finite_midway_is_a_divergence(tmp_path):
 def test_smartgym_run_on_the_python_example_writes_a_valid_output_folder(tmp_path):
     """``smartgym run examples/speed_limit_python.toml`` (a 2 s run) keeps the output contract
     (shared/tools/check_output.py), and its summary is the plug-in family's."""
-    if not CHECK.is_file():
-        pytest.skip(f"{CHECK} is not on this machine")
     out = tmp_path / "out"
     result = CliRunner().invoke(cli, ["run", str(EXAMPLE_SCENARIO), "--out", str(out), "--set",
                                       "simulation.duration=2"])  # fmt: skip
     assert result.exit_code == 0, result.output
     folders = [p.parent for p in out.rglob("summary.json")]
     assert len(folders) == 1
-    check = subprocess.run([sys.executable, str(CHECK), str(folders[0])], capture_output=True, text=True)
-    assert check.returncode == 0, check.stdout + check.stderr
+    check_output(folders[0])
     summary = json.loads((folders[0] / "summary.json").read_text())
     assert summary["plugin"]["name"] == "speed_limit_python.py:SpeedLimitPython" and summary["passivity"]["passive"]
 

@@ -17,11 +17,11 @@ import pandas as pd
 import pytest
 import tomli_w
 
+from output_contract import check_output
 from smartgym.results import Result, figures, save_result
 from smartgym.results.report import glance_items, render_report
 from smartgym.results.save import FIGURES_DIR, is_output_folder
 
-CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DURATION = 12.0
 N = 400
@@ -184,8 +184,7 @@ def test_report_self_contained(saved):
 
 def test_check_output_accepts_folder(saved):
     _, outdir = saved
-    proc = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(outdir)], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
+    check_output(outdir)
 
 
 def test_failure_mid_save_leaves_nothing(tmp_path, monkeypatch):

@@ -303,7 +303,7 @@ def test_bad_safety_tables_are_refused_with_their_key(edit, key):
 def test_output_contract_with_safety(tmp_path):
     """shared/tools/check_output.py: with [safety] or [[faults]] the time series has safety_state and the summary
     a safety section."""
-    from test_outputs import check_output
+    from output_contract import check_output
 
     fault = dict(kind="nan", signal="velocity", start=START, duration=0.005)
     folder = smartgym.simulate(scenario("crank-part2", [fault])).save(tmp_path / "safe")
