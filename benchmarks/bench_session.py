@@ -20,14 +20,10 @@ channel, TPDO3).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import random
-import signal
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -39,31 +35,13 @@ DRIVE = ('[drive]\nprotocol = "cia402"\nnode_id = 9\ncounts_per_revolution = 409
          'rated_torque = 200.0\nheartbeat_period = 0.05\nforce_sensor = "{force}"\n')  # fmt: skip
 
 
-@contextlib.contextmanager
 def emulator(scenario: Path, channel: str, overrides):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "smartgym.hardware.emulator", str(scenario), "--bus", "udp_multicast", "--channel",
-           channel, "--watchdog", "0.5", "--duration", "900", "--realtime",
-           *[a for o in overrides for a in ("--set", o)]]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        deadline = time.monotonic() + 300
-        line = ""
-        while time.monotonic() < deadline and proc.poll() is None:
-            line = proc.stdout.readline()
-            if line.startswith("ready"):
-                break
-        if not line.startswith("ready"):
-            raise RuntimeError(f"the emulator did not start: {proc.stderr.read() if proc.poll() else line}")
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10)
+    """The emulated drive in its own process (:func:`smartgym.hardware.emulator.launched`), realtime if granted."""
+    from smartgym.hardware.emulator import launched
+
+    args = [str(scenario), "--bus", "udp_multicast", "--channel", channel, "--watchdog", "0.5", "--duration", "900",
+            "--realtime", *[a for o in overrides for a in ("--set", o)]]  # fmt: skip
+    return launched(args, ready_within=300.0, path=[SRC])
 
 
 def offline_velocity(scenario: Path, overrides, record, rad_per_count: float) -> np.ndarray:

@@ -12,11 +12,8 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import random
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -27,9 +24,11 @@ pytest.importorskip("canopen")
 pytest.importorskip("msgpack")
 
 import smartgym
+from output_contract import check_output
 from smartgym.hardware.bus import open_bus
 from smartgym.hardware.cia402 import State
 from smartgym.hardware.drive import CiA402Drive, ODriveDrive
+from smartgym.hardware.emulator import launched
 from smartgym.hardware.units import DriveSettings
 
 SRC = Path(smartgym.__file__).resolve().parent.parent
@@ -45,41 +44,13 @@ def _channel() -> str:
 
 @contextlib.contextmanager
 def emulator(settings: DriveSettings, channel: str, *extra: str):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "smartgym.hardware.emulator", "crank-part1", "--protocol", settings.protocol,
-           "--bus", "udp_multicast", "--channel", channel, "--node", str(settings.node_id),
-           "--counts-per-revolution", str(settings.counts_per_revolution), "--gear-ratio", str(settings.gear_ratio),
-           "--rated-torque", str(settings.rated_torque), "--heartbeat-period", str(settings.heartbeat_period),
-           "--duration", "300", *extra]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        deadline = time.monotonic() + READY_WITHIN
-        line = ""
-        while time.monotonic() < deadline and proc.poll() is None:
-            line = proc.stdout.readline()
-            if line.startswith("ready"):
-                break
-        assert line.startswith("ready"), f"the emulator did not start: {proc.stderr.read() if proc.poll() else line}"
+    args = ["crank-part1", "--protocol", settings.protocol, "--bus", "udp_multicast", "--channel", channel,
+            "--node", str(settings.node_id), "--counts-per-revolution", str(settings.counts_per_revolution),
+            "--gear-ratio", str(settings.gear_ratio), "--rated-torque", str(settings.rated_torque),
+            "--heartbeat-period", str(settings.heartbeat_period), "--duration", "300", *extra]  # fmt: skip
+    with launched(args, ready_within=READY_WITHIN, path=[SRC]) as proc:
         yield proc
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10)
-        assert proc.returncode is not None
-
-
-CHECK_OUTPUT = Path("/work/shared/tools/check_output.py")
-
-
-def _check_output(folder):
-    if not CHECK_OUTPUT.is_file():
-        pytest.skip("shared/tools/check_output.py is not on this machine")
-    done = subprocess.run([sys.executable, str(CHECK_OUTPUT), str(folder)], capture_output=True, text=True)
-    assert done.returncode == 0, done.stdout + done.stderr
+    assert proc.returncode is not None
 
 
 def _cycle(drive, torque, n=1, timeout=0.05):
@@ -153,28 +124,9 @@ def test_a_lost_host_stops_the_emulated_drive_by_its_own_watchdog():
             drive.close()
 
 
-@contextlib.contextmanager
 def drive_sim(args: list[str]):
     """``python -m smartgym drive-sim ...`` in its own process, stopped as :func:`emulator` stops its."""
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC), os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, "-m", "smartgym", "drive-sim", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
-    try:
-        deadline, line = time.monotonic() + READY_WITHIN, ""
-        while time.monotonic() < deadline and proc.poll() is None:
-            line = proc.stdout.readline()
-            if line.startswith("ready"):
-                break
-        assert line.startswith("ready"), f"drive-sim did not start: {proc.stderr.read() if proc.poll() else line}"
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10)
+    return launched(["-m", "smartgym", "drive-sim", *args], ready_within=READY_WITHIN, path=[SRC])
 
 
 def test_drive_sim_takes_the_scenarios_drive_table(tmp_path):
@@ -321,7 +273,7 @@ def test_smartgym_session_writes_its_record_against_drive_sim(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["timing"]) == {"rate", "period_p99_us", "jitter_p99_us", "deadline_misses"}
     assert summary["ended"] == "duration" and summary["drive"] == {"protocol": "cia402", "node_id": 13}
-    _check_output(out)  # a simulation's folder: figures and report too
+    check_output(out)  # a simulation's folder: figures and report too
 
 
 @pytest.mark.parametrize(
@@ -378,4 +330,4 @@ def test_a_fault_ends_smartgym_session_with_exit_3_and_the_record_saved(tmp_path
     df = pd.read_parquet(out / "timeseries.parquet")
     assert 0 < len(df) < 150 and df.drive_state.iloc[-1] == int(State.FAULT)
     assert json.loads((out / "summary.json").read_text())["ended"].startswith("drive tripped")
-    _check_output(out)  # complete: its scenario.toml runs as long as the record
+    check_output(out)  # complete: its scenario.toml runs as long as the record

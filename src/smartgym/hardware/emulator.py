@@ -35,8 +35,13 @@ ODrive turns); ``"late"`` the answer to the next SYNC (CiA 402) or the next enco
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import signal
 import struct
+import subprocess
+import sys
 import threading
 import time
 
@@ -45,7 +50,7 @@ from smartgym.hardware import odrive as odc
 from smartgym.hardware.cia402 import Command, State
 from smartgym.hardware.units import DriveSettings
 
-__all__ = ["FAULT_KINDS", "CiA402Emulator", "ODriveEmulator"]
+__all__ = ["FAULT_KINDS", "CiA402Emulator", "ODriveEmulator", "launched"]
 
 FAULT_KINDS = ("fault", "silence", "heartbeat", "torque_limit", "encoder_jump", "late")
 _CYCLE_PERIOD, _CONSUMER_HEARTBEAT = od.CYCLE_PERIOD, od.CONSUMER_HEARTBEAT
@@ -482,6 +487,39 @@ def serve(scenario, *, protocol=None, bus="udp_multicast", channel=None, node=No
         done.wait(duration)
     finally:
         emulator.close()
+
+
+@contextlib.contextmanager
+def launched(args, *, ready_within: float = 240.0, path=()):
+    """``python -m smartgym.hardware.emulator ARGS`` (or any ``python ARGS`` that prints a ``ready`` line, e.g.
+    ``["-m", "smartgym", "drive-sim", ...]`` when ``args`` starts with ``-m``) in a process of its own, for a test
+    or a benchmark on the bus: yielded (a ``subprocess.Popen``) once it prints its ``ready`` line, then stopped on
+    leaving the block whatever happens (SIGTERM, killed after 10 s), so that no emulator outlives its user.
+    ``path`` folders go first on its PYTHONPATH (a source tree not installed). A process that is not ready within
+    ``ready_within`` s (a fresh interpreter imports smartgym and loads or compiles the virtual machine) is a
+    RuntimeError with what it printed on stderr."""
+    argv = list(args) if list(args)[:1] == ["-m"] else ["-m", "smartgym.hardware.emulator", *args]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([*map(str, path), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.Popen([sys.executable, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)  # fmt: skip
+    try:
+        deadline, line = time.monotonic() + ready_within, ""
+        while time.monotonic() < deadline and proc.poll() is None:
+            line = proc.stdout.readline()
+            if line.startswith("ready"):
+                break
+        if not line.startswith("ready"):
+            said = proc.stderr.read() if proc.poll() is not None else line
+            raise RuntimeError(f"{' '.join(argv)} did not start: {said}")
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
 
 
 def main(argv=None) -> int:
