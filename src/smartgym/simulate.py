@@ -42,11 +42,16 @@ def run_plan(plan: Plan, progress: Callable[[float], None] | None = None):
     )
 
 
-def simulate(scenario: Scenario | str, progress: Callable[[float], None] | None = None) -> Result:
-    """Run a scenario (a :class:`Scenario` or the path of a TOML file) and summarize it."""
+def simulate(
+    scenario: Scenario | str, progress: Callable[[float], None] | None = None, *, plan: Plan | None = None
+) -> Result:
+    """Run a scenario (a :class:`Scenario` or the path of a TOML file) and summarize it. ``plan``: the scenario's
+    plan built already (:func:`smartgym.build.build`), for a caller that also reads it (a study's row: its user);
+    a plan runs once."""
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    plan = build(scenario)
+    if plan is None:
+        plan = build(scenario)
     # before the run: its record is taken at the output rate, which output.record_rate must divide
     decimation.check_record_rate(scenario.data.get("output") or {}, _record_rate(plan))
     traj = run_plan(plan, progress)

@@ -78,7 +78,10 @@ def event_times(df, faults: Iterable[Mapping[str, Any]] = (), summary: Mapping[s
     times = [t[:1], t[-1:]]
     for name in EVENT_COLUMNS:
         if name in df.columns:
-            i = _changes(df[name].to_numpy())
+            column = df[name]
+            # a categorical changes where its codes do (its values as strings cost a Python object per sample)
+            values = column.cat.codes.to_numpy() if str(column.dtype) == "category" else column.to_numpy()
+            i = _changes(values)
             times += [t[i], t[np.maximum(i - 1, 0)]]
     for f in faults:
         start = float(f.get("start", 0.0))

@@ -86,10 +86,12 @@ def current_scale(user, df) -> np.ndarray | float:
     effort = getattr(user, "effort", None)
     if effort is None or effort.kind == "fluctuating":
         return 1.0
-    from smartgym.users.kernels import effort_factor
+    from smartgym.users.effort import effort_factors
 
-    packed = user.effort_array()
-    return np.array([effort_factor(packed, float(t)) for t in df["t"].to_numpy(float)])
+    t = np.ascontiguousarray(df["t"].to_numpy(float))
+    factors = np.empty_like(t)
+    effort_factors(np.asarray(user.effort_array(), float), t, factors)
+    return factors
 
 
 def case_row(case, result, user, wall_s: float, attempts: int) -> dict[str, Any]:

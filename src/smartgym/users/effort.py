@@ -119,6 +119,13 @@ def effort_factor(up, t):
     return 1.0
 
 
+@kernel
+def effort_factors(up, t, out):
+    """:func:`effort_factor` at every time of ``t`` into ``out`` (a record's samples, judged after the run)."""
+    for i in range(t.shape[0]):
+        out[i] = effort_factor(up, t[i])
+
+
 @kernel(inline=True)
 def _sets_factor(up, o, t):
     """``level`` within a work bout, 0 in a rest, before the first set and after the last (the tail at o: work,

@@ -28,7 +28,10 @@ def mode_names(column) -> pd.Categorical:
         ValueError: for a value that is neither one of the kernel's codes nor one of the names.
     """
     values = pd.Series(column)
-    if values.dtype.kind in "biuf":
+    dtype = values.dtype
+    if isinstance(dtype, pd.CategoricalDtype) and tuple(dtype.categories) == MODE_NAMES:
+        return values.array  # named already (the summary names the column once, then reads it several times)
+    if dtype.kind in "biuf":
         from smartgym.families.self_optimizing.kernels import CONTROL, TRAIN  # numeric codes: the kernel's
 
         codes = values.to_numpy(dtype=float)
