@@ -172,6 +172,24 @@ def test_a_parameter_the_scenario_refuses_is_named_with_its_case(parameter, key)
     assert e.value.key == f'population.parameters."{key}"' and "case part2/u00000/r00" in str(e.value)
 
 
+@pytest.mark.parametrize(
+    "setting, key",
+    [
+        ('"controller.gamma" = -1.0', 'controller[0].set."controller.gamma"'),
+        ('"controller.no_such_key" = 1.0', 'controller[0].set."controller.no_such_key"'),
+    ],
+)
+def test_a_setting_the_scenario_refuses_is_named_as_the_study_file_writes_it(setting, key):
+    """A [[controller]] entry's ``set`` that its scenario refuses is named by the entry's index in the file (the
+    schema's ``controller[i]``, as every other refusal of an entry), and by the setting, not by the entry's name."""
+    text = STUDY.replace("{sampler}", "lhs").replace(
+        '"simulation.duration" = 30.0', f'"simulation.duration" = 30.0, {setting}'
+    )
+    with pytest.raises(ScenarioError) as e:
+        check(parse_study(text))
+    assert e.value.key == key and "case part2/u00000/r00" in str(e.value)
+
+
 def test_an_override_can_set_an_arrays_item():
     """`--set user.a.cos.0=40` sets the first cosine coefficient, and only it (the study's parameters use it)."""
     from smartgym.scenarios.loader import builtin_path, load_scenario

@@ -10,7 +10,6 @@ import textwrap
 import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -103,13 +102,55 @@ def test_a_study_runs_every_case_and_records_the_failures(tmp_path):
     assert failed.reason.str.contains("ZeroDivisionError").all() and failed.reason.str.contains("t = 0.05").all()
     assert ok.passive.all() and (ok.passivity_margin_J > 0).all() and (ok.mean_power_W > 0).all()
     assert ok["p.user.a.cos.0"].between(15.0, 25.0).all() and ok["s.passivity.margin"].notna().all()
-    numbers = df.select_dtypes("number")
-    assert not np.isnan(numbers.to_numpy(dtype=float)[df.status.to_numpy() == "ok"][:, :10]).any()
+    # no NaN in the files (the loaded frame's nullable dtypes would hide one as a missing value): every float
+    # column of every part, read by pyarrow itself
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    floats = {}
+    for part in (tmp_path / "out" / "results").rglob("*.parquet"):
+        table = pq.read_table(part)
+        floats[part.parent.name] = [n for n, t in zip(table.column_names, table.schema.types, strict=True)
+                                    if pa.types.is_floating(t)]  # fmt: skip
+        assert not any(pc.any(pc.is_nan(table[n])).as_py() for n in floats[part.parent.name]), part
+    assert len(floats["controller=damping"]) > 10
     assert (tmp_path / "out" / "study.toml").read_text() == text
     # compacted: one part per controller, so that any Parquet reader of the folder sees every row, one schema each
     assert sorted(len(list(p.glob("part-*.parquet"))) for p in (tmp_path / "out" / "results").iterdir()) == [1, 1]
     raw = pd.read_parquet(tmp_path / "out" / "results")
     assert len(raw) == 8 and set(raw.controller.astype(str)) == {"damping", "raises"}
+
+
+def test_kept_time_series_are_those_smartgym_run_writes(tmp_path):
+    """``[study] timeseries = true``: each finished case has its series, the rows and values of the
+    timeseries.parquet that ``smartgym run`` writes for the case's scenario (61 s: past the full-rate span, so
+    thinned to the auto rate outside events), with its case_id; a failed case has none; a resumed study adds none
+    twice."""
+    from smartgym.results.save import save_result
+    from smartgym.simulate import simulate
+    from smartgym.studies.cases import cases
+
+    text, _ = make(tmp_path, size=2, duration=61.0)
+    text = text.replace("seed = 11\n", "seed = 11\ntimeseries = true\n")
+    study = parse_study(text, tmp_path)
+    run_study(study, tmp_path / "out", text=text)
+    run_study(study, tmp_path / "out", text=text)  # nothing left to run: nothing written again
+    every = dataset.load_series(tmp_path / "out")
+    assert set(every.controller) == {"damping"} and every.case_id.nunique() == 2
+    for case in cases(study):
+        if case.controller.name != "damping":
+            with pytest.raises(FileNotFoundError, match="no time series"):
+                dataset.load_series(tmp_path / "out", case.id)
+            continue
+        kept = dataset.load_series(tmp_path / "out", case.id)
+        folder = save_result(simulate(case.scenario), tmp_path / case.id.replace("/", "-"))
+        alone = pd.read_parquet(folder / "timeseries.parquet")
+        assert len(alone) < 61_000 / 5  # thinned
+        assert (kept.case_id == case.id).all()
+        pd.testing.assert_frame_equal(kept.drop(columns="case_id"), alone)
+        pd.testing.assert_frame_equal(every[every.case_id == case.id].drop(columns=["case_id", "controller"])
+                                      .reset_index(drop=True), alone)  # fmt: skip
 
 
 def test_the_process_backend_gives_the_dataset_of_the_inline_one(tmp_path):

@@ -76,14 +76,25 @@ class Case:
 
     def _study_key(self, scenario_key: str) -> str:
         for k, _ in self.values:
-            if scenario_key == k or scenario_key.startswith(k + ".") or k.startswith(scenario_key + "."):
+            if _related(scenario_key, k):
                 return f'population.parameters."{k}"'
-        return f"controller[{self.controller.name}].set"
+        from smartgym.studies.schema import setting_key
+
+        for item in self.controller.overrides:
+            k = item.split("=", 1)[0]
+            if _related(scenario_key, k):
+                return setting_key(self.controller.index, k)
+        return f"controller[{self.controller.index}].scenario"  # the entry's scenario itself, as its settings leave it
 
     @property
     def digest(self) -> str:
         """A hash of the resolved scenario: what a resumed study compares to know a stored case is this one."""
         return hashlib.sha256(self.scenario.to_toml().encode()).hexdigest()[:16]
+
+
+def _related(a: str, b: str) -> bool:
+    """True if dotted key a is b, inside it, or holds it (a refusal of ``user.a`` concerns ``user.a.cos.0``)."""
+    return a == b or a.startswith(b + ".") or b.startswith(a + ".")
 
 
 def cases(study: Study) -> Iterator[Case]:

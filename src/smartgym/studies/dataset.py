@@ -3,9 +3,12 @@
 Layout (``DIR``): ``study.toml`` (the study file as given), ``study.resolved.toml`` (the same, its paths made
 absolute), ``results/controller=<name>/part-<k>.parquet`` (hive
 partitioning: pandas, pyarrow, R's arrow and MATLAB's parquetDatastore read the folder, the partition as a
-column). Each part is written to a temporary name and renamed, so a part is whole or absent whatever kills the
-study; a case is finished when its row is in a part. :func:`finished` reads them back, one row per case (the first,
-should a case appear twice), so a resumed study runs only the cases that are not there.
+column), and with ``[study] timeseries = true`` ``timeseries/controller=<name>/u<user>-r<replicate>.parquet``, each
+case's record thinned as ``smartgym run`` thins its timeseries.parquet, with a ``case_id`` column
+(:func:`load_series`). A case's series is written before its row: a case with a row has its series. Each part is
+written to a temporary name and renamed, so a part is whole or absent whatever kills the study; a case is finished
+when its row is in a part. :func:`finished` reads them back, one row per case (the first, should a case appear
+twice), so a resumed study runs only the cases that are not there.
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ from pathlib import Path
 import pandas as pd
 
 RESULTS = "results"
+#: each case's thinned time series, when the study keeps them (``[study] timeseries = true``)
+SERIES = "timeseries"
 STUDY_FILE = "study.toml"
 #: the study file with its paths made absolute (its scenario files, its users' table): what the report reads, from
 #: any working directory
@@ -42,6 +47,48 @@ def write_part(out: Path, controller: str, rows: list[dict]) -> Path:
     pq.write_table(table, tmp)
     os.replace(tmp, folder / name)
     return folder / name
+
+
+def series_path(out: Path, case_id: str) -> Path:
+    """Where the time series of case ``<controller>/u<user>/r<replicate>`` is kept."""
+    controller, rest = case_id.split("/", 1)
+    return Path(out) / SERIES / f"controller={controller}" / f"{rest.replace('/', '-')}.parquet"
+
+
+def write_series(out: Path, case_id: str, series: pd.DataFrame) -> Path:
+    """Write a case's thinned time series (its ``case_id`` first), atomically; a case run again replaces it."""
+    path = series_path(out, case_id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frame = series.reset_index(drop=True)
+    frame.insert(0, "case_id", pd.Categorical([case_id] * len(frame)))
+    tmp = path.parent / f".{path.name}.tmp"
+    frame.to_parquet(tmp, engine="pyarrow", index=False)
+    os.replace(tmp, path)
+    return path
+
+
+def load_series(out: Path, case_id: str | None = None, controller: str | None = None) -> pd.DataFrame:
+    """The kept time series: one case's (``case_id``), one controller's, or every case's (then a ``controller``
+    column says whose; the controllers' columns unified, missing where a controller records none)."""
+    root = Path(out) / SERIES
+    if case_id is not None:
+        path = series_path(out, case_id)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: case {case_id} has no time series (the study keeps them with "
+                                    "[study] timeseries = true; is the case finished?)")  # fmt: skip
+        return pd.read_parquet(path)
+    folders = [root / f"controller={controller}"] if controller is not None else sorted(root.glob("controller=*"))
+    frames = []
+    for folder in folders:
+        for path in sorted(folder.glob("*.parquet")):
+            frame = pd.read_parquet(path)
+            frame.insert(1, "controller", folder.name.split("=", 1)[1])
+            frames.append(frame)
+    if not frames:
+        return pd.DataFrame(columns=["case_id", "controller", "t"])
+    frame = pd.concat(frames, ignore_index=True)
+    frame["case_id"] = frame["case_id"].astype("category")
+    return frame
 
 
 #: the columns whose type does not depend on the values a part happens to hold (a part whose cases all failed has

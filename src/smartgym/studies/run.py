@@ -11,11 +11,14 @@ On Dask (the ``[dask]`` extra): each case is a task; a worker that dies is repla
 again once (``distributed.scheduler.allowed-failures = 1``), then recorded as failed. The same seeds give the same
 rows on every backend.
 
-Not built yet: the thinned time series per case, the league report.
+With ``[study] timeseries = true`` each case's record, thinned as ``smartgym run`` thins its timeseries.parquet,
+is written beside its row (:func:`smartgym.studies.dataset.write_series`); otherwise a case's record is dropped
+with its run, and only its row is kept: the memory a study holds does not grow with its size.
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -30,26 +33,31 @@ from smartgym.studies.metrics import case_row, failed_row
 ATTEMPTS = 2
 
 
-def run_case(case: Case, attempts: int = 1) -> dict:
-    """Run one case and return its row: ``status = "ok"``, or ``"failed"`` with the reason (never raises for the
-    case's own failure)."""
+def run_case(case: Case, attempts: int = 1, timeseries: bool = False) -> tuple[dict, object]:
+    """Run one case: its row (``status = "ok"``, or ``"failed"`` with the reason: never raises for the case's own
+    failure) and, with ``timeseries``, its record thinned as ``smartgym run`` would keep it (None otherwise, or for
+    a failed case). Nothing else of the run outlives it: the full-rate record is dropped with the result."""
     t0 = time.perf_counter()
     try:
         from smartgym.build import build
         from smartgym.simulate import simulate
 
         scenario = case.scenario
-        result = simulate(scenario)
-        user = build(scenario).loop.user
-        return case_row(case, result, user, time.perf_counter() - t0, attempts)
+        plan = build(scenario)
+        result = simulate(scenario, plan=plan)
+        row = case_row(case, result, plan.loop.user, time.perf_counter() - t0, attempts)
+        if not timeseries:
+            return row, None
+        series = result.timeseries if result.kept is None else result.timeseries.iloc[result.kept]
+        return row, series.copy()
     except ScenarioError as e:
-        return failed_row(case, f"refused: {e}", attempts, time.perf_counter() - t0)
+        return failed_row(case, f"refused: {e}", attempts, time.perf_counter() - t0), None
     except Exception as e:  # a divergence, a plug-in's exception: recorded, the study goes on
-        return failed_row(case, f"{type(e).__name__}: {e}", attempts, time.perf_counter() - t0)
+        return failed_row(case, f"{type(e).__name__}: {e}", attempts, time.perf_counter() - t0), None
 
 
-def _run_task(task: list[tuple[Case, int]]) -> list[dict]:
-    return [run_case(case, attempts) for case, attempts in task]
+def _run_task(task: list[tuple[Case, int]], timeseries: bool = False) -> list[tuple[dict, object]]:
+    return [run_case(case, attempts, timeseries) for case, attempts in task]
 
 
 @dataclass
@@ -108,7 +116,11 @@ def run_study(
             tmp.replace(out / name)
     state = {"done": total - len(todo), "failed": 0, "t0": time.perf_counter(), "ran": 0}
 
-    def record(rows: list[dict]) -> None:
+    def record(outcomes: list[tuple[dict, object]]) -> None:
+        rows = [row for row, _ in outcomes]
+        for row, series in outcomes:  # before the row: a case with a row has its series
+            if series is not None:
+                dataset.write_series(out, row["case_id"], series)
         by: dict[str, list[dict]] = {}
         for r in rows:
             by.setdefault(r["controller"], []).append(r)
@@ -123,13 +135,14 @@ def run_study(
             progress(Progress(state["done"], state["failed"], total, left / rate if rate > 0 else None))
 
     try:
+        keep = study.timeseries
         if client is not None:
-            _on_dask(todo, client, record)
+            _on_dask(todo, client, record, keep)
         elif workers <= 1:
             for case in todo:
-                record([run_case(case)])
+                record([run_case(case, timeseries=keep)])
         else:
-            _on_processes(todo, workers, record)
+            _on_processes(todo, workers, record, keep)
     finally:
         if client is not None:
             client.close()
@@ -139,7 +152,7 @@ def run_study(
     return Progress(state["done"], state["failed"], total, 0.0)
 
 
-def _on_processes(todo: Iterable[Case], workers: int, record: Callable[[list[dict]], None]) -> None:
+def _on_processes(todo: Iterable[Case], workers: int, record: Callable[[list], None], keep: bool = False) -> None:
     """Run the cases on pools of ``workers`` processes (spawned: a clean interpreter each, numba's cache shared on
     disk), at most one case per worker in flight. A pool that breaks (a worker died) took the cases that were
     running with it, and which of them killed it is not known: each is run again alone, in a pool of its own, so
@@ -150,14 +163,14 @@ def _on_processes(todo: Iterable[Case], workers: int, record: Callable[[list[dic
     alone: deque = deque()
     while queue or alone:
         if queue:
-            alone.extend((case, attempts + 1) for case, attempts in _pool_round(queue, workers, record))
+            alone.extend((case, attempts + 1) for case, attempts in _pool_round(queue, workers, record, keep))
         else:
-            for case, attempts in _pool_round(deque([alone.popleft()]), 1, record):
-                record([failed_row(case, f"the worker process died while running it, alone too ({attempts} runs)",
-                                   attempts)])  # fmt: skip
+            for case, attempts in _pool_round(deque([alone.popleft()]), 1, record, keep):
+                record([(failed_row(case, f"the worker process died while running it, alone too ({attempts} runs)",
+                                    attempts), None)])  # fmt: skip
 
 
-def _pool_round(queue, workers: int, record: Callable[[list[dict]], None]) -> list[tuple[Case, int]]:
+def _pool_round(queue, workers: int, record: Callable[[list], None], keep: bool) -> list[tuple[Case, int]]:
     """Run cases from ``queue`` on one pool until it is empty or the pool breaks; returns the cases that were
     running when it broke (the others stay in ``queue``)."""
     import multiprocessing as mp
@@ -172,7 +185,7 @@ def _pool_round(queue, workers: int, record: Callable[[list[dict]], None]) -> li
             while queue and not broken and len(running) < workers:
                 item = queue.popleft()
                 try:
-                    running[pool.submit(_run_task, [item])] = item
+                    running[pool.submit(_run_task, [item], keep)] = item
                 except BrokenProcessPool:
                     queue.appendleft(item)
                     broken = True
@@ -187,6 +200,10 @@ def _pool_round(queue, workers: int, record: Callable[[list[dict]], None]) -> li
                     lost.append(item)
                     broken = True
 
+
+#: Dask tasks submitted ahead per worker thread: enough that a worker never waits for the client, few enough that
+#: a study of any size holds a bounded number of results
+IN_FLIGHT = 2
 
 #: how long to wait for a Dask scheduler before the study is refused (s)
 CONNECT_TIMEOUT = 10.0
@@ -213,19 +230,33 @@ def _dask_client(scheduler: str, workers: int):
              "give a running scheduler's address (tcp://host:8786), or 'local'")  # fmt: skip
 
 
-def _on_dask(todo: Iterable[Case], client, record: Callable[[list[dict]], None]) -> None:
+def _on_dask(todo: Iterable[Case], client, record: Callable[[list], None], keep: bool = False) -> None:
     """Run the cases as Dask tasks, recording each row as its task ends; a task whose worker died twice
-    (``KilledWorker``) is recorded as failed."""
+    (``KilledWorker``) is recorded as failed. At most :data:`IN_FLIGHT` tasks per worker thread are submitted at
+    a time, and each is released once recorded: the scheduler's and the client's memory stay bounded whatever the
+    study's size (a task's result, a row or a thinned series, lives until it is written)."""
     from distributed import as_completed
 
-    items = {}
-    for case in todo:
-        f = client.submit(_run_task, [(case, 1)], key=f"smartgym-case-{case.digest}-{case.id}", pure=False)
-        items[f] = case
-    for f in as_completed(list(items)):
-        case = items[f]
+    threads = max(1, sum(client.nthreads().values()))
+    pending = iter(todo)
+    items: dict = {}
+
+    def submit(n: int) -> list:
+        futures = []
+        for case in itertools.islice(pending, n):
+            f = client.submit(_run_task, [(case, 1)], keep, key=f"smartgym-case-{case.digest}-{case.id}", pure=False)
+            items[f] = case
+            futures.append(f)
+        return futures
+
+    running = as_completed(submit(IN_FLIGHT * threads))
+    for f in running:
+        case = items.pop(f)
         try:
             record(f.result())
         except Exception as e:  # KilledWorker: the worker died under it, twice
-            record([failed_row(case, f"the worker process died while running it ({type(e).__name__}: {e})",
-                               ATTEMPTS)])  # fmt: skip
+            record([(failed_row(case, f"the worker process died while running it ({type(e).__name__}: {e})",
+                                ATTEMPTS), None)])  # fmt: skip
+        f.release()
+        for g in submit(1):
+            running.add(g)

@@ -8,6 +8,7 @@ types and error style (:class:`smartgym.scenarios.ScenarioError` naming the offe
     description = "..."        # optional
     seed = 7                   # the population's and the cases' seeds derive from it
     replicates = 2             # seeds per (controller, user): the variability's, the noise's
+    timeseries = false         # true: also each case's thinned time series (timeseries/), not only its row
 
     [[controller]]             # one entry of the league, at least one
     name = "part2"             # unique
@@ -46,6 +47,7 @@ from smartgym.scenarios.schema import (
     OPTIONAL,
     POSITIVE,
     ArrayOf,
+    Boolean,
     Choice,
     Context,
     Field,
@@ -117,6 +119,7 @@ class ControllerEntry:
     name: str
     scenario: str
     overrides: tuple[str, ...]
+    index: int = 0  # its place among the [[controller]] entries (the study's keys name it so)
 
 
 @dataclass(frozen=True)
@@ -141,6 +144,7 @@ class Study:
     population: Population
     source: Path | None
     base_dir: Path
+    timeseries: bool = False
 
 
 class _Distribution(FieldType):
@@ -250,6 +254,16 @@ SCHEMA = Table(
                     Field("description", String(), "", "What the study asks.", ""),
                     Field("seed", Integer(ge=0), "1", "The seed every user's and case's seed derives from.", 0),
                     Field("replicates", Integer(ge=1, le=MAX_REPLICATES), "1", "Seeds per (controller, user).", 1),
+                    Field(
+                        "timeseries",
+                        Boolean(),
+                        "",
+                        "Also keep each case's time series, thinned as `smartgym run` thins timeseries.parquet "
+                        "(the case's `output.record_rate`, 'auto' by default: every sample near an event, the rest "
+                        "at the auto rate), one Parquet file per case under timeseries/. Off: a row per case only, "
+                        "no record outlives its case's summary.",
+                        False,
+                    ),
                 )
             ),
             "",
@@ -321,6 +335,11 @@ def parse_study(text_or_dict: str | Mapping, base_dir: str | Path | None = None,
     return _study(data, base, source)
 
 
+def setting_key(index: int, key: str) -> str:
+    """The study file's name of entry ``index``'s setting ``key`` (``controller[0].set."user.a"``)."""
+    return f'controller[{index}].set."{key}"'
+
+
 def _study(data: dict, base: Path, source: Path | None) -> Study:
     from smartgym.scenarios.loader import builtin_names
 
@@ -338,8 +357,8 @@ def _study(data: dict, base: Path, source: Path | None) -> Study:
                 fail(f"controller[{i}].scenario", f"neither a built-in scenario nor a file: {show(scenario, 80)}",
                      f"give one of {', '.join(builtin_names())}, or a path relative to {base}")  # fmt: skip
             scenario = str(p.resolve())
-        overrides = tuple(f"{k}={_toml_value(v, f'controller[{i}].set.{k}')}" for k, v in c["set"].items())
-        entries.append(ControllerEntry(c["name"], scenario, overrides))
+        overrides = tuple(f"{k}={_toml_value(v, setting_key(i, k))}" for k, v in c["set"].items())
+        entries.append(ControllerEntry(c["name"], scenario, overrides, i))
     pop = data["population"]
     params = []
     for key, spec in pop["parameters"].items():
@@ -383,7 +402,7 @@ def _study(data: dict, base: Path, source: Path | None) -> Study:
             )
     s = data["study"]
     return Study(s["name"], s["description"], int(s["seed"]), int(s["replicates"]), tuple(entries),
-                 Population(size, sampler, tuple(params), table), source, base)  # fmt: skip
+                 Population(size, sampler, tuple(params), table), source, base, bool(s["timeseries"]))  # fmt: skip
 
 
 def resolved_text(text: str, study: Study) -> str:
