@@ -85,3 +85,17 @@ def test_the_league_renders_in_a_browser(league, browser):  # noqa: F811
     assert sizes and all(w > 100 for w in sizes)
     browser.phone()
     assert browser.overflow() == 0
+
+
+def test_the_markdown_league_holds_the_datasets_counts_and_means(league):
+    """league.md: a row per controller with its cases (3 each: the damping controller's finished, the plug-in's
+    failed), and per metric the mean over the finished cases, as pandas computes it from the dataset."""
+    from smartgym.studies import dataset
+
+    df = dataset.load(league.parent)
+    text = (league / "league.md").read_text()
+    assert "| damping | 3 | 3 | 0 |" in text and "| raises | 3 | 0 | 3 |" in text
+    ok = df[df.status == "ok"]
+    section = text.split("## mean power (W), higher is better", 1)[1].split("\n## ", 1)[0]
+    row = next(line for line in section.splitlines() if line.startswith("| 1 | damping |"))
+    assert float(row.split("|")[4]) == pytest.approx(float(ok.mean_power_W.mean()), rel=5e-4)

@@ -166,6 +166,23 @@ def family_of(kind: str) -> Family:
     return _REGISTRY.of_kind(kind)
 
 
+def family_hook(kind: str | None, part: str):
+    """The part ``part`` of the family of controller kind ``kind``, or None: no such hook, or a kind no family
+    registers now (e.g. a plug-in no longer installed). What a family's summary or final state holds is read by the
+    family."""
+    try:
+        return family_of(str(kind)).load(part)
+    except KeyError:
+        return None
+
+
+def time_in_training(kind: str | None, summary) -> float | None:
+    """The time (s) the run's controller spent training, as its family reads its own summary
+    (``Family.training_time``); None: not recorded."""
+    hook = family_hook(kind, "training_time")
+    return None if hook is None else hook(summary)
+
+
 def controller_kinds() -> list[str]:
     """Every valid ``controller.kind``, in the order of the families."""
     return _REGISTRY.kinds()

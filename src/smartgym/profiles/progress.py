@@ -206,7 +206,7 @@ def _rho(scenario_toml: str) -> float:
 
 def gather(store, user_id: str) -> Progress:
     """The report's data for ``user_id`` (:class:`~smartgym.profiles.store.UnknownUser` if none)."""
-    from smartgym.results.compare import time_in_training
+    from smartgym.families.registry import time_in_training
 
     user = store.user(user_id)  # the store's reads, not its access dump (export): arrays stay arrays
     x = np.linspace(0.0, 2 * math.pi, GRID, endpoint=False)

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from smartgym.families.registry import family_hook, time_in_training
 from smartgym.results import pages
 from smartgym.results.integrate import cumulative_trapezoid
 from smartgym.results.load import LoadError, load_result
@@ -121,24 +122,6 @@ def _kind(r: Result) -> str:
     return str(r.scenario.data.get("controller", {}).get("kind", ""))
 
 
-def _hook(kind: str | None, part: str):
-    """The family part ``part`` of the controller kind (None: no such hook, or a kind no family registers now,
-    e.g. a plug-in no longer installed): what a family's summary or final state holds is read by the family."""
-    from smartgym.families.registry import family_of
-
-    try:
-        return family_of(str(kind)).load(part)
-    except KeyError:
-        return None
-
-
-def time_in_training(kind: str | None, summary: Mapping[str, Any]) -> float | None:
-    """The time (s) the run's controller spent training, as its family reads its own summary
-    (``Family.training_time``); None: not recorded."""
-    hook = _hook(kind, "training_time")
-    return None if hook is None else hook(summary)
-
-
 def _union(rows: Sequence[tuple[str, str, list[str]]], values: Sequence[Mapping[tuple[str, str], str]]):
     """One row per (label, unit) any run has, in order of first appearance, "not recorded" for a run without it;
     a (label, unit) that is already a row (the duration) is not repeated."""
@@ -197,7 +180,7 @@ def _identified(r: Result) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     curves`, Part II eq. 9, V* by Part I eq. 6 with the scenario's rho); None when the family identifies none."""
     from smartgym.profiles.progress import GRID, curves
 
-    hook = _hook(_kind(r), "profile")
+    hook = family_hook(_kind(r), "profile")
     surface = None if hook is None else hook(r)
     if surface is None:
         return None

@@ -96,7 +96,7 @@ def current_scale(user, df) -> np.ndarray | float:
 
 def case_row(case, result, user, wall_s: float, attempts: int) -> dict[str, Any]:
     """The row of a case that ran (``user``: its user model, for the optimality gap)."""
-    from smartgym.results.compare import time_in_training
+    from smartgym.families.registry import time_in_training
 
     s = result.summary
     ex = s.get("exercise") or {}

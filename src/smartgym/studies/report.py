@@ -1,4 +1,5 @@
-"""The league of a study (issue 17 item 2): ``smartgym study report DIR`` writes ``DIR/report/league.html``.
+"""The league of a study (issue 17 item 2): ``smartgym study report DIR`` writes ``DIR/report/league.html`` (and
+the ranking as Markdown, ``league.md``).
 
 - **Ranking per metric** (:data:`smartgym.studies.metrics.LEAGUE`): each controller's mean over its finished cases
   with a 95% confidence interval (the bootstrap percentile interval of the mean, Efron & Tibshirani 1993 ch. 13,
@@ -26,6 +27,8 @@ from smartgym.studies import dataset
 from smartgym.studies.metrics import LEAGUE
 
 INDEX = "league.html"
+#: the ranking as Markdown tables (for a paper's notes, a README, the docs' worked example)
+MARKDOWN = "league.md"
 REPORT = "report"
 #: the bootstrap's resamples and seed (the confidence intervals are the same on every run of the report)
 RESAMPLES = 2000
@@ -68,6 +71,24 @@ def ranking(df: pd.DataFrame) -> list[dict]:
         out.append({"metric": col, "label": label, "unit": unit, "better": better,
                     "rows": [(k, *r) for k, r in zip(ranks, rows, strict=True)]})  # fmt: skip
     return out
+
+
+def ranking_markdown(study, df: pd.DataFrame) -> str:
+    """The ranking (:func:`ranking`) as Markdown: one table per metric, a column per figure, and how many cases
+    finished and failed per controller."""
+    lines = [f"# League: {study.name}", ""]
+    if study.description:
+        lines += [study.description, ""]
+    lines += ["| controller | cases | finished | failed |", "|---|---:|---:|---:|"]
+    for controller, group in df.groupby("controller", observed=True):
+        ok = int((group["status"] == "ok").sum())
+        lines.append(f"| {controller} | {len(group)} | {ok} | {len(group) - ok} |")
+    for r in ranking(df):
+        unit = f" ({r['unit']})" if r["unit"] != "1" else ""
+        lines += ["", f"## {r['label']}{unit}, {r['better']} is better", "",
+                  "| rank | controller | cases | mean | 95% interval |", "|---:|---|---:|---:|---|"]  # fmt: skip
+        lines += [f"| {k} | {c} | {n} | {_num(m)} | {_num(lo)} .. {_num(hi)} |" for k, c, n, m, lo, hi in r["rows"]]
+    return "\n".join(lines) + "\n"
 
 
 def _num(x: float) -> str:
@@ -166,14 +187,15 @@ def write_report(out: Path, report: Path | None = None) -> Path:
                         f"<td>{pages.esc(what)}</td><td>{pages.esc(user)}</td></tr>\n")  # fmt: skip
         html.append("</table></div>\n")
         body.append("".join(html))
+    files[MARKDOWN] = ranking_markdown(study, df)
     files[INDEX] = pages.page(f"League: {study.name}", f"{len(study.controllers)} controllers on "
                               f"{study.population.size} virtual users", "".join(body))  # fmt: skip
     return _write(report, files)
 
 
 def _ours(name: str) -> bool:
-    """A file this report writes: the page, its PNGs, the cases' scenarios."""
-    return name == INDEX or name.endswith(".png") or (name.startswith("case-") and name.endswith(".toml"))
+    """A file this report writes: the page, its Markdown ranking, its PNGs, the cases' scenarios."""
+    return name in (INDEX, MARKDOWN) or name.endswith(".png") or (name.startswith("case-") and name.endswith(".toml"))
 
 
 def _check_report_folder(folder: Path) -> None:
