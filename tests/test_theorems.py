@@ -175,3 +175,18 @@ def test_theorem1_summary_from_a_subnormal_start():
     t1 = r.summary["theorem1"]
     assert 0.0 < r.summary["passivity"]["initial_stored_energy"] < 1e-300
     assert t1["energy_drift_relative"] == math.inf
+
+
+def test_theorem2_bound_below_float_range_is_violated_without_a_warning():
+    """An error that does not decay, over a run long enough that e0 exp(-zeta t / 2) underflows (zeta = 1, t up to
+    2000 s: exp(-1000) < 1e-308): the bound is violated by more than any float (ratio inf, bound_holds False), and the
+    summary says so without a RuntimeWarning on the user's terminal."""
+    import warnings
+
+    from smartgym.results.summary import decay
+
+    t = np.linspace(0.0, 2000.0, 20001)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        out = decay(t, np.ones_like(t), 1.0)
+    assert out["worst_ratio_to_bound"] == float("inf") and out["bound_holds"] is False

@@ -72,7 +72,8 @@ def decay(t, error_norm, zeta) -> dict:
     out["measured_rate"] = float(-math.log(max(error_norm[k], 1e-300) / e0) / (t[k] - t[0]))
     live = error_norm > ERROR_FLOOR
     bound = e0 * np.exp(-0.5 * zeta * (t[live] - t[0]))
-    ratio = error_norm[live] / bound
+    with np.errstate(divide="ignore", over="ignore"):  # a bound below 1e-308 (long runs) is violated: ratio inf
+        ratio = error_norm[live] / bound
     out["worst_ratio_to_bound"] = float(ratio.max()) if ratio.size else 0.0
     out["bound_holds"] = bool(out["worst_ratio_to_bound"] <= 1.0 + 1e-6)
     return out
