@@ -6,9 +6,11 @@ The columns, every one a number, a boolean, a string or missing (None), never Na
   ``status`` ("ok" or "failed"), ``reason`` (why it failed), ``attempts``, ``wall_s`` (its run's wall time);
 - the user: ``p.<dotted key>``, the population's values;
 - the league's metrics (:data:`LEAGUE`): the exercise of issue 10 (``work_kJ``, ``mean_power_W``,
-  ``peak_power_W``, ``cadence_rpm``, ``time_in_zone_s``), the passivity margin (J) and whether the run was passive,
-  the safety events, the time in training (as the controller's family reads its summary), and the optimality gap
-  against the user's V* (:func:`power_gap`);
+  ``peak_power_W``, ``cadence_rpm``, ``time_in_zone_s``), the passivity margin (J: Part I eq. 7's
+  ``min_t int_0^t F xd + c^2``, which depends on the energy the machine starts with, so the league ranks the share
+  of passive runs instead) and whether the run was passive, the safety events, the time in training (as the
+  controller's family reads its summary), the optimality gap against the user's V* (:func:`power_gap`), and the
+  tracking errors of the summary (the crank's velocity error e1 against its reference, the elbow's position error);
 - the controller's own figures: every finite scalar of its summary, ``s.<dotted path>``.
 """
 
@@ -27,9 +29,13 @@ LEAGUE = (
     ("work_kJ", "work", "kJ", "higher"),
     ("time_in_zone_s", "time within 5% of V*", "s", "higher"),
     ("time_in_training_s", "time in training", "s", "lower"),
-    ("passivity_margin_J", "passivity margin", "J", "higher"),
+    ("passive", "share of passive runs", "1", "higher"),
     ("safety_events", "safety events", "1", "lower"),
+    ("s.tracking.e1_rms", "velocity tracking error, RMS (crank)", "rad/s", "lower"),
+    ("s.tracking.position_error_deg.rms", "position tracking error, RMS (elbow)", "deg", "lower"),
 )
+#: league metrics that are a yes or no per case: their mean is a share, and they have no distribution to draw
+SHARES = ("passive",)
 
 #: how deep into a summary the controller's own figures are taken (deeper: arrays' worth of detail)
 DEPTH = 4

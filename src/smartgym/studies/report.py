@@ -24,7 +24,7 @@ import pandas as pd
 
 from smartgym.results import pages
 from smartgym.studies import dataset
-from smartgym.studies.metrics import LEAGUE
+from smartgym.studies.metrics import LEAGUE, SHARES
 
 INDEX = "league.html"
 #: the ranking as Markdown tables (for a paper's notes, a README, the docs' worked example)
@@ -153,7 +153,7 @@ def write_report(out: Path, report: Path | None = None) -> Path:
                                       for k, c, n, m, lo, hi in r["rows"]]))  # fmt: skip
     body.append("<h2>Distributions</h2>\n")
     for col, label, unit, _ in LEAGUE:
-        if col in df:
+        if col in df and col not in SHARES:
             data = _figure(df, col, label, unit)
             if data is not None:
                 files[f"{col}.png"] = data
