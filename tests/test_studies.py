@@ -250,3 +250,24 @@ def test_the_power_gap_is_zero_for_a_user_at_their_current_best(effort):
     v = a / (2.0 * b)
     df = pd.DataFrame({"t": np.linspace(0.0, 10.0, 2001), "x": x, "xdot": v, "user_force": e * (a - b * v)})
     assert power_gap(user, df) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_worked_example_study_is_valid_and_its_crank_controllers_meet_the_same_people():
+    """examples/studies/league.toml (docs/studies.md's worked example): every one of its 1,200 cases validates, and
+    the five crank entries give user k the same person (user table) on the same machine (where it starts aside) for
+    the same time, whatever the entry's own scenario held: a league compares controllers, not users."""
+    from pathlib import Path
+
+    from smartgym.studies.schema import load_study
+
+    study = load_study(Path(__file__).resolve().parents[1] / "examples" / "studies" / "league.toml")
+    assert check(study) == 6 * 200
+    by_user: dict = {}
+    for case in cases(study):
+        if case.user < 3 and case.controller.name != "allen-icl":
+            data = case.scenario.data
+            machine = {k: v for k, v in data["machine"].items() if k not in ("x0", "xdot0")}  # the start, not it
+            by_user.setdefault(case.user, []).append((data["user"], machine, data["simulation"]["duration"]))
+    for k, seen in by_user.items():
+        assert len(seen) == 5 and all(s == seen[0] for s in seen[1:]), k
+    assert by_user[0][0][0] != by_user[1][0][0]  # and two users are two people
