@@ -8,11 +8,12 @@ settings) x a population of virtual users (distributions over the user's paramet
   error style (:class:`smartgym.scenarios.ScenarioError` naming the key);
 - :mod:`smartgym.studies.population`: the users, a pure function of the population table and the study's seed;
 - :mod:`smartgym.studies.cases`: the cases, each a validated scenario that ``smartgym run`` runs alone, with an id
-  and a seed that do not depend on the order or the backend.
-
+  and a seed that do not depend on the order or the backend;
 - :mod:`smartgym.studies.run`: the cases not yet finished, on this process, local processes or Dask;
-- :mod:`smartgym.studies.dataset`: one row per case (:mod:`smartgym.studies.metrics`) in a Parquet dataset;
-- :mod:`smartgym.studies.report`: the league.
+- :mod:`smartgym.studies.dataset`: one row per case (:mod:`smartgym.studies.metrics`) in a Parquet dataset, and the
+  thinned time series when the study keeps them;
+- :mod:`smartgym.studies.report`: the league (HTML and Markdown).
 
-Not built yet: the thinned time series per case, the worked example study, the speed targets (docs/studies.md).
+The worked example is examples/studies/league.toml (docs/studies.md). Not met: the speed target of 1,000 users x
+300 s of crank-part2 within 5 minutes on two cores (358 s: the cases' compiled loop, benchmarks/README.md).
 """
