@@ -267,3 +267,26 @@ def test_a_worker_that_dies_is_retried_once_then_recorded_as_failed(tmp_path, ba
     assert final.done == final.total == 2 and final.failed == 1
     assert df.loc["damping", "status"] == "ok"
     assert df.loc["raises", "status"] == "failed" and "worker process died" in df.loc["raises", "reason"]
+
+
+def test_on_dask_the_study_keeps_a_bounded_window_of_tasks(tmp_path):
+    """On a scheduler of one worker thread, the study never has more than IN_FLIGHT tasks per thread on the
+    scheduler (one more while a released one is being forgotten), whatever the study's size: its results, rows or
+    thinned series, live until they are written, not until the study ends. All 12 cases still finish."""
+    from distributed import Client, LocalCluster
+
+    from smartgym.studies.run import IN_FLIGHT
+
+    text, _ = make(tmp_path, size=6)
+    study = parse_study(text, tmp_path)
+    seen = []
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with Client(cluster) as watcher:
+
+            def count(progress):
+                seen.append(watcher.run_on_scheduler(
+                    lambda dask_scheduler: sum(str(k).startswith("smartgym-case-") for k in dask_scheduler.tasks)))  # fmt: skip
+
+            final = run_study(study, tmp_path / "out", text=text, scheduler=cluster.scheduler_address, progress=count)
+    assert final.done == final.total == 12 and len(seen) == 12
+    assert max(seen) <= IN_FLIGHT + 1 and max(seen) >= 1

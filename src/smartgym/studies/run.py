@@ -232,24 +232,26 @@ def _dask_client(scheduler: str, workers: int):
 
 def _on_dask(todo: Iterable[Case], client, record: Callable[[list], None], keep: bool = False) -> None:
     """Run the cases as Dask tasks, recording each row as its task ends; a task whose worker died twice
-    (``KilledWorker``) is recorded as failed. At most :data:`IN_FLIGHT` tasks per worker thread are submitted at
-    a time, and each is released once recorded: the scheduler's and the client's memory stay bounded whatever the
-    study's size (a task's result, a row or a thinned series, lives until it is written)."""
+    (``KilledWorker``) is recorded as failed. At most :data:`IN_FLIGHT` tasks per worker thread (the cluster's
+    threads now, counted again as each task ends) are submitted at a time, and each is released once recorded: the
+    scheduler's and the client's memory stay bounded whatever the study's size (a task's result, a row or a thinned
+    series, lives until it is written)."""
     from distributed import as_completed
 
-    threads = max(1, sum(client.nthreads().values()))
     pending = iter(todo)
     items: dict = {}
 
-    def submit(n: int) -> list:
+    def top_up() -> list:
+        # the window follows the cluster: a scheduler whose workers join later (an autoscaling one) gets more
+        want = IN_FLIGHT * max(1, sum(client.nthreads().values())) - len(items)
         futures = []
-        for case in itertools.islice(pending, n):
+        for case in itertools.islice(pending, max(0, want)):
             f = client.submit(_run_task, [(case, 1)], keep, key=f"smartgym-case-{case.digest}-{case.id}", pure=False)
             items[f] = case
             futures.append(f)
         return futures
 
-    running = as_completed(submit(IN_FLIGHT * threads))
+    running = as_completed(top_up())
     for f in running:
         case = items.pop(f)
         try:
@@ -258,5 +260,5 @@ def _on_dask(todo: Iterable[Case], client, record: Callable[[list], None], keep:
             record([(failed_row(case, f"the worker process died while running it ({type(e).__name__}: {e})",
                                 ATTEMPTS), None)])  # fmt: skip
         f.release()
-        for g in submit(1):
+        for g in top_up():
             running.add(g)
