@@ -252,6 +252,28 @@ def test_the_power_gap_is_zero_for_a_user_at_their_current_best(effort):
     assert power_gap(user, df) == pytest.approx(0.0, abs=1e-9)
 
 
+def test_the_power_gap_follows_a_fluctuating_effort_too():
+    """crank-part2's user, whose effort wanders within 3%: pedalling at V*(x) = a(x)/2b(x) (Part I eq. 6) with the
+    force the user model itself gives there at each instant (``User.force``, the effort included) is the best that
+    user can give at that instant: a gap of 0, whatever the effort's kind (judged against the effort's mean, 1, it
+    would be the wander's weighted mean, not 0)."""
+    import pandas as pd
+
+    from smartgym.build import build
+    from smartgym.scenarios.loader import builtin_path, load_scenario
+    from smartgym.studies.metrics import power_gap
+
+    user = build(load_scenario(builtin_path("crank-part2"))).loop.user
+    t = np.linspace(0.0, 60.0, 3001)
+    x = 4.0 * t
+    a = 36.0 + 6.0 * np.cos(x) + 3.0 * np.sin(x)  # crank-part2's [user]
+    b = 4.0 + 0.3 * np.cos(x)
+    v = a / (2.0 * b)
+    f = np.array([user.force(ti, xi, vi) for ti, xi, vi in zip(t, x, v, strict=True)])
+    df = pd.DataFrame({"t": t, "x": x, "xdot": v, "user_force": f})
+    assert power_gap(user, df) == pytest.approx(0.0, abs=1e-9)
+
+
 def test_the_worked_example_study_is_valid_and_its_crank_controllers_meet_the_same_people():
     """examples/studies/league.toml (docs/studies.md's worked example): every one of its 1,200 cases validates, and
     the five crank entries give user k the same person (user table) on the same machine (where it starts aside) for

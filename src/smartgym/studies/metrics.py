@@ -81,16 +81,15 @@ def power_gap(user, df) -> float | None:
 
 def current_scale(user, df) -> np.ndarray | float:
     """The user's current surface over the fresh one, at each sample: a fatiguing user's own scale (its M_A, the
-    truth Part II judges by: :func:`smartgym.families.self_optimizing.metrics.truth_scale`), a step's or a decay's
-    effort factor, 1 for no effort change or an effort that only fluctuates around 1. V* does not move with it
-    (Part I eq. 6 does not see a factor), the best power does."""
+    truth Part II judges by: :func:`smartgym.families.self_optimizing.metrics.truth_scale`), otherwise the effort's
+    factor (a step, a decay, sets, a fluctuation: :func:`smartgym.users.effort.effort_factors`, whatever its kind),
+    1 for no effort. V* does not move with it (Part I eq. 6 does not see a factor), the best power does."""
     from smartgym.families.self_optimizing.metrics import truth_scale
 
     scale = truth_scale(user, df)
     if scale is not None:
         return scale
-    effort = getattr(user, "effort", None)
-    if effort is None or effort.kind == "fluctuating":
+    if getattr(user, "effort", None) is None:
         return 1.0
     from smartgym.users.effort import effort_factors
 
