@@ -153,6 +153,18 @@ def test_kept_time_series_are_those_smartgym_run_writes(tmp_path):
                                       .reset_index(drop=True), alone)  # fmt: skip
 
 
+def test_a_study_resumed_with_time_series_on_a_folder_run_without_them_is_refused(tmp_path):
+    """Run without time series, then the same study asking for them on the same folder: the finished cases have
+    none, and "a case with a row has its series" would not hold; refused naming study.timeseries, nothing run."""
+    text, _ = make(tmp_path, size=1)
+    run_study(parse_study(text, tmp_path), tmp_path / "out", text=text)
+    parts = sorted((tmp_path / "out").rglob("*.parquet"))
+    with_series = text.replace("seed = 11\n", "seed = 11\ntimeseries = true\n")
+    with pytest.raises(ScenarioError) as e:
+        run_study(parse_study(with_series, tmp_path), tmp_path / "out", text=with_series)
+    assert e.value.key == "study.timeseries" and sorted((tmp_path / "out").rglob("*.parquet")) == parts
+
+
 def test_the_process_backend_gives_the_dataset_of_the_inline_one(tmp_path):
     """Two spawned worker processes and this process run the same cases with the same seeds: the same rows, bit
     for bit (the wall time aside)."""

@@ -74,8 +74,8 @@ def ranking(df: pd.DataFrame) -> list[dict]:
 
 
 def ranking_markdown(study, df: pd.DataFrame) -> str:
-    """The ranking (:func:`ranking`) as Markdown: one table per metric, a column per figure, and how many cases
-    finished and failed per controller."""
+    """The ranking (:func:`ranking`) as Markdown: how many cases finished and failed per controller, then one table
+    per metric, a row per controller."""
     lines = [f"# League: {study.name}", ""]
     if study.description:
         lines += [study.description, ""]

@@ -88,6 +88,13 @@ def prepare(study, out: Path) -> list[Case]:
         if case.id in done and done[case.id] not in (None, case.digest):
             fail("--out", f"{out} holds case {case.id} of another version of the study (its scenario changed)",
                  "give a new folder, or restore the study file that made it")  # fmt: skip
+    if study.timeseries and done:
+        stored = dataset.load(out)
+        ran = stored.loc[stored["status"] == "ok", "case_id"]  # a failed case has no series, by design
+        bare = sorted(i for i in ran if not dataset.series_path(out, i).is_file())
+        if bare:
+            fail("study.timeseries", f"{out} holds {len(bare)} finished case(s) without a time series, e.g. {bare[0]} "
+                 "(run before the study kept them)", "give a new folder, or set timeseries = false")  # fmt: skip
     return [c for c in all_cases if c.id not in done]
 
 
