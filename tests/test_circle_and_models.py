@@ -147,6 +147,29 @@ def test_fluctuating_effort():
         assert np.all(np.abs(f / f_h - 1.0) <= 0.05) and np.std(f / f_h) > 0.005
 
 
+def test_effort_factors_of_a_record_follow_the_fluctuation():
+    """A record's effort factors (the power gap's current surface, smartgym.studies.metrics) are the fluctuation's
+    closed form ``1 + A sum_k w_k sin(2 pi f_k t + phi_k)`` at every sample: along a 1 kHz record of 300 s (its
+    sinusoids turned sample by sample, resynchronized every 1000), across a change of spacing and a gap, and on
+    a record of one sample."""
+    from smartgym.users.effort import effort_factors
+
+    a, b = P.constant(20.0), P.constant(4.0)
+    eff = Effort("fluctuating", amplitude=0.05, bandwidth=0.5, components=16, seed=5)
+    freqs, phases, weights = eff.tail().reshape(3, 16)
+    up = np.asarray(AffineHillUser(a, b, eff).effort_array(), float)
+    records = (
+        np.arange(300_001) / 1000.0,
+        np.concatenate([np.arange(2500) / 1000.0, 2.5 + np.arange(700) / 100.0, [40.0, 41.5, 41.75]]),
+        np.array([7.25]),
+    )
+    for t in records:
+        out = np.empty_like(t)
+        effort_factors(up, t, out)
+        expected = 1.0 + 0.05 * np.sin(2 * np.pi * np.outer(t, freqs) + phases) @ weights
+        np.testing.assert_allclose(out, expected, rtol=0.0, atol=1e-12)
+
+
 def test_non_hill_users():
     """A damper brakes, F = -c xd; a random force stays within its amplitude; a record replays linearly."""
     assert DamperUser(2.0).force(0.0, 0.0, 3.0) == -6.0

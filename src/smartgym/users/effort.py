@@ -28,7 +28,7 @@ from smartgym.scenarios.schema import (
     Number,
     Ref,
 )
-from smartgym.users.sines import sine_sum, sine_sum_given
+from smartgym.users.sines import sine_sum, sine_sum_given, sine_sums
 
 NO_EFFORT = 0
 EFFORT_STEP = 1
@@ -121,7 +121,13 @@ def effort_factor(up, t):
 
 @kernel
 def effort_factors(up, t, out):
-    """:func:`effort_factor` at every time of ``t`` into ``out`` (a record's samples, judged after the run)."""
+    """:func:`effort_factor` at every time of ``t`` into ``out`` (a record's samples, judged after the run); a
+    fluctuation's sinusoids by rotation along the samples (:func:`smartgym.users.sines.sine_sums`)."""
+    if int(up[1]) == EFFORT_FLUCTUATING:
+        sine_sums(up, int(up[4]), int(up[3]), t, out)
+        for i in range(t.shape[0]):
+            out[i] = 1.0 + up[2] * out[i]
+        return
     for i in range(t.shape[0]):
         out[i] = effort_factor(up, t[i])
 
