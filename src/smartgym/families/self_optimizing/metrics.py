@@ -12,6 +12,8 @@ import math
 import numpy as np
 import pandas as pd
 
+from smartgym._jit import kernel
+
 GRID = np.linspace(0.0, 2.0 * math.pi, 64, endpoint=False)
 #: the observer's transient excluded from the off-line fit (s)
 SETTLE = 2.0
@@ -78,26 +80,50 @@ def offline_fit(
     ``bins`` positions, as the paper's off-line fit; nan where the velocities do not spread enough (fewer than 10
     samples, or a velocity range below ``min_spread``). Only the samples from ``since + SETTLE`` on: a user who
     changed (tired) at ``since`` is fitted as they are after it, not as a blend of two people. The lines of all
-    bins at once, from per-bin sums of the centred samples: slope = S_vf / S_vv, intercept = mean f - slope
-    mean v."""
-    x, v, f = (df[c].to_numpy() for c in ("x", "xdot", "observed_force"))
-    # a non-finite sample has no bin (np.bincount refuses the index a nan angle gives): it is left out
-    keep = (df["t"].to_numpy() >= since + SETTLE) & np.isfinite(x) & np.isfinite(v) & np.isfinite(f)
-    x, v, f = np.mod(x[keep], 2 * math.pi), v[keep], f[keep]
-    idx = np.minimum((x / (2 * math.pi) * bins).astype(int), bins - 1)
-    count = np.bincount(idx, minlength=bins)
-    lo, hi = np.full(bins, np.inf), np.full(bins, -np.inf)
-    np.minimum.at(lo, idx, v)
-    np.maximum.at(hi, idx, v)
+    bins at once, from per-bin sums of the centred samples (:func:`_bin_sums`): slope = S_vf / S_vv, intercept =
+    mean f - slope mean v."""
+    t, x, v, f = (np.ascontiguousarray(df[c].to_numpy(float)) for c in ("t", "x", "xdot", "observed_force"))
+    sums = np.zeros((7, bins))
+    _bin_sums(t, x, v, f, since + SETTLE, bins, sums, np.empty(len(t), np.int64))
+    count, lo, hi, v_mean, f_mean, s_vf, s_vv = sums
     with np.errstate(invalid="ignore", divide="ignore"):
-        v_mean = np.bincount(idx, v, bins) / count
-        f_mean = np.bincount(idx, f, bins) / count
-        dv = v - v_mean[idx]
-        slope = np.bincount(idx, dv * (f - f_mean[idx]), bins) / np.bincount(idx, dv * dv, bins)
+        slope = s_vf / s_vv
     ok = (count >= 10) & (hi - lo >= min_spread)
     a = np.where(ok, f_mean - slope * v_mean, np.nan)
     b = np.where(ok, -slope, np.nan)
     return a, b
+
+
+@kernel
+def _bin_sums(t, x, v, f, t0, bins, sums, idx):
+    """The off-line fit's per-bin sums over the samples from t0 on (a non-finite one has no bin: it is left out), in
+    the rows of ``sums`` (zeros): the count, the least and largest velocity, the mean velocity and force, then the
+    centred sums ``S_vf = sum (v - mean v)(f - mean f)``, ``S_vv = sum (v - mean v)^2``. The bin of a sample,
+    ``floor(bins (x mod 2 pi) / 2 pi)``, is kept in ``idx`` (-1: none) between the two passes; the samples are added
+    in their order (nan means in an empty bin)."""
+    for j in range(bins):
+        sums[1, j] = math.inf
+        sums[2, j] = -math.inf
+    for k in range(t.shape[0]):
+        idx[k] = -1
+        if not (t[k] >= t0 and math.isfinite(x[k]) and math.isfinite(v[k]) and math.isfinite(f[k])):
+            continue
+        j = min(int((x[k] % (2 * math.pi)) / (2 * math.pi) * bins), bins - 1)
+        idx[k] = j
+        sums[0, j] += 1.0
+        sums[1, j] = min(sums[1, j], v[k])
+        sums[2, j] = max(sums[2, j], v[k])
+        sums[3, j] += v[k]
+        sums[4, j] += f[k]
+    for j in range(bins):
+        sums[3, j] /= sums[0, j]
+        sums[4, j] /= sums[0, j]
+    for k in range(t.shape[0]):
+        j = idx[k]
+        if j >= 0:
+            dv = v[k] - sums[3, j]
+            sums[5, j] += dv * (f[k] - sums[4, j])
+            sums[6, j] += dv * dv
 
 
 def estimates(c, df: pd.DataFrame, theta_final: np.ndarray, user, optimum=None, truth=None) -> dict:
