@@ -859,6 +859,8 @@ def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st
     if int(bp[o]) != FOURIER_BASIS:
         return project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem)
     g = int(bp[o + 2])
+    if st > 0 and work[cm] == 0.0:
+        return False  # no candidate at the step's start: nothing to project on at this stage
     c = theta[to] * INV_SQRT_2PI
     m, r = fourier_margin(bp, o, theta, to)
     layer = _boundary_layer(c, r)

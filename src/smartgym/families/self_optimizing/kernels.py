@@ -295,8 +295,9 @@ def stage_information(y, base, dy, n, ro, po, do_, tho, lam_f, Ff, out, rs, st, 
     dy, ``d - P_s theta`` into dy's theta slots with ``P_s theta = a_s (P_n theta) + sum_{j<st} b_sj rho_j
     (rho_j . theta)``, P_n read from ``base`` (the step's start), the stage regressors rho_j from ``out[rs:]``,
     where this stage's rho is stored for the later stages and for :func:`self_optimizing_advance`. The sums
-    may be reordered (``reassociate``), as in :func:`information_filter`. ``P_n theta = sum_j theta_j P_n[j, :]``
-    (P symmetric): n contiguous multiply-adds of length n, which vectorize."""
+    may be reordered (``reassociate``), as in :func:`information_filter`. ``(P_n theta)_i`` is the dot product of
+    row i with theta: reads only, which vectorize (measured: the column form ``sum_j theta_j P_n[j, :]``, which
+    writes dy at every multiply-add, made the steady state of crank-part2 10% slower)."""
     a_s, b0, b1, b2, _b3 = linear_rk4_weights(lam_f, h, st)
     for i in range(n):
         out[rs + st * n + i] = y[ro + i]
@@ -304,11 +305,12 @@ def stage_information(y, base, dy, n, ro, po, do_, tho, lam_f, Ff, out, rs, st, 
         dy[tho + i] = y[do_ + i]
     th = y[tho : tho + n]
     dth = dy[tho : tho + n]
-    for j in range(n):
-        c = a_s * th[j]
-        prow = base[po + j * n : po + (j + 1) * n]
-        for i in range(n):
-            dth[i] -= c * prow[i]
+    for i in range(n):
+        prow = base[po + i * n : po + (i + 1) * n]
+        acc = 0.0
+        for j in range(n):
+            acc += prow[j] * th[j]
+        dth[i] -= a_s * acc
     for j in range(st):
         b = b0 if j == 0 else (b1 if j == 1 else b2)
         r = out[rs + j * n : rs + (j + 1) * n]
@@ -678,7 +680,7 @@ def self_optimizing_update(cp, q, t, y, o, out, x, xd):
         restore_bounds(cp, bo, y, tho, cp[A_MIN], math.inf, out, wo, ma)
         restore_bounds(cp, bo, y, tho + n_basis, cp[B_MIN], cp[B_MAX], out, wo, mb)
     q[Q_PERIODS] += 1.0
-    if q[Q_K] > 0.0 and q[Q_PERIODS] % G1_EVERY == 0.0:
+    if q[Q_K] > 0.0 and int(q[Q_PERIODS]) % G1_EVERY == 0:  # an integer's remainder: no libm fmod per period
         q[Q_G1_RUN] = max(q[Q_G1_RUN], optimality_gap(cp, q, y, tho, out, grid_scratch_offset(cp, 2 * n_basis)))
 
 
