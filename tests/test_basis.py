@@ -199,6 +199,23 @@ def test_basis_combination_is_psi_theta(bt, x):
     assert dv == pytest.approx(basis.slopes(x) @ theta, abs=1e-12 * (1 + np.abs(theta).sum()) * basis.size)
 
 
+@given(basis_and_theta(scale=10.0), basis_and_theta(scale=10.0), st.floats(-20.0, 20.0))
+def test_a_pair_of_combinations_at_one_x_is_each_combination(bt, bt2, x):
+    """The hot path's pair (a Hill surface's a and b at the law's x, from the harmonics tabulated once) gives, bit
+    for bit, the value and slope of each coefficient set alone (its docstring's promise: the same sums in the same
+    order), on both kinds of basis."""
+    basis, theta = bt
+    theta2 = bt2[1] if bt2[0].size == basis.size else theta[::-1]
+    bp = basis.pack()
+    coefs = np.concatenate([[7.0], theta, theta2])
+    tab = np.full(basis.size + 2, np.nan)
+    bk.basis_harmonics(bp, 0, angle(x), tab, 1)
+    pair = bk.basis_combination_pair_tab(bp, 0, angle(x), tab, 1, coefs, 1, 1 + basis.size)
+    one = bk.basis_combination(bp, 0, angle(x), coefs, 1)
+    two = bk.basis_combination(bp, 0, angle(x), coefs, 1 + basis.size)
+    assert pair == (*one, *two)
+
+
 @pytest.mark.parametrize("n", BSPLINE_SIZES)
 def test_bspline_partition_of_unity_nonnegative_periodic(n):
     """sum_i psi_i = 1, psi_i >= 0, and Psi(x + 2 pi) = Psi(x), including just below 2 pi and at 0."""

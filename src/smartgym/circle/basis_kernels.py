@@ -185,6 +185,37 @@ def basis_combination_tab(bp, o, ang, tab, too, theta, to):
     return theta[to] * INV_SQRT_2PI + INV_SQRT_PI * v, INV_SQRT_PI * dv
 
 
+@kernel
+def basis_combination_pair_tab(bp, o, ang, tab, too, theta, to, to2):
+    """:func:`basis_combination_tab` of two coefficient sets at the same x, ``theta[to:]`` and ``theta[to2:]`` (a Hill
+    surface's a and b): ``(v, dv, v2, dv2)``, each bit for bit what its own call gives (the same sums in the same
+    order), in one call whose two chains of additions overlap."""
+    n = int(bp[o + 1])
+    if int(bp[o]) != FOURIER_BASIS:
+        v, dv = basis_combination(bp, o, ang, theta, to)
+        v2, dv2 = basis_combination(bp, o, ang, theta, to2)
+        return v, dv, v2, dv2
+    v = 0.0
+    dv = 0.0
+    v2 = 0.0
+    dv2 = 0.0
+    i = 1
+    k = 1.0
+    while i < n:
+        ck = tab[too + i - 1]
+        sk = tab[too + i]
+        v, dv = _harmonic_terms(theta, to, n, i, k, ck, sk, v, dv)
+        v2, dv2 = _harmonic_terms(theta, to2, n, i, k, ck, sk, v2, dv2)
+        i += 2
+        k += 1.0
+    return (
+        theta[to] * INV_SQRT_2PI + INV_SQRT_PI * v,
+        INV_SQRT_PI * dv,
+        theta[to2] * INV_SQRT_2PI + INV_SQRT_PI * v2,
+        INV_SQRT_PI * dv2,
+    )
+
+
 @kernel(inline=True)
 def basis_values_and_slopes(bp, o, ang, out, oo, dout, do):
     """Psi(x) into ``out[oo:oo+N]`` and dPsi/dx into ``dout[do:do+N]``."""

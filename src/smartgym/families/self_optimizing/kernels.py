@@ -61,7 +61,7 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.circle.basis_kernels import (
-    basis_combination_tab,
+    basis_combination_pair_tab,
     basis_harmonics,
     basis_values_tab,
     project_update,
@@ -249,8 +249,7 @@ def commanded_field(cp, q, mode, snap, gain, ang, tab, too, L1, L2, dL1, dL2):
         return L1 * cp[V_HIGH] + L2 * cp[V_LOW], 0.0, dL1 * cp[V_HIGH] + dL2 * cp[V_LOW]
     nb = int(cp[NB])
     bo = int(cp[BASIS_O])
-    a, da = basis_combination_tab(cp, bo, ang, tab, too, q, snap)
-    b, db = basis_combination_tab(cp, bo, ang, tab, too, q, snap + nb)
+    a, da, b, db = basis_combination_pair_tab(cp, bo, ang, tab, too, q, snap, snap + nb)
     ib = 1.0 / b
     return gain * a * ib, gain * (da * b - a * db) * ib * ib, 0.0
 
@@ -432,8 +431,7 @@ def _law(cp, q, t, ang, xd, f_meas, y, base, st, pst, h, dy, o, out, full):
     V, Vx, Vt = reference_field(cp, q, t, ang, out, hs, L1, L2, dL1, dL2)
 
     # Certainty equivalence (eq. 20): F_d_hat = a_hat(x) - b_hat(x) V_d.
-    a_hat, _ = basis_combination_tab(cp, bo, ang, out, hs, y, tho)
-    b_hat, _ = basis_combination_tab(cp, bo, ang, out, hs, y, tho + n_basis)
+    a_hat, _, b_hat, _ = basis_combination_pair_tab(cp, bo, ang, out, hs, y, tho, tho + n_basis)
     Fd = a_hat - b_hat * V
 
     # Dynamic damping (Part I eqs. 30-35 with B of eq. 32 built on F_d_hat: Part II eq. 16).
@@ -518,8 +516,7 @@ def grid_estimates(cp, j, theta, to):
     bo = int(cp[BASIS_O])
     ang = grid_angle(cp, j)
     go = grid_harmonics(cp, j)
-    a, _ = basis_combination_tab(cp, bo, ang, cp, go, theta, to)
-    b, _ = basis_combination_tab(cp, bo, ang, cp, go, theta, to + nb)
+    a, _, b, _ = basis_combination_pair_tab(cp, bo, ang, cp, go, theta, to, to + nb)
     return a, b
 
 
