@@ -70,8 +70,17 @@ def power_gap(user, df) -> float | None:
 
     x, xd, f = (df[c].to_numpy(float) for c in ("x", "xdot", "user_force"))
     fresh = user.without_effort()
-    v_star = true_optimum(user, 1.0)(np.mod(x, 2.0 * math.pi))
-    best = np.asarray(fresh.hill(x, v_star), float) * v_star * current_scale(user, df)
+    field = true_optimum(user, 1.0)
+    x = np.ascontiguousarray(np.mod(x, 2.0 * math.pi))
+    if hasattr(field, "pack"):  # a packed field: V* and the force at it in one compiled pass, one angle per sample
+        from smartgym.users.hill.kernels import power_along_many
+
+        best = np.empty_like(x)
+        power_along_many(fresh.pack(), field.pack(), x, best)
+    else:
+        v_star = field(x)
+        best = np.asarray(fresh.hill(x, v_star), float) * v_star
+    best *= current_scale(user, df)
     p_best = float(np.mean(best))
     if not (math.isfinite(p_best) and p_best > 0.0):
         return None

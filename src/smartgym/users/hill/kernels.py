@@ -10,6 +10,7 @@ import math
 
 from smartgym._jit import kernel
 from smartgym.circle.packed import angle, packed_size, periodic_eval
+from smartgym.references.kernels import reference_eval
 from smartgym.users.base import BODY
 from smartgym.users.effort import effort_factor
 
@@ -132,6 +133,18 @@ def hill_force_many(up, o, xs, vs, out):
     """:func:`hill_force` at every pair (xs[i], vs[i]) (one compiled call, for grids and figures)."""
     for i in range(xs.shape[0]):
         out[i] = hill_force(up, o, angle(xs[i]), vs[i])
+
+
+@kernel
+def power_along_many(up, rp, xs, out):
+    """``F_h(x, V(x)) V(x)`` at every angle of xs: the power of the Hill surface packed in ``up`` (without its effort
+    factor) at the velocity field packed in ``rp`` (a reference, :mod:`smartgym.references.kernels`, at t = 0), one
+    angle per sample for both: a user's best power along their V* field (the study's power gap,
+    :func:`smartgym.studies.metrics.power_gap`)."""
+    for i in range(xs.shape[0]):
+        ang = angle(xs[i])
+        v = reference_eval(rp, 0, 0.0, ang)[0]
+        out[i] = hill_force(up, 0, ang, v) * v
 
 
 @kernel(inline=True)
