@@ -176,6 +176,23 @@ def test_the_process_backend_gives_the_dataset_of_the_inline_one(tmp_path):
     pd.testing.assert_frame_equal(a, b)
 
 
+def test_a_study_started_again_removes_the_parts_a_kill_left_half_written(tmp_path):
+    """A kill during a write leaves the part's (or a series') temporary file, never renamed into place: the study
+    started again on the folder removes it before it writes, and the dataset is the finished cases."""
+    text, path = make(tmp_path, size=2)
+    out = tmp_path / "out"
+    study = parse_study(text, tmp_path)
+    run_study(study, out, text=text)
+    stale = [out / dataset.RESULTS / "controller=damping" / ".part-0123456789ab.parquet.tmp",
+             out / dataset.SERIES / "controller=damping" / ".u00000-r00.parquet.tmp"]  # fmt: skip
+    for p in stale:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(b"PAR1 half")
+    final = run_study(study, out, text=text)
+    assert final.done == final.total and not any(p.exists() for p in stale)
+    assert dataset.load(out)["case_id"].is_unique
+
+
 def test_killed_and_started_again_it_runs_only_the_missing_cases(tmp_path):
     """A study of 12 cases in a process killed (SIGKILL) once some cases are written; started again, it runs only
     the others: every case once, none twice in the parts, and the cases finished before the kill unchanged."""

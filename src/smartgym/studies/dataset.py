@@ -49,6 +49,16 @@ def write_part(out: Path, controller: str, rows: list[dict]) -> Path:
     return folder / name
 
 
+def sweep(out: Path) -> None:
+    """Remove what a killed run left half-written: the temporary files of parts and series (``.NAME.tmp``). Every
+    write renames a complete file into place, so a temporary one was never a result and nothing reads it; a study
+    started again on the folder removes them before it writes."""
+    for folder in (Path(out) / RESULTS, Path(out) / SERIES):
+        if folder.is_dir():
+            for path in folder.glob("*/.*.tmp"):
+                path.unlink(missing_ok=True)
+
+
 def series_path(out: Path, case_id: str) -> Path:
     """Where the time series of case ``<controller>/u<user>/r<replicate>`` is kept."""
     controller, rest = case_id.split("/", 1)

@@ -114,6 +114,7 @@ def run_study(
     client, cluster = _dask_client(scheduler, workers) if scheduler is not None else (None, None)
     total = len(list(cases(study)))
     out.mkdir(parents=True, exist_ok=True)
+    dataset.sweep(out)  # a killed run's half-written parts
     if text is not None and not (out / dataset.RESOLVED_FILE).is_file():
         from smartgym.studies.schema import resolved_text
 
@@ -159,11 +160,18 @@ def run_study(
     return Progress(state["done"], state["failed"], total, 0.0)
 
 
+#: cases in flight per worker (a process, or a Dask worker thread): enough that a worker never waits for this
+#: process, few enough that a study of any size holds a bounded number of results
+IN_FLIGHT = 2
+
+
 def _on_processes(todo: Iterable[Case], workers: int, record: Callable[[list], None], keep: bool = False) -> None:
     """Run the cases on pools of ``workers`` processes (spawned: a clean interpreter each, numba's cache shared on
-    disk), at most one case per worker in flight. A pool that breaks (a worker died) took the cases that were
-    running with it, and which of them killed it is not known: each is run again alone, in a pool of its own, so
-    that the one that dies again is the culprit, recorded as failed; the others finish."""
+    disk), :data:`IN_FLIGHT` cases per worker in flight, so that a worker that ends a case starts the next at once
+    instead of waiting while this process writes the row and sends another (measured: one in flight left each worker
+    idle about 3% of a 0.55 s case). A pool that breaks (a worker died) took the cases in flight with it, and which of
+    them killed it is not known: each is run again alone, in a pool of its own, so that the one that dies again is
+    the culprit, recorded as failed; the others finish."""
     from collections import deque
 
     queue = deque((case, 1) for case in todo)
@@ -189,7 +197,7 @@ def _pool_round(queue, workers: int, record: Callable[[list], None], keep: bool)
         running: dict = {}
         broken = False
         while True:
-            while queue and not broken and len(running) < workers:
+            while queue and not broken and len(running) < workers * IN_FLIGHT:
                 item = queue.popleft()
                 try:
                     running[pool.submit(_run_task, [item], keep)] = item
@@ -207,10 +215,6 @@ def _pool_round(queue, workers: int, record: Callable[[list], None], keep: bool)
                     lost.append(item)
                     broken = True
 
-
-#: Dask tasks submitted ahead per worker thread: enough that a worker never waits for the client, few enough that
-#: a study of any size holds a bounded number of results
-IN_FLIGHT = 2
 
 #: how long to wait for a Dask scheduler before the study is refused (s)
 CONNECT_TIMEOUT = 10.0
