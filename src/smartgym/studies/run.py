@@ -168,10 +168,10 @@ IN_FLIGHT = 2
 def _on_processes(todo: Iterable[Case], workers: int, record: Callable[[list], None], keep: bool = False) -> None:
     """Run the cases on pools of ``workers`` processes (spawned: a clean interpreter each, numba's cache shared on
     disk), :data:`IN_FLIGHT` cases per worker in flight, so that a worker that ends a case starts the next at once
-    instead of waiting while this process writes the row and sends another (measured: one in flight left each worker
-    idle about 3% of a 0.55 s case). A pool that breaks (a worker died) took the cases in flight with it, and which of
-    them killed it is not known: each is run again alone, in a pool of its own, so that the one that dies again is
-    the culprit, recorded as failed; the others finish."""
+    instead of waiting while this process writes the row and sends another (measured: 1,000 crank-part2 cases on two
+    workers, 306 s with one in flight, 294 s with two). A pool that breaks (a worker died) took the cases in flight
+    with it, and which of them killed it is not known: each is run again alone, in a pool of its own, so that the
+    one that dies again is the culprit, recorded as failed; the others finish."""
     from collections import deque
 
     queue = deque((case, 1) for case in todo)
