@@ -150,8 +150,9 @@ def test_fluctuating_effort():
 def test_effort_factors_of_a_record_follow_the_fluctuation():
     """A record's effort factors (the power gap's current surface, smartgym.studies.metrics) are the fluctuation's
     closed form ``1 + A sum_k w_k sin(2 pi f_k t + phi_k)`` at every sample: along a 1 kHz record of 300 s (its
-    sinusoids turned sample by sample, resynchronized every 1000), across a change of spacing and a gap, and on
-    a record of one sample."""
+    sinusoids turned sample by sample, resynchronized every 1000), across a change of spacing and a gap, along a
+    spacing that creeps (each step within 1e-9 of the first, the times 4.5e-10 s off a uniform grid after 1000: no
+    stretch of one spacing), and on a record of one sample."""
     from smartgym.users.effort import effort_factors
 
     a, b = P.constant(20.0), P.constant(4.0)
@@ -161,6 +162,7 @@ def test_effort_factors_of_a_record_follow_the_fluctuation():
     records = (
         np.arange(300_001) / 1000.0,
         np.concatenate([np.arange(2500) / 1000.0, 2.5 + np.arange(700) / 100.0, [40.0, 41.5, 41.75]]),
+        np.cumsum(np.concatenate([[5.0], 1e-3 * (1.0 + 9e-10 * np.arange(1, 3000) / 1000.0)])),
         np.array([7.25]),
     )
     for t in records:

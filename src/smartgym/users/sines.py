@@ -43,10 +43,11 @@ def sine_sums(up, o, n, t, out):
         out[k] = 0.0
     k = 0
     while k < m:
-        # the stretch [k, end) of one spacing d (within 1e-9 of it: a record's times k dt differ by round-off)
+        # the stretch [k, end) whose times are t[k] + j d up to 1e-12 (1 + |t|) (a record's k dt: round-off), so that
+        # the rotations' phases drift by no more than that times 2 pi f, whatever the spacing does within it
         d = t[k + 1] - t[k] if k + 1 < m else 0.0
         end = k + 1
-        while end < m and end < k + RESYNC and abs((t[end] - t[end - 1]) - d) <= 1e-9 * abs(d):
+        while end < m and end < k + RESYNC and abs(t[end] - (t[k] + (end - k) * d)) <= 1e-12 * (1.0 + abs(t[end])):
             end += 1
         for i in range(n):
             om = 2.0 * math.pi * up[o + i]
