@@ -70,16 +70,12 @@ def power_gap(user, df) -> float | None:
 
     x, xd, f = (df[c].to_numpy(float) for c in ("x", "xdot", "user_force"))
     fresh = user.without_effort()
-    field = true_optimum(user, 1.0)
-    x = np.ascontiguousarray(np.mod(x, 2.0 * math.pi))
-    if hasattr(field, "pack"):  # a packed field: V* and the force at it in one compiled pass, one angle per sample
-        from smartgym.users.hill.kernels import power_along_many
+    from smartgym.users.hill.kernels import power_along_many
 
-        best = np.empty_like(x)
-        power_along_many(fresh.pack(), field.pack(), x, best)
-    else:
-        v_star = field(x)
-        best = np.asarray(fresh.hill(x, v_star), float) * v_star
+    # V* (a velocity field, packed: closed form or searched) and the force at it in one pass, one angle per sample
+    x = np.ascontiguousarray(np.mod(x, 2.0 * math.pi))
+    best = np.empty_like(x)
+    power_along_many(fresh.pack(), true_optimum(user, 1.0).pack(), x, best)
     best *= current_scale(user, df)
     p_best = float(np.mean(best))
     if not (math.isfinite(p_best) and p_best > 0.0):
