@@ -909,9 +909,7 @@ def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st
                 count += 1
         work[cm] = count
     else:
-        count = int(work[cm])
-        if count == 0:
-            return False
+        count = int(work[cm])  # at least one: none returned above
         for a in range(2 * g):
             work[wo + a] = math.inf
         for e in range(count):
