@@ -414,12 +414,12 @@ def projection_work_size(bp, o):
     Fourier: the 2 G facet slacks; the NNLS residual and right-hand side (2 R, R = N + 1 rows); for at most
     R facets with a positive multiplier (linearly independent columns) their ids, b, u, z, y (5 R); the Gram
     matrix and its Cholesky factor (2 R^2); the facets' normals, computed at most once per NNLS (2 G R),
-    whether each is computed yet (2 G), and the margin's gradient they share (R). The warm-start memory is
-    separate: :func:`projection_memory_size`."""
+    whether each is computed yet (2 G), the margin's gradient they share (R), and the ids of the facets the
+    NNLS's scan visits (2 G). The warm-start memory is separate: :func:`projection_memory_size`."""
     if int(bp[o]) != FOURIER_BASIS:
         return 1
     p = int(bp[o + 1]) + 1
-    return 2 * int(bp[o + 2]) + 8 * p + 2 * p * p + 2 * int(bp[o + 2]) * p + 2 * int(bp[o + 2])
+    return 2 * int(bp[o + 2]) + 8 * p + 2 * p * p + 2 * int(bp[o + 2]) * p + 4 * int(bp[o + 2])
 
 
 @kernel
@@ -449,21 +449,41 @@ def _fourier_slacks(bp, o, theta, to, lo, hi, work, slk):
         ti = theta[to + i]
         for j in range(g):
             f[j] += col[j] * ti
+    # the smallest slack from f's extremes, exactly: fl(fl(f - m) - lo) rises with f and fl(fl(hi - f) - m)
+    # falls, rounding being monotonic. Four chains each: one chain of min over both slacks was a serial
+    # dependency, most of this function (measured)
+    fmin0 = fmin1 = fmin2 = fmin3 = math.inf
+    fmax0 = fmax1 = fmax2 = fmax3 = -math.inf
+    j = 0
+    while j + 4 <= g:
+        fmin0 = min(fmin0, f[j])
+        fmax0 = max(fmax0, f[j])
+        fmin1 = min(fmin1, f[j + 1])
+        fmax1 = max(fmax1, f[j + 1])
+        fmin2 = min(fmin2, f[j + 2])
+        fmax2 = max(fmax2, f[j + 2])
+        fmin3 = min(fmin3, f[j + 3])
+        fmax3 = max(fmax3, f[j + 3])
+        j += 4
+    while j < g:
+        fmin0 = min(fmin0, f[j])
+        fmax0 = max(fmax0, f[j])
+        j += 1
+    fmin = min(min(fmin0, fmin1), min(fmin2, fmin3))
+    fmax = max(max(fmax0, fmax1), max(fmax2, fmax3))
     up = work[slk + g : slk + 2 * g]
-    smin = math.inf
     for j in range(g):
         fj = f[j]
         f[j] = fj - m - lo
         up[j] = hi - fj - m
-        smin = min(smin, f[j], up[j])
-    return smin
+    return min(fmin - m - lo, hi - fmax - m)
 
 
 @kernel(inline=True)
 def _nnls_layout(bp, o, slk):
     """Offsets of the NNLS's scratch from the facet slacks at ``slk`` (:func:`projection_work_size`): residual,
     right-hand side, passive ids, b, u, z, y, the Gram matrix, its Cholesky factor, the facets' normals (row a
-    at ``tb + a R``), their flags, and the margin's gradient (N)."""
+    at ``tb + a R``), their flags, the margin's gradient (N), and the scan's facet ids (2 G)."""
     g = int(bp[o + 2])
     pmax = int(bp[o + 1]) + 1
     res = slk + 2 * g
@@ -478,7 +498,8 @@ def _nnls_layout(bp, o, slk):
     tb = mm + pmax * pmax
     fl = tb + 2 * g * pmax
     gm = fl + 2 * g
-    return res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm
+    sc = gm + pmax
+    return res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm, sc
 
 
 @kernel(inline=True)
@@ -543,14 +564,16 @@ def _residual(work, tb, pmax, slk, fv, res, al, pj, npas, n, ldp):
     """``f - sum_k u_k column_{pj_k}`` into ``work[res:res+rows]``, facet by facet (contiguous rows); per entry the
     same terms in the same order as entry by entry."""
     r = work[res : res + n]
+    pjv = work[pj : pj + npas]
+    alv = work[al : al + npas]
     f = work[fv : fv + n]
     for i in range(n):
         r[i] = f[i]
     if ldp:
         work[res + n] = work[fv + n]
     for k2 in range(npas):
-        a = int(work[pj + k2])
-        c = work[al + k2]
+        a = int(pjv[k2])
+        c = alv[k2]
         row = work[tb + a * pmax : tb + a * pmax + n]
         if ldp:
             for i in range(n):
@@ -564,27 +587,34 @@ def _residual(work, tb, pmax, slk, fv, res, al, pj, npas, n, ldp):
 @kernel
 def _cholesky_solve(work, q, mm, rhs, z, y, stride, p, reg):
     """Solve ``(Q + reg I) z = rhs`` for the leading p x p block of Q (row stride ``stride``) by Cholesky."""
+    # views from 0: indices the compiler knows are non-negative need no wraparound code (measured: with offsets
+    # from work's start these loops of at most N + 1 compiled to gathers and scatters)
+    qv = work[q : q + p * stride]
+    lv = work[mm : mm + p * stride]
+    bv = work[rhs : rhs + p]
+    zv = work[z : z + p]
+    yv = work[y : y + p]
     for u in range(p):
         for v in range(u + 1):
-            acc = work[q + u * stride + v]
+            acc = qv[u * stride + v]
             if u == v:
                 acc += reg
             for e in range(v):
-                acc -= work[mm + u * stride + e] * work[mm + v * stride + e]
+                acc -= lv[u * stride + e] * lv[v * stride + e]
             if u == v:
-                work[mm + u * stride + u] = math.sqrt(acc) if acc > reg else math.sqrt(reg)
+                lv[u * stride + u] = math.sqrt(acc) if acc > reg else math.sqrt(reg)
             else:
-                work[mm + u * stride + v] = acc / work[mm + v * stride + v]
+                lv[u * stride + v] = acc / lv[v * stride + v]
     for u in range(p):
-        acc = work[rhs + u]
+        acc = bv[u]
         for e in range(u):
-            acc -= work[mm + u * stride + e] * work[y + e]
-        work[y + u] = acc / work[mm + u * stride + u]
+            acc -= lv[u * stride + e] * yv[e]
+        yv[u] = acc / lv[u * stride + u]
     for u in range(p - 1, -1, -1):
-        acc = work[y + u]
+        acc = yv[u]
         for e in range(u + 1, p):
-            acc -= work[mm + e * stride + u] * work[z + e]
-        work[z + u] = acc / work[mm + u * stride + u]
+            acc -= lv[e * stride + u] * zv[e]
+        zv[u] = acc / lv[u * stride + u]
 
 
 @kernel(reassociate=True)
@@ -601,18 +631,34 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
     rows = n + 1 if ldp else n
     pmax = n + 1
     slk = wo
-    res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm = _nnls_layout(bp, o, slk)
+    res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm, sc = _nnls_layout(bp, o, slk)
     # every column entry is read many times (Gram, dual gradient, residual): a facet's normal is computed
     # once, the first time the scan below reaches it; the LDP's scan reaches only the facets its current
     # correction can reach, usually a few, not all 2 G. The flags after the table: 0 not computed yet,
     # 1 computed, PASSIVE in the passive set (so that the scan skips it without searching the set)
     _margin_gradients(bp, o, theta, to, work, gm)
+    # views indexed from 0: an index the compiler knows is non-negative needs no wraparound code (measured:
+    # with offsets from work's start, clearing the flags compiled to scatters and the scan below to a third
+    # of a projection)
+    slacks = work[slk : slk + 2 * g]
+    flags = work[fl : fl + 2 * g]
+    pjv = work[pj : pj + pmax]
+    bbv = work[bb : bb + pmax]
+    alv = work[al : al + pmax]
+    zv = work[z : z + pmax]
+    yv = work[y : y + pmax]
+    qv = work[q : q + pmax * pmax]
+    mmv = work[mm : mm + pmax * pmax]
+    resv = work[res : res + rows]
+    fvv = work[fv : fv + rows]
+    scan = work[sc : sc + 2 * g]
+    nscan = -1
     for a in range(2 * g):
-        work[fl + a] = 0.0
+        flags[a] = 0.0
     fnorm = 0.0
     for i in range(rows):
-        work[res + i] = work[fv + i]
-        fnorm += work[fv + i] * work[fv + i]
+        resv[i] = fvv[i]
+        fnorm += fvv[i] * fvv[i]
     tol = 1e-13 * math.sqrt(fnorm) * (1.0 + math.sqrt(n))
     # |n_a| <= |Psi(x_j)| + |grad m| <= sqrt(N / 2 pi) + (h^2/8) K^2 sqrt(N) / sqrt(pi): for the LDP, a facet
     # with slack > |n_a| |Delta| cannot be reached by the current correction Delta and is skipped unscanned
@@ -624,19 +670,28 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
         if ldp and work[res + n] > 0.0:
             dnorm = 0.0
             for i in range(n):
-                dnorm += work[res + i] * work[res + i]
+                dnorm += resv[i] * resv[i]
             reach = nmax * math.sqrt(dnorm) / work[res + n] * (1.0 + 1e-9) + layer
+        # the facets the scan visits, in increasing order: the tangent cone's candidates (slack within the
+        # layer, the same at every iteration), the LDP's within reach (which changes with the residual). Listed
+        # without a branch per facet: the branchy scan of all 2 G was a third of a projection (measured)
+        if ldp or nscan < 0:
+            thr = reach if ldp else layer
+            nscan = 0
+            for a in range(2 * g):
+                scan[nscan] = a
+                nscan += 1 if slacks[a] <= thr else 0
         # the candidate with the largest dual gradient column_a . residual
         best = -1
         wbest = tol
-        for a in range(2 * g):
-            if (not ldp and work[slk + a] > layer) or work[slk + a] > reach:
+        for e in range(nscan):
+            a = int(scan[e])
+            fa = flags[a]
+            if fa == PASSIVE:
                 continue
-            if work[fl + a] == PASSIVE:
-                continue
-            if work[fl + a] == 0.0:
+            if fa == 0.0:
                 _store_normal(bp, o, work, tb, gm, a)
-                work[fl + a] = 1.0
+                flags[a] = 1.0
             w = _column_dot(work, tb, pmax, slk, a, res, n, ldp)
             if w > wbest:
                 wbest = w
@@ -644,28 +699,28 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
         if best < 0 or npas == pmax:
             break
         k = npas
-        work[pj + k] = best
-        work[fl + best] = PASSIVE
-        work[bb + k] = _column_dot(work, tb, pmax, slk, best, fv, n, ldp)
-        work[al + k] = 0.0
+        pjv[k] = best
+        flags[best] = PASSIVE
+        bbv[k] = _column_dot(work, tb, pmax, slk, best, fv, n, ldp)
+        alv[k] = 0.0
         for k2 in range(k + 1):
-            v = _column_gram(work, tb, pmax, slk, best, int(work[pj + k2]), n, ldp)
-            work[q + k * pmax + k2] = v
-            work[q + k2 * pmax + k] = v
+            v = _column_gram(work, tb, pmax, slk, best, int(pjv[k2]), n, ldp)
+            qv[k * pmax + k2] = v
+            qv[k2 * pmax + k] = v
         npas += 1
         added_kept = True
         for _inner in range(4 * pmax):
             reg = 0.0
             for k2 in range(npas):
-                reg = max(reg, work[q + k2 * pmax + k2])
+                reg = max(reg, qv[k2 * pmax + k2])
             _cholesky_solve(work, q, mm, bb, z, y, pmax, npas, 1e-14 * reg)
             positive = True
             for k2 in range(npas):
-                if work[z + k2] <= 0.0:
+                if zv[k2] <= 0.0:
                     positive = False
             if positive:
                 for k2 in range(npas):
-                    work[al + k2] = work[z + k2]
+                    alv[k2] = zv[k2]
                 break
             # step from u towards z until a multiplier reaches 0; drop those, rebuild the Gram block. The
             # multiplier that sets the step is dropped by index, not by the sign of its new value: in floating
@@ -674,34 +729,34 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
             beta = 1.0
             hit = -1
             for k2 in range(npas):
-                if work[z + k2] <= 0.0:
-                    den = work[al + k2] - work[z + k2]
-                    ratio = work[al + k2] / den if den > 0.0 else 0.0
+                if zv[k2] <= 0.0:
+                    den = alv[k2] - zv[k2]
+                    ratio = alv[k2] / den if den > 0.0 else 0.0
                     if ratio < beta or hit < 0 and ratio <= beta:
                         beta = ratio
                         hit = k2
             keep = 0
             for k2 in range(npas):
-                u = work[al + k2] + beta * (work[z + k2] - work[al + k2])
+                u = alv[k2] + beta * (zv[k2] - alv[k2])
                 if k2 != hit and u > 0.0:
-                    work[pj + keep] = work[pj + k2]
-                    work[bb + keep] = work[bb + k2]
-                    work[al + keep] = u
-                    work[y + keep] = k2  # where the kept one was, for the Gram block below
+                    pjv[keep] = pjv[k2]
+                    bbv[keep] = bbv[k2]
+                    alv[keep] = u
+                    yv[keep] = k2  # where the kept one was, for the Gram block below
                     keep += 1
                 else:
-                    work[fl + int(work[pj + k2])] = 1.0  # dropped: a candidate again
-                    if int(work[pj + k2]) == best:
+                    flags[int(pjv[k2])] = 1.0  # dropped: a candidate again
+                    if int(pjv[k2]) == best:
                         added_kept = False
             npas = keep
             # the Gram block of the kept facets is a sub-block of the old one: gather it (through the Cholesky
             # factor's space, rebuilt at the next solve anyway) instead of recomputing its inner products
             for k2 in range(npas):
                 for k3 in range(npas):
-                    work[mm + k2 * pmax + k3] = work[q + int(work[y + k2]) * pmax + int(work[y + k3])]
+                    mmv[k2 * pmax + k3] = qv[int(yv[k2]) * pmax + int(yv[k3])]
             for k2 in range(npas):
                 for k3 in range(npas):
-                    work[q + k2 * pmax + k3] = work[mm + k2 * pmax + k3]
+                    qv[k2 * pmax + k3] = mmv[k2 * pmax + k3]
             if npas == 0:
                 break
         _residual(work, tb, pmax, slk, fv, res, al, pj, npas, n, ldp)
@@ -713,7 +768,7 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
             work[mem + pmax + 1 + e] = work[mem + e]
         work[mem] = npas
         for k2 in range(npas):
-            work[mem + 1 + k2] = work[pj + k2]
+            work[mem + 1 + k2] = pjv[k2]
     return npas
 
 
@@ -737,7 +792,15 @@ def _warm_start(bp, o, work, slk, ldp, layer, mem):
     n = int(bp[o + 1])
     g = int(bp[o + 2])
     pmax = n + 1
-    res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm = _nnls_layout(bp, o, slk)
+    res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm, sc = _nnls_layout(bp, o, slk)
+    # views from 0, as in _facet_nnls
+    slacks = work[slk : slk + 2 * g]
+    flags = work[fl : fl + 2 * g]
+    pjv = work[pj : pj + pmax]
+    bbv = work[bb : bb + pmax]
+    alv = work[al : al + pmax]
+    zv = work[z : z + pmax]
+    qv = work[q : q + pmax * pmax]
     best = -1
     score = 0
     for slot in range(2):
@@ -748,7 +811,7 @@ def _warm_start(bp, o, work, slk, ldp, layer, mem):
         for e in range(int(work[ms])):
             fa = work[ms + 1 + e]
             # compared as a float, so that a memory of another basis or NaN is refused
-            if 0.0 <= fa < 2 * g and work[slk + int(fa)] <= layer:
+            if 0.0 <= fa < 2 * g and slacks[int(fa)] <= layer:
                 c += 1
         if c > score:
             score = c
@@ -761,36 +824,36 @@ def _warm_start(bp, o, work, slk, ldp, layer, mem):
         if not 0.0 <= fa < 2 * g:
             continue
         a = int(fa)
-        if work[fl + a] == PASSIVE or (not ldp and work[slk + a] > layer):
+        if flags[a] == PASSIVE or (not ldp and slacks[a] > layer):
             continue
         _store_normal(bp, o, work, tb, gm, a)
-        work[fl + a] = PASSIVE
-        work[pj + npas] = a
+        flags[a] = PASSIVE
+        pjv[npas] = a
         npas += 1
     while npas > 0:
         for k2 in range(npas):
-            a = int(work[pj + k2])
-            work[bb + k2] = _column_dot(work, tb, pmax, slk, a, fv, n, ldp)
+            a = int(pjv[k2])
+            bbv[k2] = _column_dot(work, tb, pmax, slk, a, fv, n, ldp)
             for k3 in range(k2 + 1):
-                v = _column_gram(work, tb, pmax, slk, a, int(work[pj + k3]), n, ldp)
-                work[q + k2 * pmax + k3] = v
-                work[q + k3 * pmax + k2] = v
+                v = _column_gram(work, tb, pmax, slk, a, int(pjv[k3]), n, ldp)
+                qv[k2 * pmax + k3] = v
+                qv[k3 * pmax + k2] = v
         reg = 0.0
         for k2 in range(npas):
-            reg = max(reg, work[q + k2 * pmax + k2])
+            reg = max(reg, qv[k2 * pmax + k2])
         _cholesky_solve(work, q, mm, bb, z, y, pmax, npas, 1e-14 * reg)
         keep = 0
         for k2 in range(npas):
-            if work[z + k2] > 0.0:
-                work[pj + keep] = work[pj + k2]
+            if zv[k2] > 0.0:
+                pjv[keep] = pjv[k2]
                 keep += 1
             else:
-                work[fl + int(work[pj + k2])] = 1.0  # a candidate again, its normal computed
+                flags[int(pjv[k2])] = 1.0  # a candidate again, its normal computed
         if keep == npas:
             break
         npas = keep
     for k2 in range(npas):
-        work[al + k2] = work[z + k2]
+        alv[k2] = zv[k2]
     _residual(work, tb, pmax, slk, fv, res, al, pj, npas, n, ldp)
     return npas
 
@@ -902,18 +965,23 @@ def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st
             return False
         if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) > layer:
             return False
+        # views from 0, as in _facet_nnls: no wraparound code in these scans
+        slacks = work[wo : wo + 2 * g]
+        ids = work[cm + 1 : cm + 1 + 2 * g]
         count = 0
         for a in range(2 * g):
-            if work[wo + a] <= layer:
-                work[cm + 1 + count] = a
+            if slacks[a] <= layer:
+                ids[count] = a
                 count += 1
         work[cm] = count
     else:
         count = int(work[cm])  # at least one: none returned above
+        slacks = work[wo : wo + 2 * g]
+        ids = work[cm + 1 : cm + 1 + 2 * g]
         for a in range(2 * g):
-            work[wo + a] = math.inf
+            slacks[a] = math.inf
         for e in range(count):
-            work[wo + int(work[cm + 1 + e])] = 0.0
+            slacks[int(ids[e])] = 0.0
     return _tangent_cone_projection(bp, o, theta, to, s, so, work, wo, layer, mem)
 
 
