@@ -15,6 +15,7 @@ import numpy as np
 
 from smartgym._jit import PURE_PYTHON
 from smartgym.engine import closed_loop as cl
+from smartgym.engine import record_memory
 from smartgym.engine.safety import CONTINUOUS_SAFETY_KEYS, continuous_port, make_io, supervised
 from smartgym.engine.user_state import record_columns
 from smartgym.machines import RotaryMachine
@@ -214,8 +215,9 @@ def run(
     work = cl.make_work(len(y), n_out)
     columns = cl.BASE_COLUMNS + tuple(loop.controller.output_columns) + ucols
     # Column-major, so that the DataFrame of the result wraps the columns without copying them.
-    # Every row is written by the loop, so the record needs no initial fill.
-    rec = np.empty((n_steps // every + 1, len(columns)), order="F")
+    # Every row is written by the loop, so the record needs no initial fill, and may reuse the memory of an
+    # earlier run's record that nothing refers to any more (record_memory)
+    rec = record_memory.record(n_steps // every + 1, len(columns))
     loops = ctrl if loop.loops is None else loop.loops
     step = loops.continuous_loop if mode == "continuous" else loops.sampled_loop
     io = make_io(n_steps, dt, torque_noise_samples(torque_noise, seed, n_steps), safety, faults, sensors=sensors)
