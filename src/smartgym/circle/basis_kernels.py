@@ -296,7 +296,7 @@ def basis_combination(bp, o, ang, theta, to):
 
 
 # -- the Fourier projection grid -------------------------------------------------------------------------
-@kernel
+@kernel(inline=True)
 def fourier_margin(bp, o, theta, to):
     """(m, r): the grid margin ``m = (h^2/8) sum_{i>=1} k_i^2 |theta_i| / sqrt(pi)`` (an upper bound of
     ``(h^2/8) ||f''||_inf``) and ``r = sum_{i>=1} |theta_i| / sqrt(pi)`` (an upper bound of ``||f - mean||_inf``)."""
@@ -311,7 +311,7 @@ def fourier_margin(bp, o, theta, to):
     return bp[o + 3] * INV_SQRT_PI * m, INV_SQRT_PI * r
 
 
-@kernel
+@kernel(inline=True)
 def fourier_amplitude(bp, o, theta, to):
     """``sum_k sqrt(theta_{2k-1}^2 + theta_{2k}^2) / sqrt(pi)``: the sum of the harmonics' amplitudes, the exact
     bound of ``||f - mean||_inf`` when one harmonic dominates and never above the ``r`` of :func:`fourier_margin`."""
@@ -400,7 +400,7 @@ def constraint_slack(bp, o, theta, to, lo, hi):
     return min(tmin - lo, hi - tmax)
 
 
-@kernel
+@kernel(inline=True)
 def _boundary_layer(c, r):
     """Round-off width of the Fourier boundary: a slack within +-layer counts as *on* the boundary."""
     return 1e-12 * (abs(c) + r) + 1e-300
@@ -935,7 +935,7 @@ def stage_candidates_size(bp, o):
     return 1 + 2 * int(bp[o + 2])
 
 
-@kernel
+@kernel(inline=True)
 def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st):
     """:func:`project_update` for the stages of one RK4 step, with the facets that are candidates (on or beyond
     the boundary) taken at the step's start: stage ``st == 0`` finds them from theta's slacks and keeps their ids
@@ -950,11 +950,30 @@ def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st
     within a step is projected on from the next step, and :func:`restore_bounds`, once per control period, puts
     back any overshoot, as it does for a facet met between periods: the bounds hold at every period, as before.
     B-splines (a box, exact and cheap): :func:`project_update` at every stage."""
+    # the common cases are decided here, in the caller's code (the call alone cost more than these tests, at
+    # every stage of the steady state: measured): no candidate at the step's start, nothing to project on at
+    # this stage; at the step's start, theta well inside (the test of project_update), no candidate
+    if int(bp[o]) == FOURIER_BASIS:
+        if st > 0:
+            if work[cm] == 0.0:
+                return False
+        else:
+            c = theta[to] * INV_SQRT_2PI
+            m, r = fourier_margin(bp, o, theta, to)
+            layer = _boundary_layer(c, r)
+            amp = fourier_amplitude(bp, o, theta, to)
+            if c - amp - m > lo + layer and c + amp + m < hi - layer:
+                work[cm] = 0.0
+                return False
+    return _project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st)
+
+
+@kernel
+def _project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st):
+    """:func:`project_update_staged` past its inline test."""
     if int(bp[o]) != FOURIER_BASIS:
         return project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem)
     g = int(bp[o + 2])
-    if st > 0 and work[cm] == 0.0:
-        return False  # no candidate at the step's start: nothing to project on at this stage
     c = theta[to] * INV_SQRT_2PI
     m, r = fourier_margin(bp, o, theta, to)
     layer = _boundary_layer(c, r)
@@ -985,7 +1004,7 @@ def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st
     return _tangent_cone_projection(bp, o, theta, to, s, so, work, wo, layer, mem)
 
 
-@kernel
+@kernel(inline=True)
 def restore_bounds(bp, o, theta, to, lo, hi, work, wo, mem):
     """Move ``theta[to:to+N]`` back into the projection set after a discrete step; True if it changed.
 
@@ -1012,6 +1031,21 @@ def restore_bounds(bp, o, theta, to, lo, hi, work, wo, mem):
       as active. ``work`` is the scratch of :func:`projection_work_size`; ``mem`` a warm-start memory as for
       :func:`project_update` (keep a separate one for the restore: its problem is another).
     """
+    # theta well inside, the common case, is decided here, in the caller's code (measured: the call alone cost
+    # more than the test, once per block and control period)
+    if int(bp[o]) == FOURIER_BASIS:
+        c = theta[to] * INV_SQRT_2PI
+        m, r = fourier_margin(bp, o, theta, to)
+        layer = _boundary_layer(c, r)
+        amp = fourier_amplitude(bp, o, theta, to)
+        if c - amp - m >= lo - layer and c + amp + m <= hi + layer:
+            return False
+    return _restore_bounds(bp, o, theta, to, lo, hi, work, wo, mem)
+
+
+@kernel
+def _restore_bounds(bp, o, theta, to, lo, hi, work, wo, mem):
+    """:func:`restore_bounds` past its inline test."""
     n = int(bp[o + 1])
     if int(bp[o]) != FOURIER_BASIS:
         changed = False

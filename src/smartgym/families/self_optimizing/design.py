@@ -187,7 +187,7 @@ class SelfOptimizingController(Controller):
                 f"{K}:reference_field(f8[::1], f8[::1], f8, UniTuple(f8, 3), f8[::1], i8, f8, f8, f8, f8)",
                 f"{K}:stage_information(f8[::1], f8[::1], f8[::1], i8, i8, i8, i8, i8, f8, f8, f8[::1], i8, i8, f8)",
                 "smartgym.machines.kernels:saturate_torque(f8[::1], f8)",
-                f"{CB}:restore_bounds(f8[::1], i8, f8[::1], i8, f8, f8, f8[::1], i8, i8)",
+                f"{CB}:_restore_bounds(f8[::1], i8, f8[::1], i8, f8, f8, f8[::1], i8, i8)",
                 f"{K}:self_optimizing_update(f8[::1], f8[::1], f8, f8[::1], i8, f8[::1], f8, f8)",
                 f"{K}:self_optimizing_stage_rhs(i8, f8, f8, f8, f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], f8[::1], "
                 "f8[::1], f8[::1], b1)",
@@ -195,7 +195,7 @@ class SelfOptimizingController(Controller):
             (
                 f"{CB}:_facet_nnls(f8[::1], i8, f8[::1], i8, f8[::1], i8, b1, f8, i8)",
                 f"{CB}:project_update(f8[::1], i8, f8[::1], i8, f8[::1], i8, f8, f8, f8[::1], i8, i8)",
-                f"{CB}:project_update_staged(f8[::1], i8, f8[::1], i8, f8[::1], i8, f8, f8, f8[::1], i8, i8, i8, i8)",
+                f"{CB}:_project_update_staged(f8[::1], i8, f8[::1], i8, f8[::1], i8, f8, f8, f8[::1], i8, i8, i8, i8)",
                 f"{K}:commanded_gain(f8[::1], f8[::1], i8, f8, f8)",
                 f"{K}:cache_commanded_grid(f8[::1], f8[::1])",
                 f"{CB}:basis_combination_many(f8[::1], i8, f8[::1], f8[::1], i8, f8[::1], f8[::1])",
