@@ -406,6 +406,17 @@ def _boundary_layer(c, r):
     return 1e-12 * (abs(c) + r) + 1e-300
 
 
+@kernel(inline=True)
+def _mean_band(bp, o, theta, to):
+    """(low, high, layer, c): f = Psi theta lies within [low, high] = c -+ (harmonic amplitudes + grid margin),
+    c its mean; ``layer`` the boundary's round-off width. The cheap test of the projections: a band well inside
+    [lo, hi] means no facet is near, and the O(G N) grid scan is skipped."""
+    c = theta[to] * INV_SQRT_2PI
+    m, r = fourier_margin(bp, o, theta, to)
+    amp = fourier_amplitude(bp, o, theta, to)
+    return c - amp - m, c + amp + m, _boundary_layer(c, r), c
+
+
 @kernel
 def projection_work_size(bp, o):
     """Length of the scratch array that :func:`project_update` and :func:`restore_bounds` need for the basis
@@ -500,6 +511,26 @@ def _nnls_layout(bp, o, slk):
     gm = fl + 2 * g
     sc = gm + pmax
     return res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm, sc
+
+
+@kernel(inline=True)
+def _nnls_views(bp, o, work, slk):
+    """The NNLS's regions that its loops index (:func:`_nnls_layout`) as views from 0: the facet slacks and flags
+    (2 G each), the passive ids, b, u, z (R each) and the Gram matrix (R^2). An index the compiler knows is
+    non-negative needs no wraparound code (measured: with offsets from work's start, clearing the flags compiled
+    to scatters, and the facet scan to a third of a projection)."""
+    g = int(bp[o + 2])
+    pmax = int(bp[o + 1]) + 1
+    _res, _fv, pj, bb, al, z, _y, q, _mm, _tb, fl, _gm, _sc = _nnls_layout(bp, o, slk)
+    return (
+        work[slk : slk + 2 * g],
+        work[fl : fl + 2 * g],
+        work[pj : pj + pmax],
+        work[bb : bb + pmax],
+        work[al : al + pmax],
+        work[z : z + pmax],
+        work[q : q + pmax * pmax],
+    )
 
 
 @kernel(inline=True)
@@ -637,17 +668,8 @@ def _facet_nnls(bp, o, theta, to, work, wo, ldp, layer, mem):
     # correction can reach, usually a few, not all 2 G. The flags after the table: 0 not computed yet,
     # 1 computed, PASSIVE in the passive set (so that the scan skips it without searching the set)
     _margin_gradients(bp, o, theta, to, work, gm)
-    # views indexed from 0: an index the compiler knows is non-negative needs no wraparound code (measured:
-    # with offsets from work's start, clearing the flags compiled to scatters and the scan below to a third
-    # of a projection)
-    slacks = work[slk : slk + 2 * g]
-    flags = work[fl : fl + 2 * g]
-    pjv = work[pj : pj + pmax]
-    bbv = work[bb : bb + pmax]
-    alv = work[al : al + pmax]
-    zv = work[z : z + pmax]
+    slacks, flags, pjv, bbv, alv, zv, qv = _nnls_views(bp, o, work, slk)
     yv = work[y : y + pmax]
-    qv = work[q : q + pmax * pmax]
     mmv = work[mm : mm + pmax * pmax]
     resv = work[res : res + rows]
     fvv = work[fv : fv + rows]
@@ -793,14 +815,7 @@ def _warm_start(bp, o, work, slk, ldp, layer, mem):
     g = int(bp[o + 2])
     pmax = n + 1
     res, fv, pj, bb, al, z, y, q, mm, tb, fl, gm, sc = _nnls_layout(bp, o, slk)
-    # views from 0, as in _facet_nnls
-    slacks = work[slk : slk + 2 * g]
-    flags = work[fl : fl + 2 * g]
-    pjv = work[pj : pj + pmax]
-    bbv = work[bb : bb + pmax]
-    alv = work[al : al + pmax]
-    zv = work[z : z + pmax]
-    qv = work[q : q + pmax * pmax]
+    slacks, flags, pjv, bbv, alv, zv, qv = _nnls_views(bp, o, work, slk)
     best = -1
     score = 0
     for slot in range(2):
@@ -913,13 +928,10 @@ def project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem):
                 s[so + i] = 0.0
                 changed = True
         return changed
-    c = theta[to] * INV_SQRT_2PI
-    m, r = fourier_margin(bp, o, theta, to)
-    layer = _boundary_layer(c, r)
     # well inside: f stays within the harmonics' amplitudes of its mean, so no facet is near (the common
     # case, which skips the O(G N) scan)
-    amp = fourier_amplitude(bp, o, theta, to)
-    if c - amp - m > lo + layer and c + amp + m < hi - layer:
+    low, high, layer, _c = _mean_band(bp, o, theta, to)
+    if low > lo + layer and high < hi - layer:
         return False
     if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) > layer:
         return False
@@ -958,11 +970,8 @@ def project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st
             if work[cm] == 0.0:
                 return False
         else:
-            c = theta[to] * INV_SQRT_2PI
-            m, r = fourier_margin(bp, o, theta, to)
-            layer = _boundary_layer(c, r)
-            amp = fourier_amplitude(bp, o, theta, to)
-            if c - amp - m > lo + layer and c + amp + m < hi - layer:
+            low, high, layer, _c = _mean_band(bp, o, theta, to)
+            if low > lo + layer and high < hi - layer:
                 work[cm] = 0.0
                 return False
     return _project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, st)
@@ -974,13 +983,10 @@ def _project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, s
     if int(bp[o]) != FOURIER_BASIS:
         return project_update(bp, o, theta, to, s, so, lo, hi, work, wo, mem)
     g = int(bp[o + 2])
-    c = theta[to] * INV_SQRT_2PI
-    m, r = fourier_margin(bp, o, theta, to)
-    layer = _boundary_layer(c, r)
+    low, high, layer, _c = _mean_band(bp, o, theta, to)
     if st <= 0:
         work[cm] = 0.0
-        amp = fourier_amplitude(bp, o, theta, to)
-        if c - amp - m > lo + layer and c + amp + m < hi - layer:
+        if low > lo + layer and high < hi - layer:
             return False
         if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) > layer:
             return False
@@ -1034,11 +1040,8 @@ def restore_bounds(bp, o, theta, to, lo, hi, work, wo, mem):
     # theta well inside, the common case, is decided here, in the caller's code (measured: the call alone cost
     # more than the test, once per block and control period)
     if int(bp[o]) == FOURIER_BASIS:
-        c = theta[to] * INV_SQRT_2PI
-        m, r = fourier_margin(bp, o, theta, to)
-        layer = _boundary_layer(c, r)
-        amp = fourier_amplitude(bp, o, theta, to)
-        if c - amp - m >= lo - layer and c + amp + m <= hi + layer:
+        low, high, layer, _c = _mean_band(bp, o, theta, to)
+        if low >= lo - layer and high <= hi + layer:
             return False
     return _restore_bounds(bp, o, theta, to, lo, hi, work, wo, mem)
 
@@ -1063,11 +1066,8 @@ def _restore_bounds(bp, o, theta, to, lo, hi, work, wo, mem):
     fv = res + n + 1
     changed = False
     for attempt in range(6):
-        c = theta[to] * INV_SQRT_2PI
-        m, r = fourier_margin(bp, o, theta, to)
-        layer = _boundary_layer(c, r)
-        amp = fourier_amplitude(bp, o, theta, to)
-        if c - amp - m >= lo - layer and c + amp + m <= hi + layer:
+        low, high, layer, c = _mean_band(bp, o, theta, to)
+        if low >= lo - layer and high <= hi + layer:
             return changed
         if _fourier_slacks(bp, o, theta, to, lo, hi, work, wo) >= -layer:
             return changed
