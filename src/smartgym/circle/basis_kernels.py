@@ -517,8 +517,8 @@ def _nnls_layout(bp, o, slk):
 def _nnls_views(bp, o, work, slk):
     """The NNLS's regions that its loops index (:func:`_nnls_layout`) as views from 0: the facet slacks and flags
     (2 G each), the passive ids, b, u, z (R each) and the Gram matrix (R^2). An index the compiler knows is
-    non-negative needs no wraparound code (measured: with offsets from work's start, clearing the flags compiled
-    to scatters, and the facet scan to a third of a projection)."""
+    non-negative needs no wraparound code (seen in the object code: with offsets from work's start, clearing the
+    flags and the Cholesky solve compiled to scatters and gathers)."""
     g = int(bp[o + 2])
     pmax = int(bp[o + 1]) + 1
     _res, _fv, pj, bb, al, z, _y, q, _mm, _tb, fl, _gm, _sc = _nnls_layout(bp, o, slk)
@@ -1000,7 +1000,7 @@ def _project_update_staged(bp, o, theta, to, s, so, lo, hi, work, wo, mem, cm, s
                 count += 1
         work[cm] = count
     else:
-        count = int(work[cm])  # at least one: none returned above
+        count = int(work[cm])  # at least one: project_update_staged returns before the call when there is none
         slacks = work[wo : wo + 2 * g]
         ids = work[cm + 1 : cm + 1 + 2 * g]
         for a in range(2 * g):
