@@ -57,3 +57,14 @@ def test_a_record_still_referred_to_is_never_written_over():
     third = _trajectory("crank-part1", "simulation.duration=2", "machine.xdot0=2.0")
     assert not np.array_equal(third.data, before)
     np.testing.assert_array_equal(frame.to_numpy(), before)
+
+
+def test_a_long_runs_memory_is_not_kept_for_the_short_runs_after_it():
+    """A 20 s run, then a 2 s one (a tenth of its rows): the short run gets its own memory, and the spare is then
+    the short run's size, so a long-lived process keeps about one record of its last run, not of its largest."""
+    record_memory.release()
+    long = _trajectory("crank-part1", "simulation.duration=20")
+    long_size = long.data.size
+    del long
+    short = _trajectory(*CASES["continuous"])
+    assert record_memory._spare.size == short.data.size < long_size / 5
